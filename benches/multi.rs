@@ -57,6 +57,7 @@ fn multi() -> MultiSpec {
         local: LocalFit::Weighted,
         joint_nk: false,
         search: Default::default(),
+        output_error: None,
     }
 }
 

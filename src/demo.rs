@@ -255,6 +255,7 @@ pub fn run(opts: &DemoOptions, progress: &mut dyn FnMut(&str)) -> Result<DemoRes
                 local: LocalFit::Weighted,
                 joint_nk: true,
                 search: Default::default(),
+                output_error: None,
             };
             let fitted = fit_multi(&train, &spec, &multi, Validation::Fraction(0.3), &|| {})?;
             let path = out.join(format!("models/table1_{}.json", identification.len() + 1));

@@ -115,6 +115,7 @@ fn multiple_model_chosen_by_rolling_origin_validation() {
                             local,
                             joint_nk: false,
                             search: ModeSearch::Exhaustive,
+                            output_error: None,
                         };
                         // a fold with a mode too small or without a stable candidate: unusable
                         let Ok(score) = rolling_origin(&train, &spec, &multi, cv) else {
@@ -185,4 +186,83 @@ fn greedy_selection_beats_the_exhaustive_single_model() {
     );
     assert!((r - 0.5061).abs() < 1e-3, "greedy test RMSE {r}");
     assert!(r < 0.5771);
+}
+
+/// Output-error fits (`schedule::output_error`). Single model: the structure the greedy grid of
+/// `greedy_selection_beats_the_exhaustive_single_model` chooses by validation J (inputs y,
+/// s_max 6), its parameters refined on the free-run error. Multiple model: that structure in
+/// every mode, each mode shrunk toward the refined global model; zones, buffer and μ chosen by
+/// the mixed model's free-run validation J on the last 30 % of the training record (the same
+/// tail the structure was chosen on). The test set scores only the two chosen models.
+#[test]
+fn output_error_multiple_model_beats_the_single_model() {
+    use mmnarx::identify::search::Greedy;
+    use mmnarx::schedule::mixing::MultiModel;
+    use mmnarx::schedule::output_error::OutputError;
+    let train = load("train.csv");
+    let spec = spec(&["y"], 6);
+    let fit = |schedule: Vec<ScheduleSpec>, shrink: f64| {
+        let multi = MultiSpec {
+            schedule,
+            local: LocalFit::Weighted,
+            joint_nk: false,
+            search: ModeSearch::Greedy(Greedy::default()),
+            output_error: Some(OutputError {
+                shrink,
+                ..OutputError::default()
+            }),
+        };
+        fit_multi(&train, &spec, &multi, Validation::Fraction(0.3), &|| {}).unwrap()
+    };
+    let scored = |model: &MultiModel| {
+        let test = load("test.csv");
+        let cols = model.modes()[0].columns(&test).unwrap();
+        let out = model
+            .simulate(&cols, INIT, Switching::Mixing, None)
+            .unwrap();
+        let e: Vec<f64> = cols[0][INIT..]
+            .iter()
+            .zip(&out.y[INIT..])
+            .map(|(m, s)| m - s)
+            .collect();
+        rmse(&e)
+    };
+    let single = fit(vec![], 0.0);
+    let single_rmse = scored(&single.model);
+    // pinned: 0.3876 V (validation J 0.9894): below the published polynomial NARX 0.413 V;
+    // the same structure by least squares alone tests at 0.5061 V
+    assert!((single_rmse - 0.3876).abs() < 1e-3, "single {single_rmse}");
+    let mut best: Option<(f64, Vec<f64>, f64, f64, MultiModel)> = None;
+    for zones in [
+        vec![6.0],
+        vec![8.0],
+        vec![9.0],
+        vec![5.0, 8.0],
+        vec![4.0, 6.0, 8.0],
+    ] {
+        for buffer in [0.5, 1.0] {
+            for shrink in [0.001, 0.01, 0.1] {
+                let schedule = vec![ScheduleSpec {
+                    column: "y".into(),
+                    zones: Zones::Given(zones.clone()),
+                    buffer: Some(buffer),
+                }];
+                let found = fit(schedule, shrink);
+                if best.as_ref().is_none_or(|b| found.j < b.0) {
+                    best = Some((found.j, zones.clone(), buffer, shrink, found.model));
+                }
+            }
+        }
+    }
+    let (j, zones, buffer, shrink, model) = best.unwrap();
+    assert_eq!((zones, buffer, shrink), (vec![9.0], 1.0, 0.001));
+    assert!(
+        j < single.j,
+        "validation prefers the multiple model: {j} vs {}",
+        single.j
+    );
+    let multi_rmse = scored(&model);
+    // pinned: 0.3624 V (validation J 0.9805): the overflow region y ≥ 9 V gets its own mode
+    assert!((multi_rmse - 0.3624).abs() < 1e-3, "multiple {multi_rmse}");
+    assert!(multi_rmse < single_rmse && multi_rmse < 0.413);
 }

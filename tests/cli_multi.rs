@@ -172,7 +172,7 @@ fn bad_multiple_inputs_are_one_line_errors() {
     let d = data();
     let m = tmp("bad.json");
     let (d, m) = (d.to_str().unwrap(), m.to_str().unwrap());
-    let cases: [(&[&str], &str); 8] = [
+    let cases: [(&[&str], &str); 11] = [
         (&["--schedule", "u", "--zones", "0.4,-0.4"], "must increase"),
         (&["--schedule", "u", "--zones", "0.4,0.4"], "given twice"),
         (
@@ -185,7 +185,23 @@ fn bad_multiple_inputs_are_one_line_errors() {
             "mode 2",
         ),
         (&["--schedule", "u", "--zones", "auto:x"], "auto:K"),
-        (&["--cv", "3"], "need --schedule"),
+        (&["--cv", "3"], "--cv needs --schedule"),
+        (&["--shrink", "0.1"], "--shrink needs --output-error"),
+        (
+            &["--output-error", "--shrink", "0.1"],
+            "--shrink needs --schedule",
+        ),
+        (
+            &[
+                "--schedule",
+                "u",
+                "--zones",
+                "0",
+                "--output-error",
+                "--shrink=-1",
+            ],
+            "shrinkage",
+        ),
         (
             &["--schedule", "u", "--zones=-0.4,0.4", "--cv", "0"],
             "at least one fold",
@@ -218,4 +234,45 @@ fn bad_multiple_inputs_are_one_line_errors() {
         &run(&["simulate", "--model", bad.to_str().unwrap(), "--data", d]),
         "2 local models for a partition of 3 modes",
     );
+}
+
+#[test]
+fn output_error_fits_single_and_multiple_models() {
+    let d = data();
+    let single = tmp("oe-single.json");
+    let multi = tmp("oe-multi.json");
+    let (d, s_path, m_path) = (
+        d.to_str().unwrap(),
+        single.to_str().unwrap(),
+        multi.to_str().unwrap(),
+    );
+    let mut args = base(d, s_path);
+    args.extend(["--output-error", "--cv", "3", "--json"]);
+    let one = json_ok(&run(&args));
+    assert_eq!(one["output_error"]["shrink"], 0.01);
+    assert_eq!(one["modes"].as_array().unwrap().len(), 1);
+    assert!(one["cv_J"].as_f64().unwrap().is_finite(), "{one}");
+    // without a schedule the file holds a plain single model
+    let text = std::fs::read_to_string(&single).unwrap();
+    let v: serde_json::Value = serde_json::from_str(&text).unwrap();
+    assert!(v["model"]["modes"].is_null(), "{text}");
+    let sim = run(&["simulate", "--model", s_path, "--data", d, "--json"]);
+    assert!(json_ok(&sim)["rmse"].as_f64().unwrap().is_finite());
+    // three free modes (μ = 0) fit the three-mode record better than one global model
+    let mut args = base(d, m_path);
+    args.extend([
+        "--schedule",
+        "u",
+        "--zones=-0.4,0.4",
+        "--buffer",
+        "0.05",
+        "--output-error",
+        "--shrink",
+        "0",
+        "--json",
+    ]);
+    let three = json_ok(&run(&args));
+    assert_eq!(three["modes"].as_array().unwrap().len(), 3);
+    let (j1, j3) = (one["J"].as_f64().unwrap(), three["J"].as_f64().unwrap());
+    assert!(j3 < 0.5 * j1, "{j3} vs {j1}");
 }

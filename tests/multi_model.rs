@@ -1,6 +1,8 @@
 //! The multiple-model stage end to end: per-mode recovery, re-weighting and hysteresis in
 //! simulation, and Cascaded Tanks with every setting chosen on the validation tail.
 
+mod common;
+
 use std::path::Path;
 
 use mmnarx::identify::data::Dataset;
@@ -11,6 +13,7 @@ use mmnarx::schedule::local_fit::{
     LocalFit, ModeSearch, MultiFitError, MultiResult, MultiSpec, ScheduleSpec, Zones, fit_multi,
 };
 use mmnarx::schedule::mixing::{Adapt, MultiModel, Switching};
+use mmnarx::schedule::output_error::OutputError;
 use mmnarx::schedule::partition::{Axis, Partition};
 
 /// Three local models y(k) = a y(k-1) + b u(k-1) + c; the generating one at step k is the zone
@@ -64,6 +67,7 @@ fn schedule(column: &str, zones: Zones, buffer: Option<f64>, local: LocalFit) ->
         local,
         joint_nk: false,
         search: Default::default(),
+        output_error: None,
     }
 }
 
@@ -181,6 +185,7 @@ fn greedy_per_mode_search_recovers_each_modes_own_sparse_terms() {
         &spec,
         &MultiSpec {
             search: ModeSearch::Exhaustive,
+            output_error: None,
             ..multi.clone()
         },
         Validation::Fraction(0.3),
@@ -532,4 +537,115 @@ fn a_mode_the_validation_tail_never_visits_is_scored_on_its_fitting_rows() {
     for (t, w) in mode2.theta.iter().zip(TRUTH[2]) {
         assert!((t - w).abs() < 1e-8, "{:?}", mode2.theta);
     }
+}
+
+/// A plant that is itself a mixed model (9): two modes `y(k) = a y(k−1) + b u(k−1) + c`
+/// blended by the salience of x(k) (boundary 0, buffer 0.5), and the record it produces.
+fn mixed_plant(n: usize) -> (MultiModel, Dataset) {
+    let modes = vec![
+        common::model(1, 0, 1, 1, true, vec![0.8, 0.5, 0.1]),
+        common::model(1, 0, 1, 1, true, vec![0.4, 1.5, -0.2]),
+    ];
+    let p = Partition::new(vec![Axis::new("x", vec![0.0], 0.5).unwrap()]).unwrap();
+    let plant = MultiModel::new(p, modes).unwrap();
+    let x = common::x_record(n);
+    let u: Vec<f64> = common::x_record(n + 7)[7..].iter().map(|v| -v).collect();
+    let zero = vec![0.0; n];
+    let y = plant
+        .simulate(&[&zero, &u, &x], 1, Switching::Mixing, None)
+        .unwrap()
+        .y;
+    (plant, uxy("mixed plant", u, x, y))
+}
+
+fn output_error_spec(shrink: f64) -> MultiSpec {
+    MultiSpec {
+        output_error: Some(OutputError {
+            shrink,
+            ..OutputError::default()
+        }),
+        ..schedule("x", Zones::Given(vec![0.0]), Some(0.5), LocalFit::Weighted)
+    }
+}
+
+#[test]
+fn output_error_fit_recovers_a_mixed_plant_from_one_global_start() {
+    let (plant, data) = mixed_plant(1500);
+    // μ = 0: both modes start as the one global least-squares model and move to the truth
+    let found = fit_multi(
+        &data,
+        &arx_spec(),
+        &output_error_spec(0.0),
+        Validation::Fraction(0.3),
+        &|| {},
+    )
+    .unwrap();
+    for (fitted, truth) in found.model.modes().iter().zip(plant.modes()) {
+        for (a, b) in fitted.theta.iter().zip(&truth.theta) {
+            assert!(
+                (a - b).abs() < 1e-6,
+                "{:?} vs {:?}",
+                fitted.theta,
+                truth.theta
+            );
+        }
+    }
+    assert!(found.j < 1e-6 && found.refitted);
+    // a huge μ keeps every mode at the (refined) global model
+    let stiff = fit_multi(
+        &data,
+        &arx_spec(),
+        &output_error_spec(1e9),
+        Validation::Fraction(0.3),
+        &|| {},
+    )
+    .unwrap();
+    let [m0, m1] = [&stiff.model.modes()[0], &stiff.model.modes()[1]];
+    for (a, b) in m0.theta.iter().zip(&m1.theta) {
+        assert!((a - b).abs() < 1e-6, "{:?} vs {:?}", m0.theta, m1.theta);
+    }
+    assert!(
+        stiff.j > 1e-3,
+        "one model cannot be the blend: J {}",
+        stiff.j
+    );
+}
+
+#[test]
+fn output_error_without_a_schedule_is_the_refined_single_model() {
+    let (_, data) = mixed_plant(1500);
+    let single = MultiSpec {
+        schedule: vec![],
+        ..output_error_spec(0.01)
+    };
+    let found = fit_multi(
+        &data,
+        &arx_spec(),
+        &single,
+        Validation::Fraction(0.3),
+        &|| {},
+    )
+    .unwrap();
+    assert!(found.model.partition().is_none() && found.boundaries.is_empty());
+    let ls = fit_multi(
+        &data,
+        &arx_spec(),
+        &schedule("x", Zones::Given(vec![0.0]), Some(0.5), LocalFit::Weighted),
+        Validation::Fraction(0.3),
+        &|| {},
+    )
+    .unwrap();
+    // one refined global model against the exact two-mode least squares: worse, but finite
+    assert!(
+        found.j.is_finite() && found.j > ls.j,
+        "{} vs {}",
+        found.j,
+        ls.j
+    );
+    let bad = MultiSpec {
+        schedule: vec![],
+        ..output_error_spec(-1.0)
+    };
+    let err = fit_multi(&data, &arx_spec(), &bad, Validation::Fraction(0.3), &|| {}).unwrap_err();
+    assert!(err.to_string().contains("shrinkage"), "{err}");
 }

@@ -13,6 +13,7 @@ use mmnarx::identify::model::ErrorKind;
 use mmnarx::identify::search::{self, OrderRange, SearchSpec, Validation};
 use mmnarx::model_file::{self, ModelBody};
 use mmnarx::schedule::local_fit::{self, LocalFit, ModeSearch, MultiSpec, ScheduleSpec, Zones};
+use mmnarx::schedule::output_error::{self, OutputError};
 use mmnarx::schedule::select::{RollingOrigin, rolling_origin};
 
 use super::output::{LateProgress, json_line, parse_list};
@@ -129,9 +130,19 @@ pub struct FitArgs {
     joint_nk: bool,
     /// Also score this multiple-model setting by rolling-origin free-run validation over the
     /// training record: K held-out windows after its first half, each predicted by a model
-    /// fitted on the rows before it (compare settings by this J_cv).
+    /// fitted on the rows before it (compare settings by this J_cv). With --output-error:
+    /// blocked cross-validation, each of K blocks held out once.
     #[arg(long, value_name = "K")]
     cv: Option<usize>,
+    /// Fit the parameters on the free-run (output) error by Levenberg–Marquardt, from the
+    /// least-squares estimate. With --schedule every mode starts as the refined global model
+    /// and is shrunk toward it by --shrink (the per-mode structure search is not run).
+    #[arg(long)]
+    output_error: bool,
+    /// With --output-error and --schedule: the shrinkage μ of the modes toward the global
+    /// model (0: free modes; large: the global model).
+    #[arg(long, value_name = "MU")]
+    shrink: Option<f64>,
     /// Where to write the model (JSON).
     #[arg(long)]
     out: PathBuf,
@@ -194,17 +205,42 @@ impl FitArgs {
         cols
     }
 
-    /// The multiple-model settings, if `--schedule` was given.
+    /// The output-error settings, if `--output-error` was given.
+    fn output_error(&self) -> anyhow::Result<Option<OutputError>> {
+        if !self.output_error {
+            anyhow::ensure!(self.shrink.is_none(), "--shrink needs --output-error");
+            return Ok(None);
+        }
+        anyhow::ensure!(
+            self.shrink.is_none() || !self.schedule.is_empty(),
+            "--shrink needs --schedule (it shrinks the modes toward the global model)"
+        );
+        Ok(Some(OutputError {
+            shrink: self.shrink.unwrap_or(OutputError::default().shrink),
+            ..OutputError::default()
+        }))
+    }
+
+    /// The multiple-model settings, if `--schedule` (or `--output-error`: a single model through
+    /// the same fit) was given.
     pub fn multi(&self) -> anyhow::Result<Option<MultiSpec>> {
+        let output_error = self.output_error()?;
         if self.schedule.is_empty() {
             anyhow::ensure!(
-                self.zones.is_empty()
-                    && self.buffer.is_none()
-                    && !self.joint_nk
-                    && self.cv.is_none(),
-                "--zones, --buffer, --joint-nk and --cv need --schedule"
+                self.zones.is_empty() && self.buffer.is_none() && !self.joint_nk,
+                "--zones, --buffer and --joint-nk need --schedule"
             );
-            return Ok(None);
+            anyhow::ensure!(
+                self.cv.is_none() || output_error.is_some(),
+                "--cv needs --schedule or --output-error"
+            );
+            return Ok(output_error.map(|oe| MultiSpec {
+                schedule: Vec::new(),
+                local: LocalFit::default(),
+                joint_nk: false,
+                search: self.mode_search(),
+                output_error: Some(oe),
+            }));
         }
         anyhow::ensure!(
             self.zones.len() == self.schedule.len(),
@@ -251,11 +287,16 @@ impl FitArgs {
                 LocalArg::Weighted => LocalFit::Weighted,
             },
             joint_nk: self.joint_nk,
-            search: match self.greedy() {
-                Some(g) => ModeSearch::Greedy(g),
-                None => ModeSearch::Exhaustive,
-            },
+            search: self.mode_search(),
+            output_error,
         }))
+    }
+
+    fn mode_search(&self) -> ModeSearch {
+        match self.greedy() {
+            Some(g) => ModeSearch::Greedy(g),
+            None => ModeSearch::Exhaustive,
+        }
     }
 }
 
@@ -378,23 +419,35 @@ fn run_multi(
     start: Instant,
 ) -> anyhow::Result<()> {
     let problem = search::Problem::new(spec)?;
-    let total: usize = multi
-        .schedule
-        .iter()
-        .map(|s| match &s.zones {
-            Zones::Given(z) => z.len() + 1,
-            Zones::Auto(k) => *k,
-        })
-        .product();
-    let (per_mode, what) = match multi.search {
-        ModeSearch::Exhaustive => (problem.structures.len(), "per-mode structure search"),
-        ModeSearch::Greedy(_) => (problem.orders().len(), "per-mode greedy term selection"),
+    // the output-error fit runs one (global) search
+    let total: usize = if multi.output_error.is_some() {
+        1
+    } else {
+        multi
+            .schedule
+            .iter()
+            .map(|s| match &s.zones {
+                Zones::Given(z) => z.len() + 1,
+                Zones::Auto(k) => *k,
+            })
+            .product()
+    };
+    let (per_mode, what) = match (multi.search, multi.output_error.is_some()) {
+        (ModeSearch::Exhaustive, false) => (problem.structures.len(), "per-mode structure search"),
+        (ModeSearch::Greedy(_), false) => {
+            (problem.orders().len(), "per-mode greedy term selection")
+        }
+        (ModeSearch::Exhaustive, true) => (problem.structures.len(), "global structure search"),
+        (ModeSearch::Greedy(_), true) => (problem.orders().len(), "global greedy term selection"),
     };
     let progress = LateProgress::new((per_mode * total) as u64, what);
     let result = local_fit::fit_multi(data, spec, multi, validation, &|| progress.tick());
     progress.finish();
     let result = result?;
     let cv = match args.cv {
+        Some(folds) if multi.output_error.is_some() => {
+            Some(output_error::cross_validate(data, spec, multi, folds)?)
+        }
         Some(folds) => {
             let inner = match validation {
                 Validation::Fraction(f) => f,
@@ -410,7 +463,11 @@ fn run_multi(
         None => None,
     };
     let seconds = start.elapsed().as_secs_f64();
-    model_file::save(&args.out, &ModelBody::multiple(result.model.clone()))?;
+    let body = match result.model.partition() {
+        Some(_) => ModelBody::multiple(result.model.clone()),
+        None => ModelBody::single(result.model.modes()[0].clone()),
+    };
+    model_file::save(&args.out, &body)?;
     let modes: Vec<serde_json::Value> = result
         .model
         .modes()
@@ -431,6 +488,7 @@ fn run_multi(
                 ModeSearch::Exhaustive => "exhaustive",
                 ModeSearch::Greedy(_) => "greedy",
             },
+            "output_error": multi.output_error.map(|oe| json!({"shrink": oe.shrink})),
             "modes": modes, "zones": result.boundaries, "buffers": result.buffers,
             "J": result.j, "e_m": result.e_m, "scored_samples": result.samples,
             "refitted": result.refitted, "seconds": seconds, "model": args.out,
@@ -471,8 +529,13 @@ fn run_multi(
         result.samples, result.j, result.e_m
     );
     if let Some(c) = cv {
+        let how = if multi.output_error.is_some() {
+            "blocked cross-validation of the free run"
+        } else {
+            "rolling-origin free-run validation"
+        };
         println!(
-            "  rolling-origin free-run validation ({} samples): J_cv = {:.6}, e_m = {:.6}",
+            "  {how} ({} samples): J_cv = {:.6}, e_m = {:.6}",
             c.samples, c.j, c.e_m
         );
     }

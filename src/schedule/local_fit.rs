@@ -28,7 +28,9 @@ use thiserror::Error;
 
 use super::auto::auto_boundaries;
 use super::mixing::{MixingError, MultiModel, Switching};
+use super::output_error::{self, OutputError};
 use super::partition::{Axis, Partition, PartitionError, default_buffer};
+use super::refine::RefineError;
 use crate::identify::IdentifyError;
 use crate::identify::data::Dataset;
 use crate::identify::fit::{self, Columns};
@@ -82,8 +84,11 @@ pub struct MultiSpec {
     pub local: LocalFit,
     /// One input delay for all modes, chosen by the summed κ (method.md §6, for control).
     pub joint_nk: bool,
-    /// Each mode's structure search.
+    /// Each mode's structure search (with `output_error`: the global model's).
     pub search: ModeSearch,
+    /// `None`: the paper's per-mode least squares. `Some`: the output-error fit of
+    /// [`output_error`](super::output_error), every mode a shrunk deviation from one global model.
+    pub output_error: Option<OutputError>,
 }
 
 /// The structure search run in every mode, on the mode's weighted Gram matrix and scored by its
@@ -104,6 +109,9 @@ pub enum MultiFitError {
     /// The single-model machinery (data, settings, split).
     #[error(transparent)]
     Identify(#[from] IdentifyError),
+    /// The output-error refinement failed.
+    #[error(transparent)]
+    Refine(#[from] RefineError),
     /// A bad partition (boundaries, buffer, automatic zones).
     #[error(transparent)]
     Partition(#[from] PartitionError),
@@ -315,6 +323,7 @@ fn mode_errors(
 ///     local: LocalFit::Hard,
 ///     joint_nk: false,
 ///     search: ModeSearch::Exhaustive,
+///     output_error: None,
 /// };
 /// let found = fit_multi(&data, &spec, &multi, Validation::Fraction(0.3), &|| {})?;
 /// assert_eq!(found.model.modes().len(), 2);
@@ -327,60 +336,19 @@ pub fn fit_multi(
     validation: Validation<'_>,
     progress: &(dyn Fn() + Sync),
 ) -> Result<MultiResult, MultiFitError> {
-    // a scheduling column that does not enter the polynomial terms (the paper's engine torque)
-    // is carried as a signal of the model all the same
-    let mut spec = spec.clone();
-    for s in &multi.schedule {
-        let known = s.column == spec.y
-            || s.column == spec.u
-            || spec.inputs.contains(&s.column)
-            || spec.carried.contains(&s.column);
-        if !known {
-            spec.carried.push(s.column.clone());
-        }
+    let spec = &with_schedule_signals(spec, multi);
+    if let Some(oe) = &multi.output_error {
+        return output_error::fit(data, spec, multi, oe, validation, progress);
     }
-    let spec = &spec;
     let problem = Problem::new(spec)?;
     let cols = problem.columns(data)?;
     let n = data.len();
     let lag = problem.lag;
-    let signal_names = || {
-        problem
-            .signals
-            .iter()
-            .map(|s| s.name.as_str())
-            .collect::<Vec<_>>()
-            .join(", ")
-    };
-    let schedule_signals = multi
-        .schedule
-        .iter()
-        .map(|s| {
-            problem
-                .signals
-                .iter()
-                .position(|sig| sig.name == s.column)
-                .ok_or_else(|| MultiFitError::UnknownSchedule {
-                    column: s.column.clone(),
-                    signals: signal_names(),
-                })
-        })
-        .collect::<Result<Vec<_>, _>>()?;
-    let xs = schedule_values(&cols, &schedule_signals);
-    let mut axes = Vec::new();
-    for (s, x) in multi.schedule.iter().zip(&xs) {
-        let boundaries = match &s.zones {
-            Zones::Given(z) => z.clone(),
-            Zones::Auto(k) => auto_boundaries(x, *k)?,
-        };
-        let lo = x.iter().copied().fold(f64::INFINITY, f64::min);
-        let hi = x.iter().copied().fold(f64::NEG_INFINITY, f64::max);
-        let buffer = s
-            .buffer
-            .unwrap_or_else(|| default_buffer(&boundaries, lo, hi));
-        axes.push(Axis::new(s.column.clone(), boundaries, buffer)?);
-    }
-    let partition = Partition::new(axes)?;
+    let Scheduled {
+        partition,
+        signals: schedule_signals,
+        values: xs,
+    } = scheduled(&problem, &cols, multi)?;
     let boundaries: Vec<Vec<f64>> = partition
         .axes()
         .iter()
@@ -531,6 +499,81 @@ pub fn fit_multi(
         e_m: metrics::max_abs(&e),
         samples: e.len(),
         refitted,
+    })
+}
+
+/// `spec` with every scheduling column that does not enter the polynomial terms (the paper's
+/// engine torque) carried as a signal of the model all the same.
+pub(crate) fn with_schedule_signals(spec: &SearchSpec, multi: &MultiSpec) -> SearchSpec {
+    let mut spec = spec.clone();
+    for s in &multi.schedule {
+        let known = s.column == spec.y
+            || s.column == spec.u
+            || spec.inputs.contains(&s.column)
+            || spec.carried.contains(&s.column);
+        if !known {
+            spec.carried.push(s.column.clone());
+        }
+    }
+    spec
+}
+
+/// The partition of a multiple-model fit and the scheduling values it was built from.
+pub(crate) struct Scheduled {
+    /// Boundaries (given or automatic) and buffers (given or [`default_buffer`]).
+    pub partition: Partition,
+    /// Signal index of each axis's column.
+    pub signals: Vec<usize>,
+    /// Each axis's scheduling values over the training rows.
+    pub values: Vec<Vec<f64>>,
+}
+
+/// Builds the partition `multi` asks for from the training columns `cols` of `problem`.
+pub(crate) fn scheduled(
+    problem: &Problem,
+    cols: &[&[f64]],
+    multi: &MultiSpec,
+) -> Result<Scheduled, MultiFitError> {
+    let signal_names = || {
+        problem
+            .signals
+            .iter()
+            .map(|s| s.name.as_str())
+            .collect::<Vec<_>>()
+            .join(", ")
+    };
+    let signals = multi
+        .schedule
+        .iter()
+        .map(|s| {
+            problem
+                .signals
+                .iter()
+                .position(|sig| sig.name == s.column)
+                .ok_or_else(|| MultiFitError::UnknownSchedule {
+                    column: s.column.clone(),
+                    signals: signal_names(),
+                })
+        })
+        .collect::<Result<Vec<_>, _>>()?;
+    let values = schedule_values(cols, &signals);
+    let mut axes = Vec::new();
+    for (s, x) in multi.schedule.iter().zip(&values) {
+        let boundaries = match &s.zones {
+            Zones::Given(z) => z.clone(),
+            Zones::Auto(k) => auto_boundaries(x, *k)?,
+        };
+        let lo = x.iter().copied().fold(f64::INFINITY, f64::min);
+        let hi = x.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+        let buffer = s
+            .buffer
+            .unwrap_or_else(|| default_buffer(&boundaries, lo, hi));
+        axes.push(Axis::new(s.column.clone(), boundaries, buffer)?);
+    }
+    Ok(Scheduled {
+        partition: Partition::new(axes)?,
+        signals,
+        values,
     })
 }
 

@@ -80,6 +80,14 @@ pub enum MixingError {
         /// Rows after the initial condition.
         rows: usize,
     },
+    /// A parameter vector of the wrong length.
+    #[error("expected {expected} parameters (all modes' θ in mode order), got {found}")]
+    Parameters {
+        /// Parameters of all modes.
+        expected: usize,
+        /// Values given.
+        found: usize,
+    },
     /// A bad partition or schedule value.
     #[error(transparent)]
     Partition(#[from] PartitionError),
@@ -276,6 +284,62 @@ impl MultiModel {
     /// The local models, in the partition's mode order.
     pub fn modes(&self) -> &[LocalModel] {
         &self.modes
+    }
+
+    /// All modes' parameters `θ_1, …, θ_Nz` of (9), concatenated in mode order.
+    ///
+    /// ```
+    /// # use mmnarx::identify::model::{Indices, LocalModel, Range};
+    /// # use mmnarx::identify::regressors::{dictionary, Role, Signal, Structure};
+    /// use mmnarx::schedule::mixing::MultiModel;
+    /// # let model = LocalModel {
+    /// #     signals: vec![Signal { name: "y".into(), role: Role::Output },
+    /// #                   Signal { name: "u".into(), role: Role::Control }],
+    /// #     dictionary: dictionary(&[1], 1),
+    /// #     structure: Structure { n: 1, p: 0, nk: 1, l: 1, intercept: false },
+    /// #     theta: vec![0.5, 1.0],
+    /// #     indices: Indices { j: 0.0, e_m: 0.0, eta: 0.0, kappa: 0.0,
+    /// #                        error: Default::default(), samples: 0 },
+    /// #     ranges: vec![Range { min: -1.0, max: 1.0 }; 2] };
+    /// let mm = MultiModel::single(model);
+    /// assert_eq!(mm.parameters(), [0.5, 1.0]);
+    /// let changed = mm.with_parameters(&[0.25, 2.0])?;
+    /// assert_eq!(changed.modes()[0].theta, [0.25, 2.0]);
+    /// assert!(mm.with_parameters(&[1.0]).is_err()); // one value per parameter
+    /// # Ok::<(), mmnarx::schedule::mixing::MixingError>(())
+    /// ```
+    pub fn parameters(&self) -> Vec<f64> {
+        self.modes
+            .iter()
+            .flat_map(|m| m.theta.iter().copied())
+            .collect()
+    }
+
+    /// The same model with the parameters `theta` (ordered as [`MultiModel::parameters`]); each
+    /// mode's stability margin η is recomputed, its other indices are kept.
+    pub fn with_parameters(&self, theta: &[f64]) -> Result<Self, MixingError> {
+        let expected: usize = self.modes.iter().map(|m| m.theta.len()).sum();
+        if theta.len() != expected {
+            return Err(MixingError::Parameters {
+                expected,
+                found: theta.len(),
+            });
+        }
+        let mut out = self.clone();
+        let mut rest = theta;
+        for m in &mut out.modes {
+            let (mine, tail) = rest.split_at(m.theta.len());
+            m.theta.copy_from_slice(mine);
+            m.indices.eta = m.eta();
+            rest = tail;
+        }
+        Ok(out)
+    }
+
+    /// The local models for in-crate updates that keep each mode's structure (and so the checks
+    /// of [`MultiModel::validate`]).
+    pub(crate) fn modes_mut(&mut self) -> &mut [LocalModel] {
+        &mut self.modes
     }
 
     /// The partition (`None` for [`MultiModel::single`]).

@@ -10,6 +10,10 @@
 //! * [`mixing`]: [`mixing::MultiModel`], the local models mixed by the schedule (9), with (8) and
 //!   hierarchical switching;
 //! * [`local_fit`]: one structure search per mode, all modes' Gram matrices in one pass;
+//! * [`refine`]: the parameters of all modes re-estimated on the mixed model's free-run error
+//!   (output-error Levenberg–Marquardt from the least-squares start);
+//! * [`output_error`]: modes fitted on the mixed free-run error as shrunk deviations from one
+//!   global model;
 //! * [`select`]: settings scored by rolling-origin free-run validation on the training record.
 //!
 //! Zones and modes are numbered from 0: the paper's mode `m` is index `m − 1`.
@@ -18,6 +22,8 @@ pub mod auto;
 pub mod hysteresis;
 pub mod local_fit;
 pub mod mixing;
+pub mod output_error;
 pub mod partition;
+pub mod refine;
 pub mod reweight;
 pub mod select;

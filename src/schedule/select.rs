@@ -60,6 +60,7 @@ pub struct CvScore {
 ///     local: LocalFit::Hard,
 ///     joint_nk: false,
 ///     search: ModeSearch::Exhaustive,
+///     output_error: None,
 /// };
 /// let cv = RollingOrigin { folds: 3, first: 0.5, inner: 0.3 };
 /// let score = rolling_origin(&data, &spec, &multi, cv)?;

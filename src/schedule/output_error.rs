@@ -1,0 +1,309 @@
+//! Multiple models fitted on the **free-run** error, each mode a deviation from one global model
+//! that the data must pay for.
+//!
+//! The paper fits each mode by least squares on one-step errors, with its own structure search.
+//! On a short record that lets every mode fit its own noise: on Cascaded Tanks the mixed model's
+//! free run is then worse than one global model's. This fit keeps the paper's mixed output (9)
+//! and schedule, and changes how the parameters are estimated:
+//!
+//! 1. **Global model**: the structure search of the single model (its κ, its validation) on all
+//!    rows, then its parameters refined on the free-run error ([`refine`]). Without a schedule,
+//!    this is the result: the output-error single model.
+//! 2. **Modes**: every mode starts as a copy of the global model (the same structure), and all
+//!    modes are refined jointly on the free-run error of the mixed output (9), shrunk toward the
+//!    global model by the penalty `μ Σ_m Σ_j d_j (θ_mj − θ̄_j)²` ([`Prior`]), `d_j` the global
+//!    free run's sensitivity `Σ_k (∂ŷ(k)/∂θ̄_j)²`: a mode's parameter moves away from the global
+//!    value only where the improvement of the free run over the training rows is worth `μ` times
+//!    the same change made to the global model. `μ → ∞` gives the global model back, `μ = 0`
+//!    unpenalised modes.
+//!
+//! The validation indices are those of the refined (mixed) model on the validation rows; with
+//! [`Validation::Fraction`] and `refit`, both steps are run again on the whole record, from the
+//! global model's least-squares refit.
+
+use rayon::prelude::*;
+
+use super::local_fit::{
+    ModeReport, ModeSearch, MultiFitError, MultiResult, MultiSpec, Scheduled, scheduled,
+    with_schedule_signals,
+};
+use super::mixing::{MultiModel, Switching};
+use super::partition::{Axis, Partition};
+use super::refine::{Prior, Refine, refine};
+use super::select::CvScore;
+use crate::identify::data::Dataset;
+use crate::identify::fit::Columns;
+use crate::identify::metrics;
+use crate::identify::model::{ErrorKind, Indices, LocalModel};
+use crate::identify::search::{self, Problem, SearchSpec, Split, Validation};
+
+/// The output-error settings of a fit ([`MultiSpec::output_error`]).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct OutputError {
+    /// The shrinkage `μ ≥ 0` of the modes toward the global model.
+    pub shrink: f64,
+    /// Iterations and tolerance of each refinement.
+    pub refine: Refine,
+}
+
+impl Default for OutputError {
+    /// `μ = 0.01` (Cascaded Tanks: every `μ` in 0.001–1 gave a mixed model better than the
+    /// output-error global model, see `tests/cascaded_tanks.rs`), default [`Refine`].
+    fn default() -> Self {
+        Self {
+            shrink: 0.01,
+            refine: Refine::default(),
+        }
+    }
+}
+
+/// The fit of the module documentation; `multi.schedule` may be empty (the output-error single
+/// model, as a [`MultiModel::single`]). `multi.local` and `multi.joint_nk` do not apply: every
+/// mode has the global model's structure and delay. Called by
+/// [`fit_multi`](super::local_fit::fit_multi) when `multi.output_error` is set.
+pub(crate) fn fit(
+    data: &Dataset,
+    spec: &SearchSpec,
+    multi: &MultiSpec,
+    oe: &OutputError,
+    validation: Validation<'_>,
+    progress: &(dyn Fn() + Sync),
+) -> Result<MultiResult, MultiFitError> {
+    if !(oe.shrink.is_finite() && oe.shrink >= 0.0) {
+        return Err(search_error(format!(
+            "the shrinkage μ must be finite and ≥ 0 (got {})",
+            oe.shrink
+        )));
+    }
+    let problem = Problem::new(spec)?;
+    let cols = problem.columns(data)?;
+    let partition = if multi.schedule.is_empty() {
+        None
+    } else {
+        let Scheduled { partition, .. } = scheduled(&problem, &cols, multi)?;
+        Some(partition)
+    };
+    // the global structure on the fitting rows only: the whole-record refit comes below
+    let no_refit = SearchSpec {
+        refit: false,
+        ..spec.clone()
+    };
+    let found = match multi.search {
+        ModeSearch::Exhaustive => search::search(data, &no_refit, validation, progress)?,
+        ModeSearch::Greedy(g) => search::greedy_search(data, &no_refit, validation, g, progress)?,
+    };
+    let params = found.model.theta.len();
+    let Split {
+        fit_rows,
+        val_cols,
+        val_from,
+    } = Split::new(&problem, &cols, validation, params)?;
+    let fit_cols: Vec<&[f64]> = cols.iter().map(|c| &c[..fit_rows.end]).collect();
+    let fitted = chain(
+        &found.model,
+        partition.as_ref(),
+        &fit_cols,
+        fit_rows.start,
+        oe,
+        None,
+    )?;
+    let out = fitted.simulate(&val_cols, val_from, Switching::Mixing, None)?;
+    let start = val_from.max(fitted.max_lag());
+    let e: Vec<f64> = val_cols[0][start..]
+        .iter()
+        .zip(&out.y[start..])
+        .map(|(a, b)| a - b)
+        .collect();
+    let whole = matches!(validation, Validation::Fraction(_)) && spec.refit;
+    let mut global = found.model.clone();
+    let columns = Columns {
+        dict: &problem.dictionary,
+        columns: &cols,
+    };
+    let refitted = whole && search::refit(&mut global, columns, problem.lag..data.len(), None);
+    let model = if refitted {
+        chain(&global, partition.as_ref(), &cols, problem.lag, oe, None)?
+    } else {
+        fitted
+    };
+    let (j, e_m) = (metrics::rmse(&e), metrics::max_abs(&e));
+    let model = with_indices(model, spec, j, e_m, e.len());
+    let axes = partition.as_ref().map_or(&[][..], Partition::axes);
+    let modes = model
+        .modes()
+        .iter()
+        .enumerate()
+        .map(|(m, _)| ModeReport {
+            description: partition
+                .as_ref()
+                .and_then(|p| p.describe(m).ok())
+                .unwrap_or_else(|| "all rows".into()),
+            samples: fit_rows.len() as f64,
+            leaderboard: found.leaderboard.clone(),
+        })
+        .collect();
+    Ok(MultiResult {
+        model,
+        modes,
+        boundaries: axes.iter().map(|a| a.boundaries().to_vec()).collect(),
+        buffers: axes.iter().map(Axis::buffer).collect(),
+        j,
+        e_m,
+        samples: e.len(),
+        refitted,
+    })
+}
+
+/// Steps 1–2 of the module documentation on the record `cols` from row `start`: the refined
+/// global model, then (with a partition) the shrunk modes; `weights` as in [`refine`].
+fn chain(
+    global: &LocalModel,
+    partition: Option<&Partition>,
+    cols: &[&[f64]],
+    start: usize,
+    oe: &OutputError,
+    weights: Option<&[f64]>,
+) -> Result<MultiModel, MultiFitError> {
+    let single = MultiModel::single(global.clone());
+    let g = refine(&single, cols, start, oe.refine, None, weights)?;
+    let Some(p) = partition else {
+        return Ok(g.model);
+    };
+    let copies = vec![g.model.modes()[0].clone(); p.modes()];
+    let warm = MultiModel::new(p.clone(), copies)?;
+    let prior = Prior {
+        reference: warm.parameters(),
+        scale: g.information.repeat(p.modes()),
+        mu: oe.shrink,
+    };
+    Ok(refine(&warm, cols, start, oe.refine, Some(&prior), weights)?.model)
+}
+
+/// Scores the output-error setting `multi` (with `multi.output_error` set; `multi.schedule` may
+/// be empty) by **blocked cross-validation of the free run** over the training record alone:
+/// the rows after the largest lag are cut into `folds` contiguous blocks; for block `i` the
+/// global structure (chosen once, as [`fit`] chooses it) is refitted by least squares without the
+/// rows whose regressors reach into the block, both refinements run with the block's errors
+/// weighted 0, and the model is then simulated free-run over the **whole** record (from the
+/// measured initial rows, inputs only: the block's measured outputs are never read) and scored
+/// on the block. `J_cv` pools the squared errors of all blocks. Unlike a validation tail, every
+/// row is held out once, which matters on a record as short as Cascaded Tanks' (1024 rows, two
+/// overflow episodes).
+///
+/// ```
+/// use mmnarx::identify::data::Dataset;
+/// use mmnarx::identify::search::{OrderRange, SearchSpec};
+/// use mmnarx::schedule::local_fit::{LocalFit, ModeSearch, MultiSpec};
+/// use mmnarx::schedule::output_error::{cross_validate, OutputError};
+/// // y(k) = 0.5 y(k-1) + u(k-1), noise-free: every block is predicted exactly
+/// let u: Vec<f64> = (0..400).map(|k| ((k * 7919 % 13) as f64 - 6.0) / 6.0).collect();
+/// let mut y = vec![0.0; 400];
+/// for k in 1..400 { y[k] = 0.5 * y[k - 1] + u[k - 1]; }
+/// let data = Dataset::new("doc", vec!["u".into(), "y".into()], vec![u, y])?;
+/// let spec = SearchSpec { n: OrderRange::single(1), p: OrderRange::single(0), ..SearchSpec::new("y", "u") };
+/// let multi = MultiSpec {
+///     schedule: vec![],
+///     local: LocalFit::Weighted,
+///     joint_nk: false,
+///     search: ModeSearch::Exhaustive,
+///     output_error: Some(OutputError::default()),
+/// };
+/// let score = cross_validate(&data, &spec, &multi, 4)?;
+/// assert_eq!(score.samples, 399);
+/// assert!(score.j < 1e-9, "{score:?}");
+/// # Ok::<(), Box<dyn std::error::Error>>(())
+/// ```
+pub fn cross_validate(
+    data: &Dataset,
+    spec: &SearchSpec,
+    multi: &MultiSpec,
+    folds: usize,
+) -> Result<CvScore, MultiFitError> {
+    let spec = &with_schedule_signals(spec, multi);
+    let oe = multi.output_error.unwrap_or_default();
+    let problem = Problem::new(spec)?;
+    let cols = problem.columns(data)?;
+    let n = data.len();
+    let lag = problem.lag;
+    if folds < 2 || n < lag + 2 * folds {
+        return Err(search_error(format!(
+            "blocked cross-validation needs at least 2 folds of 2 rows after the first {lag} (got {folds} folds of {n} rows)"
+        )));
+    }
+    let partition = if multi.schedule.is_empty() {
+        None
+    } else {
+        Some(scheduled(&problem, &cols, multi)?.partition)
+    };
+    let no_refit = SearchSpec {
+        refit: false,
+        ..spec.clone()
+    };
+    let validation = Validation::Fraction(0.3);
+    let found = match multi.search {
+        ModeSearch::Exhaustive => search::search(data, &no_refit, validation, &|| {})?,
+        ModeSearch::Greedy(g) => search::greedy_search(data, &no_refit, validation, g, &|| {})?,
+    };
+    let columns = Columns {
+        dict: &problem.dictionary,
+        columns: &cols,
+    };
+    let block = (n - lag) / folds;
+    let scored: Vec<Vec<f64>> = (0..folds)
+        .into_par_iter()
+        .map(|i| {
+            let from = lag + i * block;
+            let to = if i + 1 == folds { n } else { from + block };
+            // least squares without the rows whose regressors read the block
+            let ls: Vec<f64> = (0..n)
+                .map(|k| if k >= from && k < to + lag { 0.0 } else { 1.0 })
+                .collect();
+            let mut global = found.model.clone();
+            if !search::refit(&mut global, columns, lag..n, Some(&ls)) {
+                return Err(search_error(format!(
+                    "fold {i}: the least-squares refit without rows {from}..{to} failed (collinear or unstable)"
+                )));
+            }
+            let oe_rows: Vec<f64> = (0..n)
+                .map(|k| if k >= from && k < to { 0.0 } else { 1.0 })
+                .collect();
+            let model = chain(&global, partition.as_ref(), &cols, lag, &oe, Some(&oe_rows))?;
+            let out = model.simulate(&cols, lag, Switching::Mixing, None)?;
+            Ok((from..to).map(|k| cols[0][k] - out.y[k]).collect())
+        })
+        .collect::<Result<_, MultiFitError>>()?;
+    let errors: Vec<f64> = scored.into_iter().flatten().collect();
+    let j = metrics::rmse(&errors);
+    Ok(CvScore {
+        j: if j.is_finite() { j } else { f64::INFINITY },
+        e_m: metrics::max_abs(&errors),
+        samples: errors.len(),
+    })
+}
+
+/// Every mode's indices set to the mixed model's validation `J`, `e_m` (the modes are fitted
+/// jointly: no mode has errors of its own) with its own η and the κ of the three.
+fn with_indices(
+    mut model: MultiModel,
+    spec: &SearchSpec,
+    j: f64,
+    e_m: f64,
+    samples: usize,
+) -> MultiModel {
+    for m in model.modes_mut() {
+        let eta = m.eta();
+        m.indices = Indices {
+            j,
+            e_m,
+            eta,
+            kappa: metrics::kappa(spec.kappa, j, e_m, eta),
+            error: ErrorKind::Simulation,
+            samples,
+        };
+    }
+    model
+}
+
+fn search_error(message: String) -> MultiFitError {
+    crate::identify::IdentifyError::Spec(message).into()
+}

@@ -1,0 +1,555 @@
+//! Output-error refinement: the parameters of all local models, fitted one mode at a time by
+//! least squares (4) on **one-step** errors, re-estimated jointly on the **free-run** error of the
+//! mixed output (9).
+//!
+//! Least squares minimises the one-step prediction error; a model meant for simulation (or for a
+//! controller that runs it `nk` steps ahead) is judged by its free run, where small one-step
+//! biases accumulate, and where the output-scheduled weights follow the model's own output. The
+//! refinement minimises
+//!
+//! `V(θ) = Σ_{k = start}^{N−1} (y*(k) − ŷ_θ(k))²`,  `ŷ_θ` the free-run mixed output (9),
+//!
+//! over `θ = (θ_1, …, θ_Nz)` by Levenberg–Marquardt with Marquardt's scaling: the step solves
+//! `(JᵀJ + λ diag(JᵀJ)) δ = Jᵀr`, `J = ∂ŷ/∂θ` by forward differences (one free run per
+//! parameter, run in parallel), and is taken only if `V` falls, every local model keeps its
+//! characteristic roots inside the unit circle (η of (5) finite) and the free run stays finite;
+//! otherwise `λ` grows. The least-squares estimate is the starting point, so the result is never
+//! worse than it on the rows refined on. The structures (lags, terms) do not change.
+
+use faer::linalg::solvers::Solve;
+use faer::{Mat, Side};
+use rayon::prelude::*;
+use thiserror::Error;
+
+use super::mixing::{MixingError, MultiModel, Switching};
+
+/// What can stop a refinement.
+#[derive(Debug, Clone, PartialEq, Error)]
+pub enum RefineError {
+    /// Fewer fitted rows than parameters.
+    #[error(
+        "output-error refinement needs more fitted rows than parameters: {rows} rows for {params} parameters"
+    )]
+    TooFewRows {
+        /// Rows after the initial condition with a positive weight.
+        rows: usize,
+        /// Parameters of all modes.
+        params: usize,
+    },
+    /// The starting model's free run is not finite on the data.
+    #[error(
+        "the least-squares model diverges in free run on the refinement rows (RMS error {rmse}): nothing to refine from; try other orders or --local"
+    )]
+    Diverged {
+        /// The starting free-run RMS error (∞ or NaN).
+        rmse: f64,
+    },
+    /// A prior of the wrong length or with a negative or non-finite `μ` or `d_j`.
+    #[error(
+        "the shrinkage prior needs {params} reference values and {params} scales d_j ≥ 0, and a finite μ ≥ 0"
+    )]
+    Prior {
+        /// Parameters of all modes.
+        params: usize,
+    },
+    /// Row weights of the wrong length, negative or not finite.
+    #[error("expected {rows} finite row weights ≥ 0 (one per data row), got {found} values")]
+    Weights {
+        /// Rows of the data.
+        rows: usize,
+        /// Weights given.
+        found: usize,
+    },
+    /// The model does not fit the data.
+    #[error(transparent)]
+    Mixing(#[from] MixingError),
+}
+
+/// Settings of [`refine`].
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Refine {
+    /// Largest number of Levenberg–Marquardt iterations (Jacobian evaluations).
+    pub iterations: usize,
+    /// Stop when an accepted step lowers `V` by less than this fraction of it.
+    pub tolerance: f64,
+}
+
+impl Default for Refine {
+    /// 50 iterations, relative tolerance 1e-6.
+    fn default() -> Self {
+        Self {
+            iterations: 50,
+            tolerance: 1e-6,
+        }
+    }
+}
+
+/// A quadratic penalty `μ Σ_j d_j (θ_j − θ̄_j)²` added to `V` by [`refine`]: shrinks the parameters toward a
+/// reference `θ̄` (e.g. every mode a copy of one global model).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Prior {
+    /// `θ̄`, ordered as [`MultiModel::parameters`].
+    pub reference: Vec<f64>,
+    /// `d_j ≥ 0`, the scale of each parameter's penalty.
+    pub scale: Vec<f64>,
+    /// `μ ≥ 0`.
+    pub mu: f64,
+}
+
+impl Prior {
+    fn check(&self, params: usize) -> Result<(), RefineError> {
+        let ok = self.reference.len() == params
+            && self.scale.len() == params
+            && self.mu.is_finite()
+            && self.mu >= 0.0
+            && self.scale.iter().all(|d| d.is_finite() && *d >= 0.0);
+        if ok {
+            Ok(())
+        } else {
+            Err(RefineError::Prior { params })
+        }
+    }
+
+    fn penalty(&self, theta: &[f64]) -> f64 {
+        self.mu
+            * theta
+                .iter()
+                .zip(&self.reference)
+                .zip(&self.scale)
+                .map(|((t, r), d)| d * (t - r) * (t - r))
+                .sum::<f64>()
+    }
+}
+
+/// The refined model and what the refinement achieved.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Refined {
+    /// The model with the refined parameters (same structures, same partition).
+    pub model: MultiModel,
+    /// Free-run RMS error on the refinement rows before.
+    pub rmse_before: f64,
+    /// Free-run RMS error on the refinement rows after (≤ `rmse_before`).
+    pub rmse_after: f64,
+    /// Jacobian evaluations made.
+    pub iterations: usize,
+    /// `Σ_k (∂ŷ(k)/∂θ_j)²` per parameter at the last linearisation point: how strongly the free
+    /// run feels each parameter (the scale `d_j` of a [`Prior`] built on this model).
+    pub information: Vec<f64>,
+}
+
+/// Starting and largest Marquardt damping; the search stops when no step of damping below the
+/// largest lowers `V`.
+const LAMBDA_START: f64 = 1e-3;
+const LAMBDA_MAX: f64 = 1e10;
+/// Relative forward-difference step for the Jacobian (`√ε` scaled to the parameter).
+const STEP: f64 = 1.5e-8;
+
+/// Output-error refinement of `model` (module documentation) on the record `columns` (the
+/// model's signal columns, output first), free-run from `start` (rows before are the measured
+/// initial condition), under [`Switching::Mixing`], with the penalty `prior` added to `V` if
+/// given (its vectors ordered as [`MultiModel::parameters`]). `weights` (one per row of
+/// `columns`, ≥ 0) weight each row's squared error in `V`: a row of weight 0 is simulated
+/// through but not fitted (a held-out block of a cross-validation).
+///
+/// ```
+/// use mmnarx::identify::model::{Indices, LocalModel, Range};
+/// use mmnarx::identify::regressors::{dictionary, Role, Signal, Structure};
+/// use mmnarx::schedule::mixing::MultiModel;
+/// use mmnarx::schedule::refine::{refine, Refine};
+/// // the plant y(k) = 0.8 y(k-1) + 0.5 u(k-1); the starting model has a = 0.7, b = 0.4
+/// let u: Vec<f64> = (0..200).map(|k| ((k * 7919 % 13) as f64 - 6.0) / 6.0).collect();
+/// let mut y = vec![0.0; 200];
+/// for k in 1..200 { y[k] = 0.8 * y[k - 1] + 0.5 * u[k - 1]; }
+/// let model = LocalModel {
+///     signals: vec![Signal { name: "y".into(), role: Role::Output },
+///                   Signal { name: "u".into(), role: Role::Control }],
+///     dictionary: dictionary(&[1], 1),
+///     structure: Structure { n: 1, p: 0, nk: 1, l: 1, intercept: false },
+///     theta: vec![0.7, 0.4],
+///     indices: Indices { j: 0.0, e_m: 0.0, eta: 0.0, kappa: 0.0,
+///                        error: Default::default(), samples: 0 },
+///     ranges: vec![Range { min: -1.0, max: 1.0 }; 2] };
+/// let out = refine(&MultiModel::single(model), &[&y, &u], 1, Refine::default(), None, None)?;
+/// let theta = &out.model.modes()[0].theta;
+/// assert!((theta[0] - 0.8).abs() < 1e-6 && (theta[1] - 0.5).abs() < 1e-6, "{theta:?}");
+/// assert!(out.rmse_after < 1e-6 && out.rmse_before > 1e-2, "{} {}", out.rmse_before, out.rmse_after);
+/// # Ok::<(), mmnarx::schedule::refine::RefineError>(())
+/// ```
+pub fn refine(
+    model: &MultiModel,
+    columns: &[&[f64]],
+    start: usize,
+    settings: Refine,
+    prior: Option<&Prior>,
+    weights: Option<&[f64]>,
+) -> Result<Refined, RefineError> {
+    let theta0 = model.parameters();
+    let params = theta0.len();
+    let y = columns.first().copied().unwrap_or(&[]);
+    let start = start.max(model.max_lag()).min(y.len());
+    let rows = y.len() - start;
+    if let Some(p) = prior {
+        p.check(params)?;
+    }
+    let w: Vec<f64> = match weights {
+        Some(w) if w.len() == y.len() && w.iter().all(|v| v.is_finite() && *v >= 0.0) => {
+            w[start..].to_vec()
+        }
+        Some(w) => {
+            return Err(RefineError::Weights {
+                rows: y.len(),
+                found: w.len(),
+            });
+        }
+        None => vec![1.0; rows],
+    };
+    let fitted = w.iter().filter(|v| **v > 0.0).count();
+    if fitted <= params {
+        return Err(RefineError::TooFewRows {
+            rows: fitted,
+            params,
+        });
+    }
+    let run = |theta: &[f64]| -> Result<Option<Vec<f64>>, RefineError> {
+        let m = model.with_parameters(theta)?;
+        if m.modes().iter().any(|mode| !mode.eta().is_finite()) {
+            return Ok(None);
+        }
+        let mut out = m.simulate(columns, start, Switching::Mixing, None)?;
+        let sim = out.y.split_off(start);
+        Ok(sim.iter().all(|v| v.is_finite()).then_some(sim))
+    };
+    let cost = |sim: &[f64]| -> f64 {
+        y[start..]
+            .iter()
+            .zip(sim)
+            .zip(&w)
+            .map(|((a, b), w)| w * (a - b) * (a - b))
+            .sum()
+    };
+    let total_weight: f64 = w.iter().sum();
+    let rms = |v: f64| (v / total_weight).sqrt();
+    let Some(mut sim) = run(&theta0)? else {
+        return Err(RefineError::Diverged { rmse: f64::NAN });
+    };
+    let mut v = cost(&sim);
+    if !v.is_finite() {
+        return Err(RefineError::Diverged { rmse: rms(v) });
+    }
+    let before = v;
+    let penalty = |theta: &[f64]| prior.map_or(0.0, |p| p.penalty(theta));
+    let mut total = v + penalty(&theta0);
+    let mut theta = theta0;
+    let mut lambda = LAMBDA_START;
+    let mut iterations = 0;
+    let mut information = Vec::new();
+    while iterations < settings.iterations && total > 0.0 {
+        iterations += 1;
+        let jac = jacobian(&theta, &sim, &run)?;
+        let residual: Vec<f64> = y[start..].iter().zip(&sim).map(|(a, b)| a - b).collect();
+        let (mut a, mut g) = normal_equations(&jac, &residual, &w);
+        information = (0..params).map(|j| a[(j, j)]).collect();
+        if let Some(p) = prior {
+            for (j, gj) in g.iter_mut().enumerate() {
+                a[(j, j)] += p.mu * p.scale[j];
+                *gj -= p.mu * p.scale[j] * (theta[j] - p.reference[j]);
+            }
+        }
+        let mut accepted = None;
+        while lambda <= LAMBDA_MAX {
+            if let Some(delta) = damped_step(&a, &g, lambda) {
+                let trial: Vec<f64> = theta.iter().zip(&delta).map(|(t, d)| t + d).collect();
+                if let Some(s) = run(&trial)? {
+                    let vt = cost(&s);
+                    let tt = vt + penalty(&trial);
+                    if tt < total {
+                        accepted = Some((trial, s, vt, tt));
+                        lambda = (lambda / 3.0).max(1e-12);
+                        break;
+                    }
+                }
+            }
+            lambda *= 4.0;
+        }
+        let Some((trial, s, vt, tt)) = accepted else {
+            break;
+        };
+        let gain = (total - tt) / total;
+        (theta, sim, v, total) = (trial, s, vt, tt);
+        if gain < settings.tolerance {
+            break;
+        }
+    }
+    if information.is_empty() {
+        let jac = jacobian(&theta, &sim, &run)?;
+        information = jac
+            .iter()
+            .map(|c| c.iter().zip(&w).map(|(v, w)| w * v * v).sum())
+            .collect();
+    }
+    Ok(Refined {
+        information,
+        model: model.with_parameters(&theta)?,
+        rmse_before: rms(before),
+        rmse_after: rms(v),
+        iterations,
+    })
+}
+
+/// `∂ŷ/∂θ_j` by forward differences, one column per parameter; a parameter whose perturbed run
+/// leaves the stable or finite region gets a zero column (it is held in this step).
+fn jacobian<F>(theta: &[f64], sim: &[f64], run: &F) -> Result<Vec<Vec<f64>>, RefineError>
+where
+    F: Fn(&[f64]) -> Result<Option<Vec<f64>>, RefineError> + Sync,
+{
+    (0..theta.len())
+        .into_par_iter()
+        .map(|j| {
+            let h = STEP * theta[j].abs().max(1e-8);
+            let mut t = theta.to_vec();
+            t[j] += h;
+            Ok(match run(&t)? {
+                Some(s) => s.iter().zip(sim).map(|(a, b)| (a - b) / h).collect(),
+                None => vec![0.0; sim.len()],
+            })
+        })
+        .collect()
+}
+
+/// `A = JᵀWJ` and `g = JᵀWr` for the Jacobian columns `jac` and row weights `w`.
+fn normal_equations(jac: &[Vec<f64>], r: &[f64], w: &[f64]) -> (Mat<f64>, Vec<f64>) {
+    let dot = |a: &[f64], b: &[f64]| {
+        a.iter()
+            .zip(b)
+            .zip(w)
+            .map(|((x, y), w)| w * x * y)
+            .sum::<f64>()
+    };
+    let p = jac.len();
+    let mut a = Mat::<f64>::zeros(p, p);
+    for i in 0..p {
+        for j in 0..=i {
+            let v = dot(&jac[i], &jac[j]);
+            a[(i, j)] = v;
+            a[(j, i)] = v;
+        }
+    }
+    let g = jac.iter().map(|c| dot(c, r)).collect();
+    (a, g)
+}
+
+/// The Marquardt step `(A + λ diag A) δ = g`, solved in Jacobi-scaled form; a parameter without
+/// influence (`A_jj = 0`) is held. `None` if the damped matrix is not positive definite.
+fn damped_step(a: &Mat<f64>, g: &[f64], lambda: f64) -> Option<Vec<f64>> {
+    let active: Vec<usize> = (0..g.len())
+        .filter(|&i| a[(i, i)] > 0.0 && a[(i, i)].is_finite())
+        .collect();
+    let scale: Vec<f64> = active.iter().map(|&i| 1.0 / a[(i, i)].sqrt()).collect();
+    let k = active.len();
+    let m = Mat::<f64>::from_fn(k, k, |i, j| {
+        let v = a[(active[i], active[j])] * scale[i] * scale[j];
+        if i == j { v * (1.0 + lambda) } else { v }
+    });
+    let b = Mat::<f64>::from_fn(k, 1, |i, _| g[active[i]] * scale[i]);
+    let z = m.llt(Side::Lower).ok()?.solve(&b);
+    let mut delta = vec![0.0; g.len()];
+    for (i, &ai) in active.iter().enumerate() {
+        delta[ai] = z[(i, 0)] * scale[i];
+    }
+    delta.iter().all(|d| d.is_finite()).then_some(delta)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::identify::model::{Indices, LocalModel, Range};
+    use crate::identify::regressors::{Role, Signal, Structure, dictionary};
+
+    /// `y(k) = a y(k−1) + b u(k−1)`.
+    fn first_order(a: f64, b: f64) -> MultiModel {
+        MultiModel::single(LocalModel {
+            signals: vec![
+                Signal {
+                    name: "y".into(),
+                    role: Role::Output,
+                },
+                Signal {
+                    name: "u".into(),
+                    role: Role::Control,
+                },
+            ],
+            dictionary: dictionary(&[1], 1),
+            structure: Structure {
+                n: 1,
+                p: 0,
+                nk: 1,
+                l: 1,
+                intercept: false,
+            },
+            theta: vec![a, b],
+            indices: Indices {
+                j: 0.0,
+                e_m: 0.0,
+                eta: 0.0,
+                kappa: 0.0,
+                error: Default::default(),
+                samples: 0,
+            },
+            ranges: vec![
+                Range {
+                    min: -1.0,
+                    max: 1.0
+                };
+                2
+            ],
+        })
+    }
+
+    /// Uniform values in [−1, 1) from a fixed linear congruential sequence.
+    fn noise(n: usize, seed: u64) -> Vec<f64> {
+        let mut s = seed;
+        (0..n)
+            .map(|_| {
+                s = s
+                    .wrapping_mul(6364136223846793005)
+                    .wrapping_add(1442695040888963407);
+                ((s >> 11) as f64 / (1u64 << 53) as f64) * 2.0 - 1.0
+            })
+            .collect()
+    }
+
+    /// The noise-free plant `y0(k) = 0.9 y0(k−1) + 0.5 u(k−1)` under a held random input.
+    fn plant(n: usize) -> (Vec<f64>, Vec<f64>) {
+        let u: Vec<f64> = noise(n / 5 + 1, 7)
+            .iter()
+            .flat_map(|v| [*v; 5])
+            .take(n)
+            .collect();
+        let mut y = vec![0.0; n];
+        for k in 1..n {
+            y[k] = 0.9 * y[k - 1] + 0.5 * u[k - 1];
+        }
+        (u, y)
+    }
+
+    /// Least squares (4) of the ARX model `y(k) = a y(k−1) + b u(k−1)`, by its 2 × 2 normal
+    /// equations written out.
+    fn arx_least_squares(y: &[f64], u: &[f64]) -> (f64, f64) {
+        let (mut syy, mut syu, mut suu, mut sy, mut su) = (0.0, 0.0, 0.0, 0.0, 0.0);
+        for k in 1..y.len() {
+            let (p, q) = (y[k - 1], u[k - 1]);
+            syy += p * p;
+            syu += p * q;
+            suu += q * q;
+            sy += p * y[k];
+            su += q * y[k];
+        }
+        let det = syy * suu - syu * syu;
+        ((sy * suu - su * syu) / det, (su * syy - sy * syu) / det)
+    }
+
+    #[test]
+    fn output_error_removes_the_bias_least_squares_has_under_output_noise() {
+        // Measurement noise on y enters the regressor y(k−1): least squares attenuates a (the
+        // classic errors-in-variables bias); the output-error estimate is consistent.
+        let (u, y0) = plant(4000);
+        let y: Vec<f64> = y0.iter().zip(noise(4000, 11)).map(|(v, e)| v + e).collect();
+        let (a_ls, b_ls) = arx_least_squares(&y, &u);
+        assert!(a_ls < 0.87, "least squares a = {a_ls}");
+        let out = refine(
+            &first_order(a_ls, b_ls),
+            &[&y, &u],
+            1,
+            Refine::default(),
+            None,
+            None,
+        )
+        .unwrap();
+        let theta = &out.model.modes()[0].theta;
+        assert!((theta[0] - 0.9).abs() < 0.005, "{theta:?}");
+        assert!((theta[1] - 0.5).abs() < 0.02, "{theta:?}");
+        assert!(out.rmse_after < out.rmse_before);
+        // what is left is the noise: uniform on ±1 has RMS 1/√3
+        assert!(
+            (out.rmse_after - 1.0 / 3f64.sqrt()).abs() < 0.01,
+            "{}",
+            out.rmse_after
+        );
+    }
+
+    #[test]
+    fn rows_of_weight_zero_are_simulated_through_but_not_fitted() {
+        let (u, mut y) = plant(600);
+        for v in &mut y[200..260] {
+            *v += 5.0; // a corrupt stretch of the measured output
+        }
+        let mut w = vec![1.0; 600];
+        w[200..260].fill(0.0);
+        let start = first_order(0.7, 0.3);
+        let out = refine(&start, &[&y, &u], 1, Refine::default(), None, Some(&w)).unwrap();
+        let theta = &out.model.modes()[0].theta;
+        assert!((theta[0] - 0.9).abs() < 1e-6 && (theta[1] - 0.5).abs() < 1e-6);
+        let biased = refine(&start, &[&y, &u], 1, Refine::default(), None, None).unwrap();
+        assert!((biased.model.modes()[0].theta[1] - 0.5).abs() > 0.01);
+    }
+
+    #[test]
+    fn the_prior_pulls_toward_its_reference_and_vanishes_at_mu_zero() {
+        let (u, y) = plant(400);
+        let start = first_order(0.7, 0.3);
+        let cols: [&[f64]; 2] = [&y, &u];
+        let free = refine(&start, &cols, 1, Refine::default(), None, None).unwrap();
+        let prior = |mu| Prior {
+            reference: vec![0.7, 0.3],
+            scale: free.information.clone(),
+            mu,
+        };
+        let zero = refine(&start, &cols, 1, Refine::default(), Some(&prior(0.0)), None).unwrap();
+        assert_eq!(zero.model, free.model);
+        let stiff = refine(&start, &cols, 1, Refine::default(), Some(&prior(1e9)), None).unwrap();
+        let theta = &stiff.model.modes()[0].theta;
+        assert!((theta[0] - 0.7).abs() < 1e-6 && (theta[1] - 0.3).abs() < 1e-6);
+        // in between: a compromise, the data's optimum not reached
+        let mid = refine(&start, &cols, 1, Refine::default(), Some(&prior(1.0)), None).unwrap();
+        let a = mid.model.modes()[0].theta[0];
+        assert!(a > 0.7 + 1e-3 && a < 0.9 - 1e-3, "{a}");
+    }
+
+    #[test]
+    fn bad_settings_and_hopeless_starts_are_errors() {
+        let (u, y) = plant(100);
+        let cols: [&[f64]; 2] = [&y, &u];
+        let m = first_order(0.7, 0.3);
+        let few = vec![0.0; 100];
+        assert_eq!(
+            refine(&m, &cols, 1, Refine::default(), None, Some(&few)),
+            Err(RefineError::TooFewRows { rows: 0, params: 2 })
+        );
+        assert_eq!(
+            refine(&m, &cols, 1, Refine::default(), None, Some(&[1.0; 3])),
+            Err(RefineError::Weights {
+                rows: 100,
+                found: 3
+            })
+        );
+        let short = Prior {
+            reference: vec![0.0],
+            scale: vec![1.0],
+            mu: 1.0,
+        };
+        assert_eq!(
+            refine(&m, &cols, 1, Refine::default(), Some(&short), None),
+            Err(RefineError::Prior { params: 2 })
+        );
+        // an unstable least-squares start: nothing to refine from
+        let err = refine(
+            &first_order(1.5, 0.3),
+            &cols,
+            1,
+            Refine::default(),
+            None,
+            None,
+        );
+        assert!(matches!(err, Err(RefineError::Diverged { .. })), "{err:?}");
+    }
+}
