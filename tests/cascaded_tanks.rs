@@ -1,6 +1,17 @@
 //! Cascaded Tanks (Schoukens et al. 2016; data and README in tests/data/cascaded_tanks/):
 //! free-run test RMSE with the 50-sample initialisation window, every setting chosen on a
 //! validation tail cut from the training record, never on the test set.
+//!
+//! | model | fit | test RMSE |
+//! | --- | --- | ---: |
+//! | linear ARX | least squares | 0.642 V |
+//! | single NARX, exhaustive | least squares | 0.5771 V |
+//! | single NARX, greedy s_max 6 | least squares | 0.5061 V |
+//! | multiple, per-mode searches | least squares | 0.5905 V |
+//! | single NARX, greedy s_max 6 | output error | 0.3876 V |
+//! | multiple, zones {9}, buffer 1, μ 0.001 | output error, shrunk | 0.3624 V |
+//!
+//! Published polynomial NARX: 0.413 V.
 
 use std::path::Path;
 
@@ -146,8 +157,9 @@ fn multiple_model_chosen_by_rolling_origin_validation() {
         .collect();
     let r = rmse(&e);
     // pinned: measured 0.5905 V (CV J 0.5084; s_max 2 with y in d, overflow zone y ≥ 9 with the
-    // default buffer, weighted fits, free-run per-mode κ). It does NOT beat the best single model
-    // (0.5771 V): an honest miss, see the multiple-model report.
+    // default buffer, weighted fits, free-run per-mode κ). Per-mode least squares does NOT beat
+    // the best single model (0.5771 V exhaustive, 0.5061 V greedy): on this short record each
+    // mode fits its own noise. The output-error fit does (`output_error_multiple_model_…` below).
     assert!((j - 0.5084).abs() < 1e-3, "CV J {j}");
     assert!((r - 0.5905).abs() < 1e-3, "multiple-model test RMSE {r}");
 }

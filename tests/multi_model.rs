@@ -649,3 +649,22 @@ fn output_error_without_a_schedule_is_the_refined_single_model() {
     let err = fit_multi(&data, &arx_spec(), &bad, Validation::Fraction(0.3), &|| {}).unwrap_err();
     assert!(err.to_string().contains("shrinkage"), "{err}");
 }
+
+#[test]
+fn blocked_cross_validation_scores_every_block_once() {
+    use mmnarx::schedule::output_error::cross_validate;
+    let (_, data) = mixed_plant(1200);
+    let free = output_error_spec(0.0);
+    let cv = cross_validate(&data, &arx_spec(), &free, 4).unwrap();
+    // every row after the lag is held out once, and the exact two-mode model predicts it
+    assert_eq!(cv.samples, 1199);
+    assert!(cv.j < 1e-6, "{cv:?}");
+    let single = MultiSpec {
+        schedule: vec![],
+        ..free.clone()
+    };
+    let one = cross_validate(&data, &arx_spec(), &single, 4).unwrap();
+    assert!(one.j > 1e-3, "one model cannot be the blend: {one:?}");
+    let err = cross_validate(&data, &arx_spec(), &free, 1).unwrap_err();
+    assert!(err.to_string().contains("at least 2 folds"), "{err}");
+}
