@@ -7,7 +7,8 @@
 //! | linear ARX | least squares | 0.642 V |
 //! | single NARX, exhaustive | least squares | 0.5771 V |
 //! | single NARX, greedy s_max 6 | least squares | 0.5061 V |
-//! | multiple, per-mode searches | least squares | 0.5905 V |
+//! | multiple, per-mode searches, chosen on the tail | least squares | 0.7966 V |
+//! | multiple, per-mode searches, rolling-origin choice | least squares | 0.5905 V |
 //! | single NARX, greedy s_max 6 | output error | 0.3876 V |
 //! | multiple, zones {9}, buffer 1, μ 0.001 | output error, shrunk | 0.3624 V |
 //!
@@ -22,7 +23,7 @@ use mmnarx::identify::search::{OrderRange, SearchSpec, Validation, model_errors,
 use mmnarx::schedule::local_fit::{
     LocalFit, ModeSearch, MultiSpec, ScheduleSpec, Zones, fit_multi,
 };
-use mmnarx::schedule::mixing::Switching;
+use mmnarx::schedule::mixing::{MultiModel, Switching};
 use mmnarx::schedule::select::{RollingOrigin, rolling_origin};
 
 const INIT: usize = 50;
@@ -35,6 +36,21 @@ fn test_rmse(model: &LocalModel) -> f64 {
     let test = load("test.csv");
     let cols = model.columns(&test).unwrap();
     rmse(&model_errors(model, &cols, INIT, Default::default()))
+}
+
+/// The free-run test RMSE of a (mixed) model, the first `INIT` rows its initial condition.
+fn multi_test_rmse(model: &MultiModel) -> f64 {
+    let test = load("test.csv");
+    let cols = model.modes()[0].columns(&test).unwrap();
+    let out = model
+        .simulate(&cols, INIT, Switching::Mixing, None)
+        .unwrap();
+    let e: Vec<f64> = cols[0][INIT..]
+        .iter()
+        .zip(&out.y[INIT..])
+        .map(|(m, s)| m - s)
+        .collect();
+    rmse(&e)
 }
 
 fn spec(inputs: &[&str], smax: u32) -> SearchSpec {
@@ -89,27 +105,22 @@ fn best_single_narx_beats_the_target() {
     assert!(r < 0.60);
 }
 
-/// The multiple model scheduled on the level, every setting (dictionary, zones incl. the
-/// overflow region y ≥ 9 V, buffer, hard/weighted, per-mode criterion) chosen by rolling-origin
-/// free-run J over the training record alone (3 held-out windows after the first half). The
-/// test set scores only the one chosen.
-#[test]
-fn multiple_model_chosen_by_rolling_origin_validation() {
-    let train = load("train.csv");
-    let cv = RollingOrigin {
-        folds: 3,
-        first: 0.5,
-        inner: 0.3,
-    };
-    let mut best: Option<(f64, SearchSpec, MultiSpec)> = None;
+/// The per-mode least-squares settings grid, scheduled on the level `y`: dictionary (linear,
+/// y in d with s_max 2, 3) × zones (auto:2, auto:3, [4, 6], [3.5, 5, 6.5], and with `overflow`
+/// the region y ≥ 9 V) × buffer (default, 1) × hard/weighted × per-mode criterion.
+fn least_squares_grid(overflow: bool) -> Vec<(SearchSpec, MultiSpec)> {
+    let mut zones = vec![
+        Zones::Auto(2),
+        Zones::Auto(3),
+        Zones::Given(vec![4.0, 6.0]),
+        Zones::Given(vec![3.5, 5.0, 6.5]),
+    ];
+    if overflow {
+        zones.push(Zones::Given(vec![9.0]));
+    }
+    let mut grid = Vec::new();
     for (inputs, smax) in [(vec![], 2), (vec!["y"], 2), (vec!["y"], 3)] {
-        for zones in [
-            Zones::Auto(2),
-            Zones::Auto(3),
-            Zones::Given(vec![4.0, 6.0]),
-            Zones::Given(vec![3.5, 5.0, 6.5]),
-            Zones::Given(vec![9.0]),
-        ] {
+        for z in &zones {
             for buffer in [None, Some(1.0)] {
                 for local in [LocalFit::Hard, LocalFit::Weighted] {
                     for error in [ErrorKind::Simulation, ErrorKind::Prediction] {
@@ -120,7 +131,7 @@ fn multiple_model_chosen_by_rolling_origin_validation() {
                         let multi = MultiSpec {
                             schedule: vec![ScheduleSpec {
                                 column: "y".into(),
-                                zones: zones.clone(),
+                                zones: z.clone(),
                                 buffer,
                             }],
                             local,
@@ -128,34 +139,60 @@ fn multiple_model_chosen_by_rolling_origin_validation() {
                             search: ModeSearch::Exhaustive,
                             output_error: None,
                         };
-                        // a fold with a mode too small or without a stable candidate: unusable
-                        let Ok(score) = rolling_origin(&train, &spec, &multi, cv) else {
-                            continue;
-                        };
-                        if best.as_ref().is_none_or(|b| score.j < b.0) {
-                            best = Some((score.j, spec, multi));
-                        }
+                        grid.push((spec, multi));
                     }
                 }
             }
         }
     }
-    let (j, spec, multi) = best.unwrap();
+    grid
+}
+
+/// The setting of smallest score (`None`: unusable, e.g. a mode without a stable candidate).
+fn choose(
+    grid: Vec<(SearchSpec, MultiSpec)>,
+    score: impl Fn(&SearchSpec, &MultiSpec) -> Option<f64>,
+) -> (f64, SearchSpec, MultiSpec) {
+    grid.into_iter()
+        .filter_map(|(spec, multi)| score(&spec, &multi).map(|j| (j, spec, multi)))
+        .min_by(|a, b| a.0.total_cmp(&b.0))
+        .unwrap()
+}
+
+/// Per-mode least squares, every setting chosen by the mixed model's free-run J on the
+/// validation tail (last 30 % of the training record); the test set only scores the one chosen.
+#[test]
+fn multiple_model_chosen_on_the_validation_tail() {
+    let train = load("train.csv");
+    let tail = Validation::Fraction(0.3);
+    let fit = |spec: &SearchSpec, multi: &MultiSpec| fit_multi(&train, spec, multi, tail, &|| {});
+    let (_, spec, multi) = choose(least_squares_grid(false), |s, m| {
+        fit(s, m).ok().map(|r| r.j)
+    });
+    let r = multi_test_rmse(&fit(&spec, &multi).unwrap().model);
+    // pinned: zones [4, 6], buffer 1, s_max 3 with y in d, hard fits, one-step per-mode κ; the
+    // 307-row tail is a poor guide here (the rolling-origin choice below tests at 0.5905 V)
+    assert!((r - 0.7966).abs() < 1e-3, "multiple-model test RMSE {r}");
+}
+
+/// Per-mode least squares, every setting chosen by rolling-origin free-run J over the training
+/// record alone (3 held-out windows after the first half). The test set scores only the one
+/// chosen.
+#[test]
+fn multiple_model_chosen_by_rolling_origin_validation() {
+    let train = load("train.csv");
+    let cv = RollingOrigin {
+        folds: 3,
+        first: 0.5,
+        inner: 0.3,
+    };
+    let (j, spec, multi) = choose(least_squares_grid(true), |s, m| {
+        rolling_origin(&train, s, m, cv).ok().map(|c| c.j)
+    });
     assert_eq!(multi.schedule[0].zones, Zones::Given(vec![9.0]));
     assert_eq!(multi.local, LocalFit::Weighted);
     let fitted = fit_multi(&train, &spec, &multi, Validation::Fraction(0.3), &|| {}).unwrap();
-    let test = load("test.csv");
-    let cols = fitted.model.modes()[0].columns(&test).unwrap();
-    let out = fitted
-        .model
-        .simulate(&cols, INIT, Switching::Mixing, None)
-        .unwrap();
-    let e: Vec<f64> = cols[0][INIT..]
-        .iter()
-        .zip(&out.y[INIT..])
-        .map(|(m, s)| m - s)
-        .collect();
-    let r = rmse(&e);
+    let r = multi_test_rmse(&fitted.model);
     // pinned: measured 0.5905 V (CV J 0.5084; s_max 2 with y in d, overflow zone y ≥ 9 with the
     // default buffer, weighted fits, free-run per-mode κ). Per-mode least squares does NOT beat
     // the best single model (0.5771 V exhaustive, 0.5061 V greedy): on this short record each
@@ -209,7 +246,6 @@ fn greedy_selection_beats_the_exhaustive_single_model() {
 #[test]
 fn output_error_multiple_model_beats_the_single_model() {
     use mmnarx::identify::search::Greedy;
-    use mmnarx::schedule::mixing::MultiModel;
     use mmnarx::schedule::output_error::OutputError;
     let train = load("train.csv");
     let spec = spec(&["y"], 6);
@@ -226,21 +262,8 @@ fn output_error_multiple_model_beats_the_single_model() {
         };
         fit_multi(&train, &spec, &multi, Validation::Fraction(0.3), &|| {}).unwrap()
     };
-    let scored = |model: &MultiModel| {
-        let test = load("test.csv");
-        let cols = model.modes()[0].columns(&test).unwrap();
-        let out = model
-            .simulate(&cols, INIT, Switching::Mixing, None)
-            .unwrap();
-        let e: Vec<f64> = cols[0][INIT..]
-            .iter()
-            .zip(&out.y[INIT..])
-            .map(|(m, s)| m - s)
-            .collect();
-        rmse(&e)
-    };
     let single = fit(vec![], 0.0);
-    let single_rmse = scored(&single.model);
+    let single_rmse = multi_test_rmse(&single.model);
     // pinned: 0.3876 V (validation J 0.9894): below the published polynomial NARX 0.413 V;
     // the same structure by least squares alone tests at 0.5061 V
     assert!((single_rmse - 0.3876).abs() < 1e-3, "single {single_rmse}");
@@ -273,7 +296,7 @@ fn output_error_multiple_model_beats_the_single_model() {
         "validation prefers the multiple model: {j} vs {}",
         single.j
     );
-    let multi_rmse = scored(&model);
+    let multi_rmse = multi_test_rmse(&model);
     // pinned: 0.3624 V (validation J 0.9805): the overflow region y ≥ 9 V gets its own mode
     assert!((multi_rmse - 0.3624).abs() < 1e-3, "multiple {multi_rmse}");
     assert!(multi_rmse < single_rmse && multi_rmse < 0.413);

@@ -1,13 +1,11 @@
-//! The multiple-model stage end to end: per-mode recovery, re-weighting and hysteresis in
-//! simulation, and Cascaded Tanks with every setting chosen on the validation tail.
+//! The multiple-model stage end to end on known systems: per-mode recovery, re-weighting and
+//! hysteresis in simulation, output-error fits and their cross-validation (Cascaded Tanks:
+//! tests/cascaded_tanks.rs).
 
 mod common;
 
-use std::path::Path;
-
 use mmnarx::identify::data::Dataset;
 use mmnarx::identify::metrics::{KappaWeights, rmse};
-use mmnarx::identify::model::ErrorKind;
 use mmnarx::identify::search::{Greedy, OrderRange, SearchSpec, Validation};
 use mmnarx::schedule::local_fit::{
     LocalFit, ModeSearch, MultiFitError, MultiResult, MultiSpec, ScheduleSpec, Zones, fit_multi,
@@ -356,84 +354,6 @@ fn hierarchical_switching_holds_inside_the_band() {
     let mixed = mm.simulate(&cols, 1, Switching::Mixing, None).unwrap();
     assert_eq!(mixed.weights_row(1), [2.0 / 3.0, 1.0 / 3.0]);
 }
-
-// ---- Cascaded Tanks -----------------------------------------------------------------------
-
-const INIT: usize = 50;
-
-fn load(name: &str) -> Dataset {
-    Dataset::load(&Path::new("tests/data/cascaded_tanks").join(name)).unwrap()
-}
-
-fn tanks_spec(inputs: &[&str], smax: u32, error: ErrorKind) -> SearchSpec {
-    SearchSpec {
-        inputs: inputs.iter().map(|s| (*s).to_owned()).collect(),
-        smax,
-        n: OrderRange::new(1, 4).unwrap(),
-        p: OrderRange::new(0, 4).unwrap(),
-        intercept: true,
-        kappa: KappaWeights {
-            k1: 1.0,
-            k2: 1.0,
-            k3: 0.0,
-        },
-        error,
-        ..SearchSpec::new("y", "u")
-    }
-}
-
-fn test_rmse(model: &MultiModel) -> f64 {
-    let test = load("test.csv");
-    let cols = model.modes()[0].columns(&test).unwrap();
-    let out = model
-        .simulate(&cols, INIT, Switching::Mixing, None)
-        .unwrap();
-    rmse(&err(&cols[0][INIT - 1..], &out.y[INIT - 1..]))
-}
-
-/// Every setting (orders and dictionary, zones incl. auto:K, buffer, hard/weighted, the per-mode
-/// criterion) chosen by the mixed model's free-run J on the validation tail (last 30 % of the
-/// training record); the test set only scores the one chosen.
-#[test]
-fn cascaded_tanks_multiple_model_chosen_on_validation() {
-    let train = load("train.csv");
-    let mut best: Option<MultiResult> = None;
-    for (inputs, smax) in [(vec![], 2), (vec!["y"], 2), (vec!["y"], 3)] {
-        for zones in [
-            Zones::Auto(2),
-            Zones::Auto(3),
-            Zones::Given(vec![4.0, 6.0]),
-            Zones::Given(vec![3.5, 5.0, 6.5]),
-        ] {
-            for buffer in [None, Some(1.0)] {
-                for local in [LocalFit::Hard, LocalFit::Weighted] {
-                    for error in [ErrorKind::Simulation, ErrorKind::Prediction] {
-                        let spec = tanks_spec(&inputs, smax, error);
-                        let multi = schedule("y", zones.clone(), buffer, local);
-                        let Ok(r) = fit_tail(&train, &spec, &multi) else {
-                            continue; // a mode without a stable candidate: setting unusable
-                        };
-                        if best.as_ref().is_none_or(|b| r.j < b.j) {
-                            best = Some(r);
-                        }
-                    }
-                }
-            }
-        }
-    }
-    let best = best.unwrap();
-    let r = test_rmse(&best.model);
-    eprintln!(
-        "chosen: zones {:?} buffers {:?} val J {:.4} e_m {:.4} test {r:.4}",
-        best.boundaries, best.buffers, best.j, best.e_m
-    );
-    // pinned; does not beat the best single model (0.5771 V); the rolling-origin selection in
-    // tests/cascaded_tanks.rs comes closer (0.5905 V)
-    assert!((r - PINNED).abs() < 1e-3, "multiple-model test RMSE {r}");
-}
-
-/// Measured: zones [4, 6], buffer 1, s_max 3 with y in d, hard fits, one-step per-mode κ.
-const PINNED: f64 = 0.7966;
 
 /// Mode 0 (x < 0) is y(k) = 0.5 y(k−1) + u(k−1), mode 1 (x ≥ 0) is y(k) = 0.5 y(k−1) + u(k−2).
 fn two_delay_data(n: usize) -> Dataset {

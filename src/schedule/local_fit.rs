@@ -463,13 +463,7 @@ pub fn fit_multi(
         })?);
     }
     let fitted = MultiModel::new(partition.clone(), winners.clone())?;
-    let mixed = fitted.simulate(&val_cols, val_from, Switching::Mixing, None)?;
-    let start = val_from.max(fitted.max_lag());
-    let e: Vec<f64> = val_cols[0][start..]
-        .iter()
-        .zip(&mixed.y[start..])
-        .map(|(a, b)| a - b)
-        .collect();
+    let e = validation_errors(&fitted, &val_cols, val_from)?;
     let whole = matches!(validation, Validation::Fraction(_)) && spec.refit;
     let refit_rows: Rows<usize> = if whole { lag..n } else { fit_rows };
     let mut refitted = whole;
@@ -500,6 +494,22 @@ pub fn fit_multi(
         samples: e.len(),
         refitted,
     })
+}
+
+/// The free-run errors of the mixed output (9) on the validation columns `val_cols` from row
+/// `val_from` on (at least the model's largest lag; the rows before are its initial condition).
+pub(crate) fn validation_errors(
+    model: &MultiModel,
+    val_cols: &[&[f64]],
+    val_from: usize,
+) -> Result<Vec<f64>, MixingError> {
+    let out = model.simulate(val_cols, val_from, Switching::Mixing, None)?;
+    let start = val_from.max(model.max_lag());
+    Ok(val_cols[0][start..]
+        .iter()
+        .zip(&out.y[start..])
+        .map(|(a, b)| a - b)
+        .collect())
 }
 
 /// `spec` with every scheduling column that does not enter the polynomial terms (the paper's

@@ -25,7 +25,7 @@ use rayon::prelude::*;
 
 use super::local_fit::{
     ModeReport, ModeSearch, MultiFitError, MultiResult, MultiSpec, Scheduled, scheduled,
-    with_schedule_signals,
+    validation_errors, with_schedule_signals,
 };
 use super::mixing::{MultiModel, Switching};
 use super::partition::{Axis, Partition};
@@ -107,13 +107,7 @@ pub(crate) fn fit(
         oe,
         None,
     )?;
-    let out = fitted.simulate(&val_cols, val_from, Switching::Mixing, None)?;
-    let start = val_from.max(fitted.max_lag());
-    let e: Vec<f64> = val_cols[0][start..]
-        .iter()
-        .zip(&out.y[start..])
-        .map(|(a, b)| a - b)
-        .collect();
+    let e = validation_errors(&fitted, &val_cols, val_from)?;
     let whole = matches!(validation, Validation::Fraction(_)) && spec.refit;
     let mut global = found.model.clone();
     let columns = Columns {
