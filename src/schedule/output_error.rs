@@ -75,6 +75,7 @@ pub(crate) fn fit(
             oe.shrink
         )));
     }
+    let oe = &for_spec(oe, spec);
     let problem = Problem::new(spec)?;
     let cols = problem.columns(data)?;
     let partition = if multi.schedule.is_empty() {
@@ -148,6 +149,18 @@ pub(crate) fn fit(
     })
 }
 
+/// `oe` with the refinement required to keep the model invertible if the search is
+/// ([`SearchSpec::invertible`]: a model for the controller stays one).
+fn for_spec(oe: &OutputError, spec: &SearchSpec) -> OutputError {
+    OutputError {
+        refine: Refine {
+            invertible: oe.refine.invertible || spec.invertible,
+            ..oe.refine
+        },
+        ..*oe
+    }
+}
+
 /// Steps 1–2 of the module documentation on the record `cols` from row `start`: the refined
 /// global model, then (with a partition) the shrunk modes; `weights` as in [`refine`].
 fn chain(
@@ -214,7 +227,7 @@ pub fn cross_validate(
     folds: usize,
 ) -> Result<CvScore, MultiFitError> {
     let spec = &with_schedule_signals(spec, multi);
-    let oe = multi.output_error.unwrap_or_default();
+    let oe = for_spec(&multi.output_error.unwrap_or_default(), spec);
     let problem = Problem::new(spec)?;
     let cols = problem.columns(data)?;
     let n = data.len();

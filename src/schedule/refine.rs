@@ -72,14 +72,19 @@ pub struct Refine {
     pub iterations: usize,
     /// Stop when an accepted step lowers `V` by less than this fraction of it.
     pub tolerance: f64,
+    /// For control: a step is also refused if it puts a zero of some mode's control polynomial
+    /// on or outside the unit circle at a sampled operating point of the record (the
+    /// feedforward inverts the model; see [`SearchSpec::invertible`](crate::identify::search::SearchSpec::invertible)).
+    pub invertible: bool,
 }
 
 impl Default for Refine {
-    /// 50 iterations, relative tolerance 1e-6.
+    /// 50 iterations, relative tolerance 1e-6, invertibility not required.
     fn default() -> Self {
         Self {
             iterations: 50,
             tolerance: 1e-6,
+            invertible: false,
         }
     }
 }
@@ -210,9 +215,19 @@ pub fn refine(
             params,
         });
     }
-    let run = |theta: &[f64]| -> Result<Option<Vec<f64>>, RefineError> {
+    // operating points the invertibility of a step is judged at: 64 rows spread over the record
+    let sampled: Vec<usize> = (start..y.len()).step_by((rows / 64).max(1)).collect();
+    let invertible = |m: &MultiModel| {
+        m.modes()
+            .iter()
+            .all(|mode| mode.max_control_zero(columns, sampled.iter().copied()) < 1.0)
+    };
+    // the free run from `theta`, `None` outside the admissible region (a trial `step` must also
+    // keep the model invertible if asked; a Jacobian column need not)
+    let run = |theta: &[f64], step: bool| -> Result<Option<Vec<f64>>, RefineError> {
         let m = model.with_parameters(theta)?;
-        if m.modes().iter().any(|mode| !mode.eta().is_finite()) {
+        let unstable = m.modes().iter().any(|mode| !mode.eta().is_finite());
+        if unstable || (step && settings.invertible && !invertible(&m)) {
             return Ok(None);
         }
         let mut out = m.simulate(columns, start, Switching::Mixing, None)?;
@@ -229,7 +244,7 @@ pub fn refine(
     };
     let total_weight: f64 = w.iter().sum();
     let rms = |v: f64| (v / total_weight).sqrt();
-    let Some(mut sim) = run(&theta0)? else {
+    let Some(mut sim) = run(&theta0, false)? else {
         return Err(RefineError::Diverged { rmse: f64::NAN });
     };
     let mut v = cost(&sim);
@@ -259,7 +274,7 @@ pub fn refine(
         while lambda <= LAMBDA_MAX {
             if let Some(delta) = damped_step(&a, &g, lambda) {
                 let trial: Vec<f64> = theta.iter().zip(&delta).map(|(t, d)| t + d).collect();
-                if let Some(s) = run(&trial)? {
+                if let Some(s) = run(&trial, true)? {
                     let vt = cost(&s);
                     let tt = vt + penalty(&trial);
                     if tt < total {
@@ -300,7 +315,7 @@ pub fn refine(
 /// leaves the stable or finite region gets a zero column (it is held in this step).
 fn jacobian<F>(theta: &[f64], sim: &[f64], run: &F) -> Result<Vec<Vec<f64>>, RefineError>
 where
-    F: Fn(&[f64]) -> Result<Option<Vec<f64>>, RefineError> + Sync,
+    F: Fn(&[f64], bool) -> Result<Option<Vec<f64>>, RefineError> + Sync,
 {
     (0..theta.len())
         .into_par_iter()
@@ -308,7 +323,7 @@ where
             let h = STEP * theta[j].abs().max(1e-8);
             let mut t = theta.to_vec();
             t[j] += h;
-            Ok(match run(&t)? {
+            Ok(match run(&t, false)? {
                 Some(s) => s.iter().zip(sim).map(|(a, b)| (a - b) / h).collect(),
                 None => vec![0.0; sim.len()],
             })
@@ -367,6 +382,12 @@ mod tests {
 
     /// `y(k) = a y(k−1) + b u(k−1)`.
     fn first_order(a: f64, b: f64) -> MultiModel {
+        with_input_lags(vec![a, b])
+    }
+
+    /// `y(k) = θ_0 y(k−1) + θ_1 u(k−1) + … + θ_{p+1} u(k−1−p)`, `p = θ.len() − 2`.
+    fn with_input_lags(theta: Vec<f64>) -> MultiModel {
+        let p = theta.len() - 2;
         MultiModel::single(LocalModel {
             signals: vec![
                 Signal {
@@ -381,12 +402,12 @@ mod tests {
             dictionary: dictionary(&[1], 1),
             structure: Structure {
                 n: 1,
-                p: 0,
+                p,
                 nk: 1,
                 l: 1,
                 intercept: false,
             },
-            theta: vec![a, b],
+            theta,
             indices: Indices {
                 j: 0.0,
                 e_m: 0.0,
@@ -513,6 +534,30 @@ mod tests {
         let mid = refine(&start, &cols, 1, Refine::default(), Some(&prior(1.0)), None).unwrap();
         let a = mid.model.modes()[0].theta[0];
         assert!(a > 0.7 + 1e-3 && a < 0.9 - 1e-3, "{a}");
+    }
+
+    #[test]
+    fn an_invertible_refinement_keeps_the_control_zero_inside_the_unit_circle() {
+        // the plant's control polynomial u(k−1) + 1.5 u(k−2) has its zero at −1.5
+        let (u, _) = plant(800);
+        let mut y = vec![0.0; 800];
+        for k in 2..800 {
+            y[k] = 0.5 * y[k - 1] + u[k - 1] + 1.5 * u[k - 2];
+        }
+        let cols: [&[f64]; 2] = [&y, &u];
+        let start = with_input_lags(vec![0.5, 1.0, 0.5]); // zero at −0.5
+        let zero = |m: &MultiModel| m.modes()[0].max_control_zero(&cols, 2..800);
+        assert!(zero(&start) < 1.0);
+        let free = refine(&start, &cols, 2, Refine::default(), None, None).unwrap();
+        assert!((free.model.modes()[0].theta[2] - 1.5).abs() < 1e-6);
+        assert!(zero(&free.model) > 1.0);
+        let settings = Refine {
+            invertible: true,
+            ..Refine::default()
+        };
+        let kept = refine(&start, &cols, 2, settings, None, None).unwrap();
+        assert!(zero(&kept.model) < 1.0, "{:?}", kept.model.modes()[0].theta);
+        assert!(kept.rmse_after < kept.rmse_before && kept.rmse_after > free.rmse_after);
     }
 
     #[test]
