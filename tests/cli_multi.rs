@@ -4,11 +4,18 @@
 mod common;
 
 use std::path::PathBuf;
+use std::sync::OnceLock;
 
 use common::cli::{fails_with, json_ok, run, tmp};
 
-/// The three-mode record of tests/multi_model.rs as CSV.
+/// The three-mode record of tests/multi_model.rs as CSV, written once for all the tests of this
+/// binary (they run in parallel: rewriting it under a reading test would truncate its input).
 fn data() -> PathBuf {
+    static PATH: OnceLock<PathBuf> = OnceLock::new();
+    PATH.get_or_init(write_data).clone()
+}
+
+fn write_data() -> PathBuf {
     let p = tmp("three.csv");
     let mut text = String::from("u,y\n");
     let mut y = 0.0;
@@ -186,11 +193,8 @@ fn bad_multiple_inputs_are_one_line_errors() {
         ),
         (&["--schedule", "u", "--zones", "auto:x"], "auto:K"),
         (&["--cv", "3"], "--cv needs --schedule"),
-        (&["--shrink", "0.1"], "--shrink needs --output-error"),
-        (
-            &["--output-error", "--shrink", "0.1"],
-            "--shrink needs --schedule",
-        ),
+        (&["--shrink", "0.1"], "need --output-error"),
+        (&["--output-error", "--shrink", "0.1"], "need --schedule"),
         (
             &[
                 "--schedule",
@@ -259,20 +263,28 @@ fn output_error_fits_single_and_multiple_models() {
     let sim = run(&["simulate", "--model", s_path, "--data", d, "--json"]);
     assert!(json_ok(&sim)["rmse"].as_f64().unwrap().is_finite());
     // three free modes (μ = 0) fit the three-mode record better than one global model
-    let mut args = base(d, m_path);
-    args.extend([
+    let mut scheduled = base(d, m_path);
+    scheduled.extend([
         "--schedule",
         "u",
         "--zones=-0.4,0.4",
         "--buffer",
         "0.05",
-        "--output-error",
-        "--shrink",
-        "0",
         "--json",
     ]);
-    let three = json_ok(&run(&args));
+    let with = |extra: &[&'static str]| {
+        let mut a = scheduled.clone();
+        a.extend(extra);
+        json_ok(&run(&a))
+    };
+    let three = with(&["--output-error", "--shrink", "0"]);
     assert_eq!(three["modes"].as_array().unwrap().len(), 3);
+    assert_eq!(three["output_error"]["from"], "global");
     let (j1, j3) = (one["J"].as_f64().unwrap(), three["J"].as_f64().unwrap());
     assert!(j3 < 0.5 * j1, "{j3} vs {j1}");
+    // from the modes' own least squares: better on validation than least squares alone
+    let polished = with(&["--output-error", "--output-error-from", "modes"]);
+    assert_eq!(polished["output_error"]["from"], "modes");
+    let ls = with(&[]);
+    assert!(polished["J"].as_f64().unwrap() < ls["J"].as_f64().unwrap());
 }

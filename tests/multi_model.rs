@@ -11,7 +11,7 @@ use mmnarx::schedule::local_fit::{
     LocalFit, ModeSearch, MultiFitError, MultiResult, MultiSpec, ScheduleSpec, Zones, fit_multi,
 };
 use mmnarx::schedule::mixing::{Adapt, MultiModel, Switching};
-use mmnarx::schedule::output_error::OutputError;
+use mmnarx::schedule::output_error::{OutputError, Start};
 use mmnarx::schedule::partition::{Axis, Partition};
 
 /// Three local models y(k) = a y(k-1) + b u(k-1) + c; the generating one at step k is the zone
@@ -587,4 +587,44 @@ fn blocked_cross_validation_scores_every_block_once() {
     assert!(one.j > 1e-3, "one model cannot be the blend: {one:?}");
     let err = cross_validate(&data, &arx_spec(), &free, 1).unwrap_err();
     assert!(err.to_string().contains("at least 2 folds"), "{err}");
+}
+
+#[test]
+fn output_error_from_the_modes_least_squares_recovers_the_mixed_plant() {
+    let (plant, data) = mixed_plant(1500);
+    let spec = MultiSpec {
+        output_error: Some(OutputError {
+            start: Start::Modes,
+            shrink: 0.0,
+            ..OutputError::default()
+        }),
+        ..output_error_spec(0.0)
+    };
+    let ls = fit_multi(
+        &data,
+        &arx_spec(),
+        &MultiSpec {
+            output_error: None,
+            ..spec.clone()
+        },
+        Validation::Fraction(0.3),
+        &|| {},
+    )
+    .unwrap();
+    let found = fit_multi(&data, &arx_spec(), &spec, Validation::Fraction(0.3), &|| {}).unwrap();
+    // weighted least squares of a blended plant is biased; the joint free-run fit is exact
+    assert!(ls.j > 1e-4, "least squares J {}", ls.j);
+    assert!(found.j < 1e-6, "output-error J {}", found.j);
+    for (fitted, truth) in found.model.modes().iter().zip(plant.modes()) {
+        for (a, b) in fitted.theta.iter().zip(&truth.theta) {
+            assert!(
+                (a - b).abs() < 1e-6,
+                "{:?} vs {:?}",
+                fitted.theta,
+                truth.theta
+            );
+        }
+    }
+    let cv = mmnarx::schedule::output_error::cross_validate(&data, &arx_spec(), &spec, 3).unwrap();
+    assert!(cv.j < 1e-6 && cv.samples == 1499, "{cv:?}");
 }

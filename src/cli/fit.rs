@@ -13,7 +13,7 @@ use mmnarx::identify::model::ErrorKind;
 use mmnarx::identify::search::{self, OrderRange, SearchSpec, Validation};
 use mmnarx::model_file::{self, ModelBody};
 use mmnarx::schedule::local_fit::{self, LocalFit, ModeSearch, MultiSpec, ScheduleSpec, Zones};
-use mmnarx::schedule::output_error::{self, OutputError};
+use mmnarx::schedule::output_error::{self, OutputError, Start};
 use mmnarx::schedule::select::{RollingOrigin, rolling_origin};
 
 use super::output::{LateProgress, json_line, parse_list};
@@ -43,6 +43,15 @@ pub enum LocalArg {
     Hard,
     /// All rows weighted by the mode's salience (default).
     Weighted,
+}
+
+/// Where the modes of an output-error fit start.
+#[derive(Debug, Clone, Copy, ValueEnum)]
+pub enum FromArg {
+    /// Every mode a copy of the refined global model (default; short records).
+    Global,
+    /// Each mode's own structure search and least-squares fit (long records).
+    Modes,
 }
 
 #[derive(Debug, Args)]
@@ -136,13 +145,18 @@ pub struct FitArgs {
     cv: Option<usize>,
     /// Fit the parameters on the free-run (output) error by Levenberg–Marquardt, from the
     /// least-squares estimate. With --schedule every mode starts as the refined global model
-    /// and is shrunk toward it by --shrink (the per-mode structure search is not run).
+    /// (the per-mode structure search is not run) or, with --output-error-from modes, as its own
+    /// least-squares fit, and is shrunk toward that start by --shrink.
     #[arg(long)]
     output_error: bool,
-    /// With --output-error and --schedule: the shrinkage μ of the modes toward the global
-    /// model (0: free modes; large: the global model).
+    /// With --output-error and --schedule: the shrinkage μ of the modes toward their start
+    /// (0: free modes; large: the start kept).
     #[arg(long, value_name = "MU")]
     shrink: Option<f64>,
+    /// With --output-error and --schedule: where the modes start and what they are shrunk
+    /// toward.
+    #[arg(long, value_enum, value_name = "FROM")]
+    output_error_from: Option<FromArg>,
     /// Where to write the model (JSON).
     #[arg(long)]
     out: PathBuf,
@@ -208,14 +222,23 @@ impl FitArgs {
     /// The output-error settings, if `--output-error` was given.
     fn output_error(&self) -> anyhow::Result<Option<OutputError>> {
         if !self.output_error {
-            anyhow::ensure!(self.shrink.is_none(), "--shrink needs --output-error");
+            anyhow::ensure!(
+                self.shrink.is_none() && self.output_error_from.is_none(),
+                "--shrink and --output-error-from need --output-error"
+            );
             return Ok(None);
         }
         anyhow::ensure!(
-            self.shrink.is_none() || !self.schedule.is_empty(),
-            "--shrink needs --schedule (it shrinks the modes toward the global model)"
+            (self.shrink.is_none() && self.output_error_from.is_none())
+                || !self.schedule.is_empty(),
+            "--shrink and --output-error-from need --schedule (they concern the modes)"
         );
+        let start = match self.output_error_from {
+            Some(FromArg::Modes) => Start::Modes,
+            Some(FromArg::Global) | None => Start::Global,
+        };
         Ok(Some(OutputError {
+            start,
             shrink: self.shrink.unwrap_or(OutputError::default().shrink),
             ..OutputError::default()
         }))
@@ -488,7 +511,13 @@ fn run_multi(
                 ModeSearch::Exhaustive => "exhaustive",
                 ModeSearch::Greedy(_) => "greedy",
             },
-            "output_error": multi.output_error.map(|oe| json!({"shrink": oe.shrink})),
+            "output_error": multi.output_error.map(|oe| json!({
+                "shrink": oe.shrink,
+                "from": match oe.start {
+                    Start::Global => "global",
+                    Start::Modes => "modes",
+                },
+            })),
             "modes": modes, "zones": result.boundaries, "buffers": result.buffers,
             "J": result.j, "e_m": result.e_m, "scored_samples": result.samples,
             "refitted": result.refitted, "seconds": seconds, "model": args.out,

@@ -28,7 +28,7 @@ use thiserror::Error;
 
 use super::auto::auto_boundaries;
 use super::mixing::{MixingError, MultiModel, Switching};
-use super::output_error::{self, OutputError};
+use super::output_error::{self, OutputError, Start};
 use super::partition::{Axis, Partition, PartitionError, default_buffer};
 use super::refine::RefineError;
 use crate::identify::IdentifyError;
@@ -86,8 +86,9 @@ pub struct MultiSpec {
     pub joint_nk: bool,
     /// Each mode's structure search (with `output_error`: the global model's).
     pub search: ModeSearch,
-    /// `None`: the paper's per-mode least squares. `Some`: the output-error fit of
-    /// [`output_error`](super::output_error), every mode a shrunk deviation from one global model.
+    /// `None`: the paper's per-mode least squares. `Some`: the parameters re-estimated on the
+    /// free-run error ([`output_error`](super::output_error)), every mode shrunk toward one
+    /// global model or toward its own least-squares estimate.
     pub output_error: Option<OutputError>,
 }
 
@@ -210,7 +211,7 @@ fn schedule_values(cols: &[&[f64]], signals: &[usize]) -> Vec<Vec<f64>> {
 }
 
 /// Per-mode weights (`modes × rows`) of the schedule values `xs` (one vector per axis).
-fn mode_weights(
+pub(crate) fn mode_weights(
     partition: &Partition,
     xs: &[Vec<f64>],
     local: LocalFit,
@@ -337,9 +338,11 @@ pub fn fit_multi(
     progress: &(dyn Fn() + Sync),
 ) -> Result<MultiResult, MultiFitError> {
     let spec = &with_schedule_signals(spec, multi);
-    if let Some(oe) = &multi.output_error {
-        return output_error::fit(data, spec, multi, oe, validation, progress);
-    }
+    let polish = match multi.output_error {
+        Some(oe) if oe.start == Start::Modes && !multi.schedule.is_empty() => Some(oe),
+        Some(oe) => return output_error::fit(data, spec, multi, &oe, validation, progress),
+        None => None,
+    };
     let problem = Problem::new(spec)?;
     let cols = problem.columns(data)?;
     let n = data.len();
@@ -462,7 +465,10 @@ pub fn fit_multi(
             reason: search::no_winner(&leaderboard),
         })?);
     }
-    let fitted = MultiModel::new(partition.clone(), winners.clone())?;
+    let mut fitted = MultiModel::new(partition.clone(), winners.clone())?;
+    if let Some(oe) = &polish {
+        fitted = output_error::polish(&fitted, spec, &fit_cols, fit_rows.start, oe)?;
+    }
     let e = validation_errors(&fitted, &val_cols, val_from)?;
     let whole = matches!(validation, Validation::Fraction(_)) && spec.refit;
     let refit_rows: Rows<usize> = if whole { lag..n } else { fit_rows };
@@ -484,13 +490,26 @@ pub fn fit_multi(
             leaderboard: entries.into_iter().map(|e| e.0).collect(),
         })
         .collect();
+    let model = MultiModel::new(partition, winners)?;
+    let (j, e_m) = (metrics::rmse(&e), metrics::max_abs(&e));
+    let model = match &polish {
+        Some(oe) => {
+            let polished = if refitted {
+                output_error::polish(&model, spec, &cols, lag, oe)?
+            } else {
+                fitted
+            };
+            output_error::with_indices(polished, spec, j, e_m, e.len())
+        }
+        None => model,
+    };
     Ok(MultiResult {
-        model: MultiModel::new(partition, winners)?,
+        model,
         modes,
         boundaries,
         buffers,
-        j: metrics::rmse(&e),
-        e_m: metrics::max_abs(&e),
+        j,
+        e_m,
         samples: e.len(),
         refitted,
     })

@@ -1,33 +1,39 @@
-//! Multiple models fitted on the **free-run** error, each mode a deviation from one global model
-//! that the data must pay for.
+//! Multiple models fitted on the **free-run** error, each mode a deviation from a starting
+//! model that the data must pay for.
 //!
-//! The paper fits each mode by least squares on one-step errors, with its own structure search.
-//! On a short record that lets every mode fit its own noise: on Cascaded Tanks the mixed model's
-//! free run is then worse than one global model's. This fit keeps the paper's mixed output (9)
-//! and schedule, and changes how the parameters are estimated:
+//! The paper fits each mode by least squares on one-step errors, with its own structure search;
+//! the model is then run free (and the controller runs it `nk` steps ahead), where small
+//! one-step biases add up. These fits keep the paper's mixed output (9) and schedule, and
+//! re-estimate all modes' parameters jointly on the free-run error of the mixed output
+//! ([`refine`]), from one of two starts ([`Start`]):
 //!
-//! 1. **Global model**: the structure search of the single model (its κ, its validation) on all
-//!    rows, then its parameters refined on the free-run error ([`refine`]). Without a schedule,
-//!    this is the result: the output-error single model.
-//! 2. **Modes**: every mode starts as a copy of the global model (the same structure), and all
-//!    modes are refined jointly on the free-run error of the mixed output (9), shrunk toward the
-//!    global model by the penalty `μ Σ_m Σ_j d_j (θ_mj − θ̄_j)²` ([`Prior`]), `d_j` the global
-//!    free run's sensitivity `Σ_k (∂ŷ(k)/∂θ̄_j)²`: a mode's parameter moves away from the global
-//!    value only where the improvement of the free run over the training rows is worth `μ` times
-//!    the same change made to the global model. `μ → ∞` gives the global model back, `μ = 0`
-//!    unpenalised modes.
+//! * [`Start::Global`] — for short records, where per-mode least squares lets every mode fit its
+//!   own noise (on Cascaded Tanks the mixed least-squares model is worse than one global model):
+//!   1. **global model**: the single model's structure search (its κ, its validation) on all
+//!      rows, then its parameters refined on the free-run error. Without a schedule, this is the
+//!      result: the output-error single model;
+//!   2. **modes**: every mode starts as a copy of the global model (the same structure), and all
+//!      modes are refined jointly, shrunk toward the global model by the penalty
+//!      `μ Σ_m Σ_j d_j (θ_mj − θ̄_j)²` ([`Prior`]), `d_j` the global free run's sensitivity
+//!      `Σ_k (∂ŷ(k)/∂θ̄_j)²`: a mode's parameter moves away from the global value only where the
+//!      improvement of the free run over the training rows is worth `μ` times the same change
+//!      made to the global model. `μ → ∞` gives the global model back, `μ = 0` free modes.
+//! * [`Start::Modes`] — for records long enough to identify every mode on its own: the paper's
+//!   per-mode structure searches and least-squares fits, then the same joint refinement shrunk
+//!   toward those least-squares estimates (`d_j` from the starting free run).
 //!
 //! The validation indices are those of the refined (mixed) model on the validation rows; with
-//! [`Validation::Fraction`] and `refit`, both steps are run again on the whole record, from the
-//! global model's least-squares refit.
+//! [`Validation::Fraction`] and `refit`, the refinement is run again on the whole record, from
+//! the least-squares refit. With [`SearchSpec::invertible`] the refinement keeps every mode
+//! invertible ([`Refine::invertible`]).
 
 use rayon::prelude::*;
 
 use super::local_fit::{
-    ModeReport, ModeSearch, MultiFitError, MultiResult, MultiSpec, Scheduled, scheduled,
-    validation_errors, with_schedule_signals,
+    ModeReport, ModeSearch, MultiFitError, MultiResult, MultiSpec, Scheduled, fit_multi,
+    mode_weights, scheduled, validation_errors, with_schedule_signals,
 };
-use super::mixing::{MultiModel, Switching};
+use super::mixing::{MixingError, MultiModel, Switching};
 use super::partition::{Axis, Partition};
 use super::refine::{Prior, Refine, refine};
 use super::select::CvScore;
@@ -37,20 +43,37 @@ use crate::identify::metrics;
 use crate::identify::model::{ErrorKind, Indices, LocalModel};
 use crate::identify::search::{self, Problem, SearchSpec, Split, Validation};
 
+/// Where the modes of an output-error fit start, and what they are shrunk toward.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum Start {
+    /// Every mode a copy of the refined global model (one structure for all): for short records,
+    /// where per-mode least squares fits noise (Cascaded Tanks).
+    #[default]
+    Global,
+    /// The paper's per-mode structure searches and least-squares estimates, refined jointly:
+    /// for records long enough to identify every mode on its own (the engine of `mmnarx demo`:
+    /// free-run test RMSE 0.0191 → 0.0128 with μ = 0).
+    Modes,
+}
+
 /// The output-error settings of a fit ([`MultiSpec::output_error`]).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct OutputError {
-    /// The shrinkage `μ ≥ 0` of the modes toward the global model.
+    /// Where the modes start, which is also what they are shrunk toward.
+    pub start: Start,
+    /// The shrinkage `μ ≥ 0` of the modes toward their start.
     pub shrink: f64,
     /// Iterations and tolerance of each refinement.
     pub refine: Refine,
 }
 
 impl Default for OutputError {
-    /// `μ = 0.01` (Cascaded Tanks: every `μ` in 0.001–1 gave a mixed model better than the
-    /// output-error global model, see `tests/cascaded_tanks.rs`), default [`Refine`].
+    /// [`Start::Global`], `μ = 0.01` (Cascaded Tanks: every `μ` in 0.001–1 gave a mixed model
+    /// better than the output-error global model, see `tests/cascaded_tanks.rs`), default
+    /// [`Refine`].
     fn default() -> Self {
         Self {
+            start: Start::Global,
             shrink: 0.01,
             refine: Refine::default(),
         }
@@ -69,13 +92,7 @@ pub(crate) fn fit(
     validation: Validation<'_>,
     progress: &(dyn Fn() + Sync),
 ) -> Result<MultiResult, MultiFitError> {
-    if !(oe.shrink.is_finite() && oe.shrink >= 0.0) {
-        return Err(search_error(format!(
-            "the shrinkage μ must be finite and ≥ 0 (got {})",
-            oe.shrink
-        )));
-    }
-    let oe = &for_spec(oe, spec);
+    let oe = &checked(oe, spec)?;
     let problem = Problem::new(spec)?;
     let cols = problem.columns(data)?;
     let partition = if multi.schedule.is_empty() {
@@ -149,16 +166,22 @@ pub(crate) fn fit(
     })
 }
 
-/// `oe` with the refinement required to keep the model invertible if the search is
-/// ([`SearchSpec::invertible`]: a model for the controller stays one).
-fn for_spec(oe: &OutputError, spec: &SearchSpec) -> OutputError {
-    OutputError {
+/// `oe` checked (`μ` finite and ≥ 0), with the refinement required to keep the model
+/// invertible if the search is ([`SearchSpec::invertible`]: a model for the controller stays one).
+fn checked(oe: &OutputError, spec: &SearchSpec) -> Result<OutputError, MultiFitError> {
+    if !(oe.shrink.is_finite() && oe.shrink >= 0.0) {
+        return Err(search_error(format!(
+            "the shrinkage μ must be finite and ≥ 0 (got {})",
+            oe.shrink
+        )));
+    }
+    Ok(OutputError {
         refine: Refine {
             invertible: oe.refine.invertible || spec.invertible,
             ..oe.refine
         },
         ..*oe
-    }
+    })
 }
 
 /// Steps 1–2 of the module documentation on the record `cols` from row `start`: the refined
@@ -227,7 +250,7 @@ pub fn cross_validate(
     folds: usize,
 ) -> Result<CvScore, MultiFitError> {
     let spec = &with_schedule_signals(spec, multi);
-    let oe = for_spec(&multi.output_error.unwrap_or_default(), spec);
+    let oe = checked(&multi.output_error.unwrap_or_default(), spec)?;
     let problem = Problem::new(spec)?;
     let cols = problem.columns(data)?;
     let n = data.len();
@@ -237,20 +260,38 @@ pub fn cross_validate(
             "blocked cross-validation needs at least 2 folds of 2 rows after the first {lag} (got {folds} folds of {n} rows)"
         )));
     }
-    let partition = if multi.schedule.is_empty() {
+    let scheduled = if multi.schedule.is_empty() {
         None
     } else {
-        Some(scheduled(&problem, &cols, multi)?.partition)
+        Some(scheduled(&problem, &cols, multi)?)
     };
     let no_refit = SearchSpec {
         refit: false,
         ..spec.clone()
     };
     let validation = Validation::Fraction(0.3);
-    let found = match multi.search {
-        ModeSearch::Exhaustive => search::search(data, &no_refit, validation, &|| {})?,
-        ModeSearch::Greedy(g) => search::greedy_search(data, &no_refit, validation, g, &|| {})?,
+    // the structures, chosen once: the global model's, or every mode's own
+    let start = match &scheduled {
+        Some(sch) if oe.start == Start::Modes => {
+            let least_squares = MultiSpec {
+                output_error: None,
+                ..multi.clone()
+            };
+            let found = fit_multi(data, &no_refit, &least_squares, validation, &|| {})?;
+            let weights = mode_weights(&sch.partition, &sch.values, multi.local)?;
+            Structures::Modes(found.model, weights)
+        }
+        _ => Structures::Global(
+            match multi.search {
+                ModeSearch::Exhaustive => search::search(data, &no_refit, validation, &|| {})?,
+                ModeSearch::Greedy(g) => {
+                    search::greedy_search(data, &no_refit, validation, g, &|| {})?
+                }
+            }
+            .model,
+        ),
     };
+    let partition = scheduled.as_ref().map(|s| &s.partition);
     let columns = Columns {
         dict: &problem.dictionary,
         columns: &cols,
@@ -262,19 +303,44 @@ pub fn cross_validate(
             let from = lag + i * block;
             let to = if i + 1 == folds { n } else { from + block };
             // least squares without the rows whose regressors read the block
-            let ls: Vec<f64> = (0..n)
-                .map(|k| if k >= from && k < to + lag { 0.0 } else { 1.0 })
-                .collect();
-            let mut global = found.model.clone();
-            if !search::refit(&mut global, columns, lag..n, Some(&ls)) {
-                return Err(search_error(format!(
+            let held = |k: usize, upto: usize| k >= from && k < upto;
+            let refit_failed = || {
+                search_error(format!(
                     "fold {i}: the least-squares refit without rows {from}..{to} failed (collinear or unstable)"
-                )));
-            }
+                ))
+            };
             let oe_rows: Vec<f64> = (0..n)
-                .map(|k| if k >= from && k < to { 0.0 } else { 1.0 })
+                .map(|k| if held(k, to) { 0.0 } else { 1.0 })
                 .collect();
-            let model = chain(&global, partition.as_ref(), &cols, lag, &oe, Some(&oe_rows))?;
+            let model = match &start {
+                Structures::Global(found) => {
+                    let ls: Vec<f64> = (0..n)
+                        .map(|k| if held(k, to + lag) { 0.0 } else { 1.0 })
+                        .collect();
+                    let mut global = found.clone();
+                    if !search::refit(&mut global, columns, lag..n, Some(&ls)) {
+                        return Err(refit_failed());
+                    }
+                    chain(&global, partition, &cols, lag, &oe, Some(&oe_rows))?
+                }
+                Structures::Modes(found, weights) => {
+                    let mut modes = found.modes().to_vec();
+                    for (mode, w) in modes.iter_mut().zip(weights) {
+                        let ls: Vec<f64> = (0..n)
+                            .map(|k| if held(k, to + lag) { 0.0 } else { w[k] })
+                            .collect();
+                        if !search::refit(mode, columns, lag..n, Some(&ls)) {
+                            return Err(refit_failed());
+                        }
+                    }
+                    let p = partition.cloned().ok_or(MixingError::ModeCount {
+                        expected: 1,
+                        found: modes.len(),
+                    })?;
+                    let least_squares = MultiModel::new(p, modes)?;
+                    polished(&least_squares, &cols, lag, &oe, Some(&oe_rows))?
+                }
+            };
             let out = model.simulate(&cols, lag, Switching::Mixing, None)?;
             Ok((from..to).map(|k| cols[0][k] - out.y[k]).collect())
         })
@@ -288,9 +354,50 @@ pub fn cross_validate(
     })
 }
 
+/// The structures a cross-validation refits in every fold.
+enum Structures {
+    /// The global model's (fitted on the search's fitting rows).
+    Global(LocalModel),
+    /// Every mode's own, with the modes' least-squares weights over the record.
+    Modes(MultiModel, Vec<Vec<f64>>),
+}
+
+/// [`Start::Modes`]: the least-squares modes of `model` refined jointly on the record `cols` from
+/// row `start`, each parameter shrunk toward its least-squares value with the scale `d_j` of the
+/// starting free run.
+pub(crate) fn polish(
+    model: &MultiModel,
+    spec: &SearchSpec,
+    cols: &[&[f64]],
+    start: usize,
+    oe: &OutputError,
+) -> Result<MultiModel, MultiFitError> {
+    polished(model, cols, start, &checked(oe, spec)?, None)
+}
+
+/// [`polish`] with checked settings and row weights as in [`refine`].
+fn polished(
+    model: &MultiModel,
+    cols: &[&[f64]],
+    start: usize,
+    oe: &OutputError,
+    weights: Option<&[f64]>,
+) -> Result<MultiModel, MultiFitError> {
+    let at_start = Refine {
+        iterations: 0,
+        ..oe.refine
+    };
+    let prior = Prior {
+        reference: model.parameters(),
+        scale: refine(model, cols, start, at_start, None, weights)?.information,
+        mu: oe.shrink,
+    };
+    Ok(refine(model, cols, start, oe.refine, Some(&prior), weights)?.model)
+}
+
 /// Every mode's indices set to the mixed model's validation `J`, `e_m` (the modes are fitted
 /// jointly: no mode has errors of its own) with its own η and the κ of the three.
-fn with_indices(
+pub(crate) fn with_indices(
     mut model: MultiModel,
     spec: &SearchSpec,
     j: f64,

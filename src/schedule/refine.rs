@@ -73,8 +73,10 @@ pub struct Refine {
     /// Stop when an accepted step lowers `V` by less than this fraction of it.
     pub tolerance: f64,
     /// For control: a step is also refused if it puts a zero of some mode's control polynomial
-    /// on or outside the unit circle at a sampled operating point of the record (the
-    /// feedforward inverts the model; see [`SearchSpec::invertible`](crate::identify::search::SearchSpec::invertible)).
+    /// on or outside the unit circle at an operating point of that mode (up to 64 rows where its
+    /// weight in the starting free run is at least one half, as the search checks it): the
+    /// feedforward inverts the model, see
+    /// [`SearchSpec::invertible`](crate::identify::search::SearchSpec::invertible).
     pub invertible: bool,
 }
 
@@ -215,12 +217,27 @@ pub fn refine(
             params,
         });
     }
-    // operating points the invertibility of a step is judged at: 64 rows spread over the record
-    let sampled: Vec<usize> = (start..y.len()).step_by((rows / 64).max(1)).collect();
+    // operating points the invertibility of a step is judged at, as the search judges it: up to
+    // 64 rows of the record where the mode's weight (in the starting free run) is at least 1/2
+    let checked: Vec<Vec<usize>> = if settings.invertible {
+        let first = model.simulate(columns, start, Switching::Mixing, None)?;
+        (0..model.modes().len())
+            .map(|m| {
+                let inside: Vec<usize> = (start..y.len())
+                    .filter(|&k| first.weights_row(k).get(m).is_some_and(|w| *w >= 0.5))
+                    .collect();
+                let step = (inside.len() / 64).max(1);
+                inside.into_iter().step_by(step).collect()
+            })
+            .collect()
+    } else {
+        Vec::new()
+    };
     let invertible = |m: &MultiModel| {
         m.modes()
             .iter()
-            .all(|mode| mode.max_control_zero(columns, sampled.iter().copied()) < 1.0)
+            .zip(&checked)
+            .all(|(mode, rows)| mode.max_control_zero(columns, rows.iter().copied()) < 1.0)
     };
     // the free run from `theta`, `None` outside the admissible region (a trial `step` must also
     // keep the model invertible if asked; a Jacobian column need not)
