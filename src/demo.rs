@@ -7,6 +7,8 @@
 //!    boundary sets × two buffer widths (plus the single model): J and e_m of free-run
 //!    simulation on the validation part of the training record. The models are searched for
 //!    control: one input delay for all modes and only invertible (minimum-phase) candidates.
+//!    The best of these least-squares settings is fitted once more with its modes re-estimated
+//!    jointly on the free-run error ([`Start::Modes`], `μ = 0`, kept invertible): one more row.
 //! 3. **Table 2**: the closed loop through the fixed test drive cycle (tip-ins and tip-outs),
 //!    regulating lambda to 1: hierarchical switching vs mixing (the model with the lowest
 //!    validation J of Table 1) vs a PI controller on top of the production-style fuel map. The
@@ -40,6 +42,7 @@ use crate::schedule::local_fit::{
     LocalFit, MultiFitError, MultiSpec, ScheduleSpec, Zones, fit_multi,
 };
 use crate::schedule::mixing::{MultiModel, Switching};
+use crate::schedule::output_error::{OutputError, Start};
 
 /// Everything that can stop the demo.
 #[derive(Debug, Error)]
@@ -104,6 +107,9 @@ pub struct IdentRow {
     pub model: PathBuf,
     /// How the boundaries were set.
     pub label: String,
+    /// Whether the parameters were re-estimated on the free-run error (from the modes' own least
+    /// squares, [`Start::Modes`]).
+    pub output_error: bool,
 }
 
 /// One row of Table 2.
@@ -243,6 +249,7 @@ pub fn run(opts: &DemoOptions, progress: &mut dyn FnMut(&str)) -> Result<DemoRes
     let (sets, buffers) = partitions();
     let mut identification = Vec::new();
     let mut models: Vec<MultiModel> = Vec::new();
+    let mut settings = Vec::new();
     for (label, zones) in &sets {
         for &buffer in &buffers {
             progress(&format!("Table 1: zones {label}, buffer {buffer} N·m"));
@@ -267,9 +274,40 @@ pub fn run(opts: &DemoOptions, progress: &mut dyn FnMut(&str)) -> Result<DemoRes
                 e_m: fitted.e_m,
                 model: path,
                 label: label.clone(),
+                output_error: false,
             });
             models.push(fitted.model);
+            settings.push((label.clone(), buffer, multi));
         }
+    }
+    // the best least-squares setting on validation, its modes re-estimated jointly on the
+    // free-run error (kept invertible: the search spec asks for it)
+    let best_ls = (0..models.len())
+        .min_by(|&a, &b| identification[a].j.total_cmp(&identification[b].j))
+        .unwrap_or(0);
+    if let Some((label, buffer, multi)) = settings.get(best_ls) {
+        progress("Table 1: the best setting, refined on the free-run error");
+        let refined = MultiSpec {
+            output_error: Some(OutputError {
+                start: Start::Modes,
+                shrink: 0.0,
+                ..OutputError::default()
+            }),
+            ..multi.clone()
+        };
+        let fitted = fit_multi(&train, &spec, &refined, Validation::Fraction(0.3), &|| {})?;
+        let path = out.join("models/table1_output_error.json");
+        model_file::save(&path, &ModelBody::multiple(fitted.model.clone()))?;
+        identification.push(IdentRow {
+            zones: fitted.boundaries.first().cloned().unwrap_or_default(),
+            buffer: *buffer,
+            j: fitted.j,
+            e_m: fitted.e_m,
+            model: path,
+            label: label.clone(),
+            output_error: true,
+        });
+        models.push(fitted.model);
     }
     progress("Table 1: single model");
     let single = crate::identify::search::search(&train, &spec, Validation::Fraction(0.3), &|| {})?;
@@ -282,6 +320,7 @@ pub fn run(opts: &DemoOptions, progress: &mut dyn FnMut(&str)) -> Result<DemoRes
         e_m: single.model.indices.e_m,
         model: single_path,
         label: "single model".into(),
+        output_error: false,
     });
     let chosen = (0..models.len())
         .min_by(|&a, &b| identification[a].j.total_cmp(&identification[b].j))
@@ -786,10 +825,11 @@ pub fn table1(rows: &[IdentRow], chosen: usize) -> Table {
                             .map(|z| format!("{z:.0}"))
                             .collect::<Vec<_>>()
                             .join(" "),
-                        if r.label.starts_with('k') {
-                            " (k-means)"
-                        } else {
-                            ""
+                        match (r.label.starts_with('k'), r.output_error) {
+                            (true, true) => " (k-means, output error)",
+                            (true, false) => " (k-means)",
+                            (false, true) => " (output error)",
+                            (false, false) => "",
                         }
                     )
                 };
