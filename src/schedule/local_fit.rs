@@ -87,7 +87,7 @@ pub struct MultiSpec {
     /// Each mode's structure search (with `output_error`: the global model's).
     pub search: ModeSearch,
     /// `None`: the paper's per-mode least squares. `Some`: the parameters re-estimated on the
-    /// free-run error ([`output_error`](super::output_error)), every mode shrunk toward one
+    /// free-run error ([`output_error`]), every mode shrunk toward one
     /// global model or toward its own least-squares estimate.
     pub output_error: Option<OutputError>,
 }

@@ -212,8 +212,8 @@ fn chain(
 /// Scores the output-error setting `multi` (with `multi.output_error` set; `multi.schedule` may
 /// be empty) by **blocked cross-validation of the free run** over the training record alone:
 /// the rows after the largest lag are cut into `folds` contiguous blocks; for block `i` the
-/// global structure (chosen once, as [`fit`] chooses it) is refitted by least squares without the
-/// rows whose regressors reach into the block, both refinements run with the block's errors
+/// structures (chosen once, as [`fit_multi`] chooses them) are refitted by least squares without
+/// the rows whose regressors reach into the block, the refinements run with the block's errors
 /// weighted 0, and the model is then simulated free-run over the **whole** record (from the
 /// measured initial rows, inputs only: the block's measured outputs are never read) and scored
 /// on the block. `J_cv` pools the squared errors of all blocks. Unlike a validation tail, every
