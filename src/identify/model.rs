@@ -197,12 +197,26 @@ impl LocalModel {
         start: usize,
         active: impl Fn(usize) -> bool,
     ) -> Vec<f64> {
+        self.simulate_runs_with(columns, &TermColumns::default(), start, active)
+    }
+
+    /// [`LocalModel::simulate_runs`] reading the term columns held in `terms` (computed on
+    /// `columns`, [`TermColumns::new`]) instead of evaluating them again; terms it does not hold
+    /// are evaluated here. Many models simulated on the same columns (the candidates of a mode's
+    /// search) then evaluate each dictionary term once between them; the output is the same.
+    pub fn simulate_runs_with(
+        &self,
+        columns: &[&[f64]],
+        terms: &TermColumns,
+        start: usize,
+        active: impl Fn(usize) -> bool,
+    ) -> Vec<f64> {
         let y_meas = columns[0];
         let n = y_meas.len();
         let lag = self.max_lag();
         let start = start.max(lag).min(n);
         let mut out = vec![0.0; n];
-        let recursive = self.output_free(columns, start, &mut out);
+        let recursive = self.output_free_with(columns, start, &mut out, terms);
         out[..start].copy_from_slice(&y_meas[..start]);
         // the outputs fed back: measured outside the runs, simulated inside
         let mut fed = y_meas.to_vec();
@@ -260,25 +274,26 @@ impl LocalModel {
         start: usize,
         out: &mut [f64],
     ) -> Vec<(Regressor, f64)> {
-        self.output_free_shared(columns, start, out, &mut Vec::new())
+        self.output_free_with(columns, start, out, &TermColumns::default())
     }
 
-    /// [`LocalModel::output_free`] with the dictionary term columns kept in `terms` (indexed by
-    /// dictionary position, filled on first use, grown as needed): models whose dictionaries are
-    /// prefixes of one another and that run on the same `columns` can share it, so each term's
-    /// column is evaluated once for all of them (the modes of a multiple model).
-    pub(crate) fn output_free_shared(
+    /// [`LocalModel::output_free`] reading the term columns held in `shared` (computed on
+    /// `columns`); the terms it does not hold are evaluated here. Models run on the same
+    /// `columns` (the modes of a multiple model, the candidates of a mode) can so share each
+    /// term's column.
+    pub(crate) fn output_free_with(
         &self,
         columns: &[&[f64]],
         start: usize,
         out: &mut [f64],
-        terms: &mut Vec<Option<Vec<f64>>>,
+        shared: &TermColumns,
     ) -> Vec<(Regressor, f64)> {
         let n = out.len();
         let start = start.max(self.max_lag()).min(n);
-        if terms.len() < self.dictionary.len() {
-            terms.resize(self.dictionary.len(), None);
-        }
+        let own = TermColumns::new(
+            columns,
+            self.dictionary.iter().filter(|m| shared.get(m).is_none()),
+        );
         let mut recursive = Vec::new();
         let mut free = Vec::new();
         let mut intercept = 0.0;
@@ -286,14 +301,10 @@ impl LocalModel {
             match *r {
                 Regressor::Intercept => intercept += t,
                 Regressor::Term { term, lag } if !self.dictionary[term].has_output() => {
-                    if terms[term].is_none() {
-                        terms[term] = Some(
-                            (0..n)
-                                .map(|k| self.dictionary[term].eval(|s| columns[s][k]))
-                                .collect(),
-                        );
+                    let m = &self.dictionary[term];
+                    if let Some(column) = shared.get(m).or_else(|| own.get(m)) {
+                        free.push((column, lag, t));
                     }
-                    free.push((term, lag, t));
                 }
                 _ => recursive.push((*r, t)),
             }
@@ -307,11 +318,9 @@ impl LocalModel {
             if intercept != 0.0 {
                 block.iter_mut().for_each(|o| *o += intercept);
             }
-            for &(term, lag, t) in &free {
-                if let Some(column) = &terms[term] {
-                    for (o, v) in block.iter_mut().zip(&column[k0 - lag..k1 - lag]) {
-                        *o += t * v;
-                    }
+            for &(column, lag, t) in &free {
+                for (o, v) in block.iter_mut().zip(&column[k0 - lag..k1 - lag]) {
+                    *o += t * v;
                 }
             }
             k0 = k1;
@@ -380,6 +389,48 @@ impl LocalModel {
                 .fold(0.0, f64::max)
         })
         .fold(0.0, f64::max)
+    }
+}
+
+/// The columns `m(k)` of dictionary terms that hold no output (products of signal powers, (2)),
+/// at every row of some signal columns: evaluated once and read by every model run on those
+/// columns ([`LocalModel::simulate_runs_with`]).
+#[derive(Debug, Clone, Default)]
+pub struct TermColumns {
+    terms: Vec<(Monomial, Vec<f64>)>,
+}
+
+impl TermColumns {
+    /// The output-free terms among `monomials` (each once), evaluated at every row of `columns`
+    /// (signal index order, as [`LocalModel::columns`]).
+    ///
+    /// ```
+    /// use mmnarx::identify::model::TermColumns;
+    /// use mmnarx::identify::regressors::dictionary;
+    /// let (y, u, x) = ([0.0; 2], [1.0, 2.0], [3.0, 4.0]);
+    /// let dict = dictionary(&[1, 2], 2); // u, x, u·x, x²
+    /// let terms = TermColumns::new(&[&y, &u, &x], &dict);
+    /// assert_eq!(terms.get(&dict[2]), Some(&[3.0, 8.0][..]));
+    /// assert_eq!(terms.get(&dict[3]), Some(&[9.0, 16.0][..]));
+    /// ```
+    pub fn new<'m>(columns: &[&[f64]], monomials: impl IntoIterator<Item = &'m Monomial>) -> Self {
+        let rows = columns.first().map_or(0, |c| c.len());
+        let mut terms: Vec<(Monomial, Vec<f64>)> = Vec::new();
+        for m in monomials {
+            if !m.has_output() && !terms.iter().any(|(t, _)| t == m) {
+                let column = (0..rows).map(|k| m.eval(|s| columns[s][k])).collect();
+                terms.push((m.clone(), column));
+            }
+        }
+        Self { terms }
+    }
+
+    /// The column of term `m`, if held.
+    pub fn get(&self, m: &Monomial) -> Option<&[f64]> {
+        self.terms
+            .iter()
+            .find(|(t, _)| t == m)
+            .map(|(_, c)| c.as_slice())
     }
 }
 

@@ -33,8 +33,8 @@ use crate::identify::IdentifyError;
 use crate::identify::data::Dataset;
 use crate::identify::fit::{self, Columns};
 use crate::identify::metrics;
-use crate::identify::model::{ErrorKind, LocalModel};
-use crate::identify::regressors::Structure;
+use crate::identify::model::{ErrorKind, LocalModel, TermColumns};
+use crate::identify::regressors::{Monomial, Structure};
 use crate::identify::search::{
     self, Entry, Fitting, Greedy, Problem, Scored, ScoredErrors, SearchSpec, Split, Status,
     Validation,
@@ -233,16 +233,19 @@ fn mode_weights(
 /// candidate simulates only them: each run of rows of positive weight (from `from` on), preceded
 /// by the `lag` measured rows it starts from (weight 0). Runs closer than `lag` rows share the rows
 /// between them. Scoring a local model of lag ≤ `lag` on the cut-out gives the same errors as on
-/// the whole record, with work proportional to the mode's share of it.
+/// the whole record, with work proportional to the mode's share of it. The columns of the
+/// dictionary terms on the kept rows are evaluated once here, for every candidate.
 struct ModeRows {
     /// The kept rows of every signal column.
     columns: Vec<Vec<f64>>,
     /// The mode's weight on each kept row (0 on the initial-condition rows).
     weights: Vec<f64>,
+    /// The output-free terms of `d_f` on the kept rows.
+    terms: TermColumns,
 }
 
 impl ModeRows {
-    fn new(cols: &[&[f64]], from: usize, lag: usize, w: &[f64]) -> Self {
+    fn new(cols: &[&[f64]], from: usize, lag: usize, w: &[f64], dict: &[Monomial]) -> Self {
         let mut keep: Vec<usize> = Vec::new();
         for (k, wk) in w.iter().enumerate().skip(from.max(lag)) {
             if *wk > 0.0 {
@@ -250,11 +253,14 @@ impl ModeRows {
                 keep.extend(first..=k);
             }
         }
+        let columns: Vec<Vec<f64>> = cols
+            .iter()
+            .map(|c| keep.iter().map(|&k| c[k]).collect())
+            .collect();
+        let refs: Vec<&[f64]> = columns.iter().map(Vec::as_slice).collect();
         Self {
-            columns: cols
-                .iter()
-                .map(|c| keep.iter().map(|&k| c[k]).collect())
-                .collect(),
+            terms: TermColumns::new(&refs, dict),
+            columns,
             weights: keep
                 .iter()
                 .map(|&k| if k >= from { w[k] } else { 0.0 })
@@ -264,10 +270,12 @@ impl ModeRows {
 }
 
 /// Weighted errors of a local model alone on the rows `from..` of `cols` where `w > 0`: free-run
-/// on each contiguous run (initial condition: the measured rows before it), or one-step.
+/// on each contiguous run (initial condition: the measured rows before it), or one-step. `terms`
+/// holds the term columns of `cols`.
 fn mode_errors(
     model: &LocalModel,
     cols: &[&[f64]],
+    terms: &TermColumns,
     from: usize,
     w: &[f64],
     kind: ErrorKind,
@@ -281,7 +289,7 @@ fn mode_errors(
     };
     let out = match kind {
         ErrorKind::Prediction => model.predict(cols),
-        ErrorKind::Simulation => model.simulate_runs(cols, from, |k| w[k] > 0.0),
+        ErrorKind::Simulation => model.simulate_runs_with(cols, terms, from, |k| w[k] > 0.0),
     };
     for k in from.max(model.max_lag())..y.len() {
         if w[k] > 0.0 {
@@ -432,11 +440,12 @@ pub fn fit_multi(
         .iter()
         .zip(&weights)
         .map(|(w_val, w_fit)| {
-            let rows = ModeRows::new(&val_cols, val_from, lag, w_val);
+            let dict = &problem.dictionary;
+            let rows = ModeRows::new(&val_cols, val_from, lag, w_val, dict);
             if rows.weights.iter().any(|w| *w > 0.0) {
                 rows
             } else {
-                ModeRows::new(&fit_cols, fit_rows.start, lag, &w_fit[..fit_rows.end])
+                ModeRows::new(&fit_cols, fit_rows.start, lag, &w_fit[..fit_rows.end], dict)
             }
         })
         .collect();
@@ -458,8 +467,9 @@ pub fn fit_multi(
             };
             let rows = &mode_rows[m];
             let cols: Vec<&[f64]> = rows.columns.iter().map(Vec::as_slice).collect();
-            let errors =
-                |model: &LocalModel| mode_errors(model, &cols, lag, &rows.weights, spec.error);
+            let errors = |model: &LocalModel| {
+                mode_errors(model, &cols, &rows.terms, lag, &rows.weights, spec.error)
+            };
             let out = match multi.search {
                 ModeSearch::Exhaustive => vec![fitting.prefix(s, errors)],
                 ModeSearch::Greedy(greedy) => fitting.greedy(s, greedy, errors),

@@ -12,7 +12,7 @@ use super::hysteresis::HierarchicalSwitch;
 use super::partition::{Partition, PartitionError};
 use super::reweight::{ReweightError, Reweighting};
 use crate::identify::IdentifyError;
-use crate::identify::model::LocalModel;
+use crate::identify::model::{LocalModel, TermColumns};
 use crate::identify::regressors::{Monomial, Regressor};
 
 /// Everything that can be wrong with a multiple model or with the data it is run on.
@@ -400,8 +400,7 @@ impl MultiModel {
     ///   an error.
     ///
     /// The output-free part of every mode is computed first in vectorised passes
-    /// ([`LocalModel::output_free`]; modes whose dictionaries are prefixes of one another share
-    /// the term columns), and so are the weights when every axis reads an input under mixing (a
+    /// ([`LocalModel::output_free`]; the modes share the term columns, [`TermColumns`]), and so are the weights when every axis reads an input under mixing (a
     /// row whose schedule equals the row before's copies its weights); the recursion evaluates
     /// only the output-holding terms of the modes with a non-zero weight and allocates nothing.
     /// (See the type's example.)
@@ -478,27 +477,15 @@ impl MultiModel {
             }
             None => None,
         };
-        // Output-free parts θ_mᵀφ_m(k) of every mode, one vectorised pass each.
-        // Modes whose dictionaries are prefixes of the longest one share its term columns.
+        // Output-free parts θ_mᵀφ_m(k) of every mode, one vectorised pass each; every term
+        // column is evaluated once for all modes.
         let mut bases = vec![vec![0.0; n]; modes];
-        let longest = self
-            .modes
-            .iter()
-            .map(|m| m.dictionary.as_slice())
-            .max_by_key(|d| d.len())
-            .unwrap_or(&[]);
-        let mut shared = Vec::new();
+        let shared = TermColumns::new(columns, self.modes.iter().flat_map(|m| &m.dictionary));
         let recursive: Vec<Recursion> = self
             .modes
             .iter()
             .zip(bases.iter_mut())
-            .map(|(m, base)| {
-                Recursion::new(if longest.starts_with(&m.dictionary) {
-                    m.output_free_shared(columns, start, base, &mut shared)
-                } else {
-                    m.output_free(columns, start, base)
-                })
-            })
+            .map(|(m, base)| Recursion::new(m.output_free_with(columns, start, base, &shared)))
             .collect();
         let mut weights = vec![0.0; n * modes];
         let mut xs = vec![0.0; self.sources.len()];
