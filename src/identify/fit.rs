@@ -14,11 +14,14 @@
 
 use std::ops::Range;
 
+use faer::dyn_stack::{MemBuffer, MemStack};
 use faer::linalg::matmul::matmul;
+use faer::linalg::qr::no_pivoting::factor;
 use faer::linalg::solvers::Solve;
-use faer::{Accum, Mat, Par, Side};
+use faer::{Accum, Mat, MatMut, Par, Side};
 use thiserror::Error;
 
+use super::model::TermColumns;
 use super::regressors::{Monomial, Regressor};
 
 /// Rows per chunk of the regressor matrix.
@@ -90,12 +93,31 @@ pub struct Columns<'a> {
 
 impl Columns<'_> {
     /// Fills `out[(r, c)]` with regressor `c` (and, in the last column, the output) at row
-    /// `rows[r]` (`out` has `rows.len()` rows).
-    fn fill(&self, regs: &[Regressor], rows: &[usize], out: &mut Mat<f64>) {
+    /// `rows[r]` (`out` has `rows.len()` rows). A term held in `terms` (evaluated on these
+    /// columns) is read from there at `k − lag`; the others are evaluated.
+    fn fill(&self, regs: &[Regressor], rows: &[usize], terms: &TermColumns, out: &mut Mat<f64>) {
         let y = self.columns[0];
         for (c, reg) in regs.iter().enumerate() {
-            for (v, &k) in out.col_as_slice_mut(c).iter_mut().zip(rows) {
-                *v = reg.value(self.dict, y, self.columns, k);
+            let col = out.col_as_slice_mut(c);
+            let held = match *reg {
+                Regressor::Term { term, lag } => self
+                    .dict
+                    .get(term)
+                    .and_then(|m| terms.get(m))
+                    .map(|t| (t, lag)),
+                _ => None,
+            };
+            match held {
+                Some((t, lag)) => {
+                    for (v, &k) in col.iter_mut().zip(rows) {
+                        *v = t[k - lag];
+                    }
+                }
+                None => {
+                    for (v, &k) in col.iter_mut().zip(rows) {
+                        *v = reg.value(self.dict, y, self.columns, k);
+                    }
+                }
             }
         }
         for (v, &k) in out.col_as_slice_mut(regs.len()).iter_mut().zip(rows) {
@@ -156,6 +178,18 @@ pub fn grams(
     rows: Range<usize>,
     weights: &[Option<&[f64]>],
 ) -> Vec<Gram> {
+    grams_with(regs, data, &TermColumns::default(), rows, weights)
+}
+
+/// [`grams`] reading the dictionary terms held in `terms` (evaluated on `data.columns`,
+/// [`TermColumns::new`]) instead of evaluating them at every lag again; the same matrices.
+pub fn grams_with(
+    regs: &[Regressor],
+    data: Columns<'_>,
+    terms: &TermColumns,
+    rows: Range<usize>,
+    weights: &[Option<&[f64]>],
+) -> Vec<Gram> {
     let d = regs.len() + 1;
     let mut out: Vec<Gram> = weights
         .iter()
@@ -176,7 +210,7 @@ pub fn grams(
         }
         batch.clear();
         batch.extend(start..start + len);
-        data.fill(regs, &batch, &mut chunk);
+        data.fill(regs, &batch, terms, &mut chunk);
         for (g, w) in out.iter_mut().zip(weights) {
             let block = match w {
                 None => chunk.as_ref(),
@@ -318,6 +352,18 @@ pub fn qr_fit(
     rows: Range<usize>,
     weights: Option<&[f64]>,
 ) -> Result<Solution, FitError> {
+    qr_fit_with(regs, data, &TermColumns::default(), rows, weights)
+}
+
+/// [`qr_fit`] reading the dictionary terms held in `terms` (evaluated on `data.columns`) instead
+/// of evaluating them again; the same solution.
+pub fn qr_fit_with(
+    regs: &[Regressor],
+    data: Columns<'_>,
+    terms: &TermColumns,
+    rows: Range<usize>,
+    weights: Option<&[f64]>,
+) -> Result<Solution, FitError> {
     let k = regs.len();
     let d = k + 1;
     let rows = rows.start.max(largest_lag(regs))..rows.end;
@@ -328,12 +374,16 @@ pub fn qr_fit(
             params: k,
         });
     }
-    let mut r_acc = Mat::<f64>::zeros(0, d);
+    // [R; chunk]: the R factor of the rows so far (`top` rows, upper triangular) above the next
+    // chunk, factored in place
+    let mut stacked = Mat::<f64>::zeros(d + CHUNK, d);
+    let mut top = 0;
     let mut norms = vec![0.0; d];
     let mut chunk = Mat::<f64>::zeros(CHUNK, d);
     // rows of weight 0 add nothing to the factor: they are neither evaluated nor stacked
     let mut kept = rows.clone().filter(|&k| weights.is_none_or(|w| w[k] > 0.0));
     let mut batch = Vec::with_capacity(CHUNK);
+    let mut roots = Vec::with_capacity(CHUNK);
     loop {
         batch.clear();
         batch.extend(kept.by_ref().take(CHUNK));
@@ -343,29 +393,34 @@ pub fn qr_fit(
         if batch.len() != chunk.nrows() {
             chunk = Mat::zeros(batch.len(), d);
         }
-        data.fill(regs, &batch, &mut chunk);
+        data.fill(regs, &batch, terms, &mut chunk);
         if let Some(w) = weights {
+            roots.clear();
+            roots.extend(batch.iter().map(|&k| w[k].sqrt()));
             for c in 0..d {
-                for (v, &k) in chunk.col_as_slice_mut(c).iter_mut().zip(&batch) {
-                    *v *= w[k].sqrt();
+                for (v, r) in chunk.col_as_slice_mut(c).iter_mut().zip(&roots) {
+                    *v *= r;
                 }
             }
         }
         for (c, norm) in norms.iter_mut().enumerate() {
             *norm += chunk.col_as_slice(c).iter().map(|v| v * v).sum::<f64>();
         }
-        let top = r_acc.nrows();
-        let stacked = Mat::<f64>::from_fn(top + batch.len(), d, |i, j| {
-            if i < top {
-                r_acc[(i, j)]
-            } else {
-                chunk[(i - top, j)]
+        let m = top + batch.len();
+        stacked
+            .as_mut()
+            .submatrix_mut(top, 0, batch.len(), d)
+            .copy_from(&chunk);
+        householder_in_place(stacked.as_mut().subrows_mut(0, m));
+        top = m.min(d);
+        // keep R, clear the Householder vectors below its diagonal
+        for j in 0..d {
+            for i in j + 1..top {
+                stacked[(i, j)] = 0.0;
             }
-        });
-        let qr = stacked.qr();
-        let r = qr.thin_R();
-        r_acc = Mat::from_fn(r.nrows(), d, |i, j| if j >= i { r[(i, j)] } else { 0.0 });
+        }
     }
+    let r_acc = stacked.as_ref().subrows(0, top);
     if r_acc.nrows() < d {
         return Err(FitError::TooFewRows {
             rows: nrows,
@@ -388,6 +443,23 @@ pub fn qr_fit(
     }
     let rss = r_acc[(k, k)] * r_acc[(k, k)];
     Ok(Solution { theta, rss })
+}
+
+/// Householder QR of `a` in place (faer, sequential): `R` in the upper triangle, the
+/// Householder vectors below it.
+fn householder_in_place(a: MatMut<'_, f64>) {
+    let (m, n) = a.shape();
+    let block = factor::recommended_block_size::<f64>(m, n);
+    let mut coeffs = Mat::<f64>::zeros(block, m.min(n));
+    let scratch = factor::qr_in_place_scratch::<f64>(m, n, block, Par::Seq, Default::default());
+    let mut mem = MemBuffer::new(scratch);
+    factor::qr_in_place(
+        a,
+        coeffs.as_mut(),
+        Par::Seq,
+        MemStack::new(&mut mem),
+        Default::default(),
+    );
 }
 
 #[cfg(test)]

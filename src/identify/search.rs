@@ -17,7 +17,7 @@ use super::IdentifyError;
 use super::data::Dataset;
 use super::fit::{self, Columns, FitError, Gram};
 use super::metrics::{self, KappaWeights};
-use super::model::{ErrorKind, Indices, LocalModel, Range};
+use super::model::{ErrorKind, Indices, LocalModel, Range, TermColumns};
 use super::regressors::{Monomial, Regressor, Role, Signal, Structure, dictionary};
 
 /// An inclusive range of orders `min..=max`.
@@ -952,13 +952,25 @@ pub fn refit(
     rows: Rows<usize>,
     weights: Option<&[f64]>,
 ) -> bool {
+    refit_with(model, columns, &TermColumns::default(), rows, weights)
+}
+
+/// [`refit`] reading the dictionary terms held in `terms` (evaluated on `columns.columns`,
+/// shared by several refits on the same record) instead of evaluating them again.
+pub fn refit_with(
+    model: &mut LocalModel,
+    columns: Columns<'_>,
+    terms: &TermColumns,
+    rows: Rows<usize>,
+    weights: Option<&[f64]>,
+) -> bool {
     let regs = model.regressors();
     // the model's regressors index its own dictionary (a greedy model's is not a prefix of d_f)
     let columns = Columns {
         dict: &model.dictionary,
         columns: columns.columns,
     };
-    let Ok(sol) = fit::qr_fit(&regs, columns, rows, weights) else {
+    let Ok(sol) = fit::qr_fit_with(&regs, columns, terms, rows, weights) else {
         return false;
     };
     let candidate = LocalModel {

@@ -433,8 +433,16 @@ pub fn fit_multi(
         dict: &problem.dictionary,
         columns: &cols,
     };
+    // every term of d_f on the whole record, read by the Gram pass and every mode's refit
+    let terms = TermColumns::new(&cols, &problem.dictionary);
     let weight_refs: Vec<Option<&[f64]>> = weights.iter().map(|w| Some(w.as_slice())).collect();
-    let grams = fit::grams(&problem.full, columns, fit_rows.clone(), &weight_refs);
+    let grams = fit::grams_with(
+        &problem.full,
+        columns,
+        &terms,
+        fit_rows.clone(),
+        &weight_refs,
+    );
     let fit_cols: Vec<&[f64]> = cols.iter().map(|c| &c[..fit_rows.end]).collect();
     let mode_rows: Vec<ModeRows> = val_weights
         .iter()
@@ -518,7 +526,7 @@ pub fn fit_multi(
     refitted &= winners
         .par_iter_mut()
         .zip(&weights)
-        .map(|(model, w)| search::refit(model, columns, refit_rows.clone(), Some(w)))
+        .map(|(model, w)| search::refit_with(model, columns, &terms, refit_rows.clone(), Some(w)))
         .collect::<Vec<bool>>()
         .into_iter()
         .all(|ok| ok);
