@@ -201,7 +201,8 @@ fn schedule_values(cols: &[&[f64]], signals: &[usize]) -> Vec<Vec<f64>> {
         .collect()
 }
 
-/// Per-mode weights (`modes × rows`) of the schedule values `xs` (one vector per axis).
+/// Per-mode weights (`modes × rows`) of the schedule values `xs` (one vector per axis). A row
+/// whose schedule values equal the row before's (a multi-level input held) copies its weights.
 fn mode_weights(
     partition: &Partition,
     xs: &[Vec<f64>],
@@ -211,11 +212,19 @@ fn mode_weights(
     let modes = partition.modes();
     let mut w = vec![vec![0.0; rows]; modes];
     let mut x = vec![0.0; xs.len()];
+    let mut previous = vec![f64::NAN; xs.len()];
     let mut s = vec![0.0; modes];
     for k in 0..rows {
         for (xi, axis) in x.iter_mut().zip(xs) {
             *xi = axis[k];
         }
+        if k > 0 && x == previous {
+            for wm in &mut w {
+                wm[k] = wm[k - 1];
+            }
+            continue;
+        }
+        previous.copy_from_slice(&x);
         match local {
             LocalFit::Hard => w[partition.mode_of(&x)?][k] = 1.0,
             LocalFit::Weighted => {
