@@ -11,13 +11,17 @@
 //!   `[Φ | Y]` (the `R` factor is updated chunk by chunk), which keeps the accuracy of an
 //!   orthogonal factorisation for ill-conditioned polynomial regressors. The search refits its
 //!   winner this way.
+//! * [`refined_fit`] solves from a Gram matrix that is already there and refines the solution
+//!   against the data (iterative refinement) when the block is well conditioned, reaching the QR
+//!   fit's parameters to rounding; otherwise it is [`qr_fit_with`]. The multiple-model fit refits
+//!   its modes this way, from their Grams.
 
 use std::ops::Range;
 
 use faer::dyn_stack::{MemBuffer, MemStack};
 use faer::linalg::matmul::matmul;
 use faer::linalg::qr::no_pivoting::factor;
-use faer::linalg::solvers::Solve;
+use faer::linalg::solvers::{Llt, Solve};
 use faer::{Accum, Mat, MatMut, Par, Side};
 use thiserror::Error;
 
@@ -269,38 +273,75 @@ pub struct Solution {
 /// # Ok::<(), mmnarx::identify::fit::FitError>(())
 /// ```
 pub fn solve_gram(gram: &Gram, subset: &[usize]) -> Result<Solution, FitError> {
-    let k = subset.len();
-    if gram.rows < k {
-        return Err(FitError::TooFewRows {
-            rows: gram.rows,
-            params: k,
-        });
-    }
+    let normal = Normal::new(gram, subset)?;
     let g = &gram.matrix;
     let yi = gram.regressors();
-    let mut scale = vec![0.0; k];
-    for (i, &si) in subset.iter().enumerate() {
-        let diag = g[(si, si)];
-        if diag <= 0.0 || !diag.is_finite() {
-            return Err(FitError::Collinear { index: i });
-        }
-        scale[i] = 1.0 / diag.sqrt();
-    }
-    let a = Mat::<f64>::from_fn(k, k, |i, j| g[(subset[i], subset[j])] * scale[i] * scale[j]);
-    let b = Mat::<f64>::from_fn(k, 1, |i, _| g[(subset[i], yi)] * scale[i]);
-    let llt = a
-        .llt(Side::Lower)
-        .map_err(|_| first_small_pivot(&a).unwrap_or(FitError::Collinear { index: k - 1 }))?;
-    let l = llt.L();
-    if let Some(i) = (0..k).find(|&i| l[(i, i)] * l[(i, i)] < PIVOT_TOL) {
-        return Err(FitError::Collinear { index: i });
-    }
-    let z = llt.solve(&b);
-    let theta: Vec<f64> = (0..k).map(|i| z[(i, 0)] * scale[i]).collect();
+    let k = subset.len();
+    let b = Mat::<f64>::from_fn(k, 1, |i, _| g[(subset[i], yi)] * normal.scale[i]);
+    let z = normal.llt.solve(&b);
+    let theta: Vec<f64> = (0..k).map(|i| z[(i, 0)] * normal.scale[i]).collect();
     // rss = yᵀy − 2 θᵀΦᵀy + θᵀΦᵀΦθ = yᵀy − bᵀ z (scaled)
     let fit_energy: f64 = (0..k).map(|i| b[(i, 0)] * z[(i, 0)]).sum();
     let rss = (g[(yi, yi)] - fit_energy).max(0.0);
     Ok(Solution { theta, rss })
+}
+
+/// The Jacobi-scaled normal matrix `A = D Φ_Sᵀ W Φ_S D` (`D = diag(Φ_Sᵀ W Φ_S)^{−1/2}`) of the
+/// regressor subset `S` of a Gram matrix, factored by Cholesky with every pivot checked against
+/// [`PIVOT_TOL`].
+struct Normal {
+    a: Mat<f64>,
+    llt: Llt<f64>,
+    scale: Vec<f64>,
+}
+
+impl Normal {
+    fn new(gram: &Gram, subset: &[usize]) -> Result<Self, FitError> {
+        let k = subset.len();
+        if gram.rows < k {
+            return Err(FitError::TooFewRows {
+                rows: gram.rows,
+                params: k,
+            });
+        }
+        let g = &gram.matrix;
+        let mut scale = vec![0.0; k];
+        for (i, &si) in subset.iter().enumerate() {
+            let diag = g[(si, si)];
+            if diag <= 0.0 || !diag.is_finite() {
+                return Err(FitError::Collinear { index: i });
+            }
+            scale[i] = 1.0 / diag.sqrt();
+        }
+        let a = Mat::<f64>::from_fn(k, k, |i, j| g[(subset[i], subset[j])] * scale[i] * scale[j]);
+        let llt = a
+            .llt(Side::Lower)
+            .map_err(|_| first_small_pivot(&a).unwrap_or(FitError::Collinear { index: k - 1 }))?;
+        let l = llt.L();
+        if let Some(i) = (0..k).find(|&i| l[(i, i)] * l[(i, i)] < PIVOT_TOL) {
+            return Err(FitError::Collinear { index: i });
+        }
+        Ok(Self { a, llt, scale })
+    }
+
+    /// The 2-norm condition number of `A` (∞ if an eigenvalue is not positive).
+    fn condition(&self) -> f64 {
+        match self.a.self_adjoint_eigenvalues(Side::Lower) {
+            Ok(ev) => {
+                let lo = ev.iter().copied().fold(f64::INFINITY, f64::min);
+                let hi = ev.iter().copied().fold(0.0, f64::max);
+                if lo > 0.0 { hi / lo } else { f64::INFINITY }
+            }
+            Err(_) => f64::INFINITY,
+        }
+    }
+
+    /// `x = (Φ_Sᵀ W Φ_S)⁻¹ r = D A⁻¹ D r`.
+    fn solve(&self, r: &[f64]) -> Vec<f64> {
+        let b = Mat::<f64>::from_fn(r.len(), 1, |i, _| r[i] * self.scale[i]);
+        let z = self.llt.solve(&b);
+        (0..r.len()).map(|i| z[(i, 0)] * self.scale[i]).collect()
+    }
 }
 
 /// Position of the first pivot that fails in an unpivoted Cholesky of the unit-diagonal `a`.
@@ -379,21 +420,8 @@ pub fn qr_fit_with(
     let mut stacked = Mat::<f64>::zeros(d + CHUNK, d);
     let mut top = 0;
     let mut norms = vec![0.0; d];
-    let mut chunk = Mat::<f64>::zeros(CHUNK, d);
-    // rows of weight 0 add nothing to the factor: they are neither evaluated nor stacked
-    let mut kept = rows.clone().filter(|&k| weights.is_none_or(|w| w[k] > 0.0));
-    let mut batch = Vec::with_capacity(CHUNK);
     let mut roots = Vec::with_capacity(CHUNK);
-    loop {
-        batch.clear();
-        batch.extend(kept.by_ref().take(CHUNK));
-        if batch.is_empty() {
-            break;
-        }
-        if batch.len() != chunk.nrows() {
-            chunk = Mat::zeros(batch.len(), d);
-        }
-        data.fill(regs, &batch, terms, &mut chunk);
+    for_each_chunk(regs, data, terms, rows, weights, |batch, chunk| {
         if let Some(w) = weights {
             roots.clear();
             roots.extend(batch.iter().map(|&k| w[k].sqrt()));
@@ -410,7 +438,7 @@ pub fn qr_fit_with(
         stacked
             .as_mut()
             .submatrix_mut(top, 0, batch.len(), d)
-            .copy_from(&chunk);
+            .copy_from(&*chunk);
         householder_in_place(stacked.as_mut().subrows_mut(0, m));
         top = m.min(d);
         // keep R, clear the Householder vectors below its diagonal
@@ -419,7 +447,7 @@ pub fn qr_fit_with(
                 stacked[(i, j)] = 0.0;
             }
         }
-    }
+    });
     let r_acc = stacked.as_ref().subrows(0, top);
     if r_acc.nrows() < d {
         return Err(FitError::TooFewRows {
@@ -443,6 +471,136 @@ pub fn qr_fit_with(
     }
     let rss = r_acc[(k, k)] * r_acc[(k, k)];
     Ok(Solution { theta, rss })
+}
+
+/// The largest condition number of the scaled normal matrix `A` ([`solve_gram`]) for which
+/// [`refined_fit`] refines the Gram solution rather than fitting by QR: iterative refinement
+/// contracts the error by about `cond(A) · ε` per pass, so up to `1e8` two passes bring it to the
+/// accuracy of the residuals themselves, as a QR fit's.
+pub const REFINE_COND: f64 = 1e8;
+
+/// [`refined_fit`] stops refining once the correction is at most this fraction of `‖θ‖`.
+const REFINE_TOL: f64 = 1e-12;
+
+/// At most this many refinement passes before [`refined_fit`] falls back to QR.
+const REFINE_PASSES: usize = 4;
+
+/// Least squares (4) for the regressors `regs` over `rows` (weights `w`), given `gram`: the Gram
+/// matrix of a regressor set holding them (at the positions `subset`), built on the same rows
+/// with the same weights. When the scaled normal matrix is well conditioned (`cond(A) ≤`
+/// [`REFINE_COND`]) this is the Cholesky solution [`solve_gram`] improved by iterative refinement,
+/// `θ ← θ + (ΦᵀWΦ)⁻¹ ΦᵀW (Y − Φθ)` with the residual recomputed from the data, until the
+/// correction is below `1e-12 ‖θ‖`: the accuracy of the streaming QR [`qr_fit_with`] (the two
+/// agree to rounding, far below 1e-9) for a few passes of `d` multiply-adds per row instead of
+/// QR's `d²`. Otherwise, or if refinement does not settle within four passes, it is that QR fit.
+/// The returned `rss` is the residual sum of squares at the parameters before the last
+/// correction (stationary there: the difference is of second order in it).
+pub fn refined_fit(
+    regs: &[Regressor],
+    data: Columns<'_>,
+    terms: &TermColumns,
+    rows: Range<usize>,
+    weights: Option<&[f64]>,
+    gram: &Gram,
+    subset: &[usize],
+) -> Result<Solution, FitError> {
+    let qr = || qr_fit_with(regs, data, terms, rows.clone(), weights);
+    let normal = match Normal::new(gram, subset) {
+        Ok(normal) if subset.len() == regs.len() && normal.condition() <= REFINE_COND => normal,
+        _ => return qr(),
+    };
+    let yi = gram.regressors();
+    let rhs: Vec<f64> = subset.iter().map(|&s| gram.matrix[(s, yi)]).collect();
+    let mut theta = normal.solve(&rhs);
+    let norm = |v: &[f64]| v.iter().map(|x| x * x).sum::<f64>().sqrt();
+    for _ in 0..REFINE_PASSES {
+        let (gradient, rss) = residual_products(regs, data, terms, rows.clone(), weights, &theta);
+        let delta = normal.solve(&gradient);
+        for (t, d) in theta.iter_mut().zip(&delta) {
+            *t += d;
+        }
+        if !theta.iter().all(|t| t.is_finite()) {
+            break;
+        }
+        if norm(&delta) <= REFINE_TOL * norm(&theta) {
+            return Ok(Solution { theta, rss });
+        }
+    }
+    qr()
+}
+
+/// `(ΦᵀW(Y − Φθ), Σ w (y − φᵀθ)²)` for the regressors `regs` over `rows` (from their largest
+/// lag; rows of weight 0 skipped), in chunks.
+fn residual_products(
+    regs: &[Regressor],
+    data: Columns<'_>,
+    terms: &TermColumns,
+    rows: Range<usize>,
+    weights: Option<&[f64]>,
+    theta: &[f64],
+) -> (Vec<f64>, f64) {
+    let k = regs.len();
+    let mut residual = Vec::with_capacity(CHUNK);
+    let mut gradient = vec![0.0; k];
+    let mut rss = 0.0;
+    for_each_chunk(regs, data, terms, rows, weights, |batch, chunk| {
+        residual.clear();
+        residual.extend_from_slice(chunk.col_as_slice(k));
+        for (j, t) in theta.iter().enumerate() {
+            for (r, v) in residual.iter_mut().zip(chunk.col_as_slice(j)) {
+                *r -= t * v;
+            }
+        }
+        // w · e: the weighted residual the gradient and the rss are built from
+        let weighted: Vec<f64> = match weights {
+            Some(w) => residual.iter().zip(batch).map(|(r, &b)| r * w[b]).collect(),
+            None => residual.clone(),
+        };
+        for (j, g) in gradient.iter_mut().enumerate() {
+            *g += chunk
+                .col_as_slice(j)
+                .iter()
+                .zip(&weighted)
+                .map(|(v, r)| v * r)
+                .sum::<f64>();
+        }
+        rss += residual
+            .iter()
+            .zip(&weighted)
+            .map(|(r, w)| r * w)
+            .sum::<f64>();
+    });
+    (gradient, rss)
+}
+
+/// Calls `f(batch, chunk)` for the rows `rows` of positive weight (from the largest lag of
+/// `regs`), [`CHUNK`] at a time: `chunk` holds the regressors and, last, the output at the rows
+/// `batch` ([`Columns::fill`]). Rows of weight 0 add nothing to a weighted fit: they are not
+/// evaluated.
+fn for_each_chunk(
+    regs: &[Regressor],
+    data: Columns<'_>,
+    terms: &TermColumns,
+    rows: Range<usize>,
+    weights: Option<&[f64]>,
+    mut f: impl FnMut(&[usize], &mut Mat<f64>),
+) {
+    let rows = rows.start.max(largest_lag(regs))..rows.end;
+    let mut kept = rows.filter(|&r| weights.is_none_or(|w| w[r] > 0.0));
+    let mut chunk = Mat::<f64>::zeros(CHUNK, regs.len() + 1);
+    let mut batch = Vec::with_capacity(CHUNK);
+    loop {
+        batch.clear();
+        batch.extend(kept.by_ref().take(CHUNK));
+        if batch.is_empty() {
+            break;
+        }
+        if batch.len() != chunk.nrows() {
+            chunk = Mat::zeros(batch.len(), regs.len() + 1);
+        }
+        data.fill(regs, &batch, terms, &mut chunk);
+        f(&batch, &mut chunk);
+    }
 }
 
 /// Householder QR of `a` in place (faer, sequential): `R` in the upper triangle, the
@@ -578,6 +736,75 @@ mod tests {
             solve_gram(&g0[0], &[0]),
             Err(FitError::Collinear { index: 0 })
         );
+    }
+
+    /// A noisy weighted regression on `u, x` with `x ∈ [0.5, 1)`: its powers `x, x², x³` are
+    /// strongly collinear there, as in a mode of a partition on `x`.
+    fn weighted_record(n: usize) -> (Vec<f64>, Vec<f64>, Vec<f64>, Vec<f64>) {
+        let mut s = 11;
+        let u: Vec<f64> = (0..n).map(|_| lcg(&mut s)).collect();
+        let x: Vec<f64> = (0..n).map(|_| 0.75 + 0.5 * lcg(&mut s)).collect();
+        let mut y = vec![0.0; n];
+        for k in 1..n {
+            y[k] = 0.5 * y[k - 1]
+                + u[k - 1] * (1.0 + x[k - 1])
+                + 0.3 * x[k - 1].powi(3)
+                + 0.01 * lcg(&mut s);
+        }
+        let w: Vec<f64> = (0..n).map(|k| (k % 7) as f64 / 6.0).collect();
+        (y, u, x, w)
+    }
+
+    #[test]
+    fn refined_gram_fit_agrees_with_qr() {
+        let (y, u, x, w) = weighted_record(6000);
+        let cols: Vec<&[f64]> = vec![&y, &u, &x];
+        let dict = dictionary(&[1, 2], 3); // u, x, u·x, x², u·x², x³
+        let mut regs = vec![Regressor::Autoregressive { lag: 1 }, Regressor::Intercept];
+        regs.extend((0..dict.len()).map(|term| Regressor::Term { term, lag: 1 }));
+        let data = Columns {
+            dict: &dict,
+            columns: &cols,
+        };
+        let terms = TermColumns::new(&cols, &dict);
+        let g = grams(&regs, data, 1..6000, &[Some(&w)]).remove(0);
+        // the five-term model (no x³): well conditioned enough to be refined
+        let subset = [0, 1, 2, 3, 4, 5, 6];
+        let sub = &regs[..7];
+        let normal = Normal::new(&g, &subset).unwrap();
+        assert!(normal.condition() > 1e2 && normal.condition() < REFINE_COND);
+        let refined = refined_fit(sub, data, &terms, 1..6000, Some(&w), &g, &subset).unwrap();
+        let qr = qr_fit(sub, data, 1..6000, Some(&w)).unwrap();
+        for (a, b) in refined.theta.iter().zip(&qr.theta) {
+            assert!((a - b).abs() < 1e-12, "{a} vs {b}");
+        }
+        assert!((refined.rss - qr.rss).abs() < 1e-9 * qr.rss);
+        // and closer to QR than the plain Gram solution
+        let plain = solve_gram(&g, &subset).unwrap();
+        let gap = |t: &[f64]| -> f64 { t.iter().zip(&qr.theta).map(|(a, b)| (a - b).abs()).sum() };
+        assert!(gap(&refined.theta) <= gap(&plain.theta));
+    }
+
+    #[test]
+    fn ill_conditioned_refits_are_qr_fits() {
+        // x, x², x³ and u·x² on x ∈ [1.15, 1.3): Cholesky still passes, but cond(A) ~ 1e11
+        let (y, u, x, w) = weighted_record(4000);
+        let x: Vec<f64> = x.iter().map(|v| 1.0 + 0.3 * v).collect();
+        let cols: Vec<&[f64]> = vec![&y, &u, &x];
+        let dict = dictionary(&[1, 2], 3);
+        let mut regs = vec![Regressor::Autoregressive { lag: 1 }, Regressor::Intercept];
+        regs.extend((0..dict.len()).map(|term| Regressor::Term { term, lag: 1 }));
+        let data = Columns {
+            dict: &dict,
+            columns: &cols,
+        };
+        let all: Vec<usize> = (0..regs.len()).collect();
+        let g = grams(&regs, data, 1..4000, &[Some(&w)]).remove(0);
+        assert!(Normal::new(&g, &all).is_ok_and(|n| n.condition() > REFINE_COND));
+        let terms = TermColumns::default();
+        let qr = qr_fit(&regs, data, 1..4000, Some(&w));
+        let refined = refined_fit(&regs, data, &terms, 1..4000, Some(&w), &g, &all);
+        assert_eq!(refined, qr);
     }
 
     #[test]

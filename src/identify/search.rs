@@ -970,7 +970,48 @@ pub fn refit_with(
         dict: &model.dictionary,
         columns: columns.columns,
     };
-    let Ok(sol) = fit::qr_fit_with(&regs, columns, terms, rows, weights) else {
+    keep_if_stable(
+        model,
+        fit::qr_fit_with(&regs, columns, terms, rows, weights),
+    )
+}
+
+/// [`refit_with`] given `gram`, the Gram matrix of `problem.full` on `rows` with `weights` (a
+/// mode's Grams in the multiple-model fit): the model's block of it solved and refined against
+/// the data ([`fit::refined_fit`]) when well conditioned, else the same QR fit. The parameters
+/// agree with [`refit_with`]'s to rounding.
+pub fn refit_from_gram(
+    model: &mut LocalModel,
+    problem: &Problem,
+    gram: &Gram,
+    columns: Columns<'_>,
+    terms: &TermColumns,
+    rows: Rows<usize>,
+    weights: Option<&[f64]>,
+) -> bool {
+    // the model's terms as positions in d_f (a greedy model's are not a prefix)
+    let subset = model
+        .dictionary
+        .iter()
+        .map(|m| problem.dictionary.iter().position(|d| d == m))
+        .collect::<Option<Vec<usize>>>()
+        .and_then(|t| problem.subset_with(&model.structure, &t));
+    let Some(subset) = subset else {
+        return refit_with(model, columns, terms, rows, weights);
+    };
+    let regs = model.regressors();
+    let columns = Columns {
+        dict: &model.dictionary,
+        columns: columns.columns,
+    };
+    let sol = fit::refined_fit(&regs, columns, terms, rows, weights, gram, &subset);
+    keep_if_stable(model, sol)
+}
+
+/// Keeps the parameters of `sol` in `model` if it is a solution and the model stays stable with
+/// them; returns whether it did.
+fn keep_if_stable(model: &mut LocalModel, sol: Result<fit::Solution, FitError>) -> bool {
+    let Ok(sol) = sol else {
         return false;
     };
     let candidate = LocalModel {

@@ -31,7 +31,7 @@ use super::mixing::{MixingError, MultiModel, Switching};
 use super::partition::{Axis, Partition, PartitionError, default_buffer};
 use crate::identify::IdentifyError;
 use crate::identify::data::Dataset;
-use crate::identify::fit::{self, Columns};
+use crate::identify::fit::{self, Columns, Gram};
 use crate::identify::metrics;
 use crate::identify::model::{ErrorKind, LocalModel, TermColumns};
 use crate::identify::regressors::{Monomial, Structure};
@@ -313,8 +313,10 @@ fn mode_errors(
 
 /// Fits a multiple model: the partition of `multi`, one structure search per mode (exhaustive or
 /// greedy as [`MultiSpec::search`] says; candidates from `spec`, κ scored as `validation` says,
-/// see the module documentation), the winners refitted by weighted QR on the whole record as
-/// [`search::search`] does. `progress` is called once per finished candidate of any mode (per
+/// see the module documentation), the winners refitted on the whole record as
+/// [`search::search`] does: from the mode's Gram matrix of those rows, refined against the data,
+/// when it is well conditioned, else by weighted QR ([`search::refit_from_gram`]; the same
+/// parameters to rounding). `progress` is called once per finished candidate of any mode (per
 /// finished order triple with the greedy search, [`Problem::orders`]).
 ///
 /// ```
@@ -530,12 +532,30 @@ pub fn fit_multi(
         .map(|(a, b)| a - b)
         .collect();
     let whole = matches!(validation, Validation::Fraction(_)) && spec.refit;
+    // the Grams of the refit rows: the fitting rows' plus the validation tail's
+    let summed: Vec<Gram>;
+    let refit_grams: &[Gram] = if whole {
+        let tail = fit::grams_with(
+            &problem.full,
+            columns,
+            &terms,
+            fit_rows.end..n,
+            &weight_refs,
+        );
+        summed = grams.iter().zip(&tail).map(|(a, b)| a.add(b)).collect();
+        &summed
+    } else {
+        &grams
+    };
     let refit_rows: Rows<usize> = if whole { lag..n } else { fit_rows };
     let mut refitted = whole;
     refitted &= winners
         .par_iter_mut()
-        .zip(&weights)
-        .map(|(model, w)| search::refit_with(model, columns, &terms, refit_rows.clone(), Some(w)))
+        .zip(weights.par_iter().zip(refit_grams))
+        .map(|(model, (w, gram))| {
+            let rows = refit_rows.clone();
+            search::refit_from_gram(model, &problem, gram, columns, &terms, rows, Some(w))
+        })
         .collect::<Vec<bool>>()
         .into_iter()
         .all(|ok| ok);
