@@ -17,7 +17,7 @@ use super::IdentifyError;
 use super::data::Dataset;
 use super::fit::{self, Columns, FitError, Gram};
 use super::metrics::{self, KappaWeights};
-use super::model::{ErrorKind, Indices, LocalModel, Range};
+use super::model::{ErrorKind, Indices, LocalModel, Range, TermColumns};
 use super::regressors::{Monomial, Regressor, Role, Signal, Structure, dictionary};
 
 /// An inclusive range of orders `min..=max`.
@@ -952,13 +952,66 @@ pub fn refit(
     rows: Rows<usize>,
     weights: Option<&[f64]>,
 ) -> bool {
+    refit_with(model, columns, &TermColumns::default(), rows, weights)
+}
+
+/// [`refit`] reading the dictionary terms held in `terms` (evaluated on `columns.columns`,
+/// shared by several refits on the same record) instead of evaluating them again.
+pub fn refit_with(
+    model: &mut LocalModel,
+    columns: Columns<'_>,
+    terms: &TermColumns,
+    rows: Rows<usize>,
+    weights: Option<&[f64]>,
+) -> bool {
     let regs = model.regressors();
     // the model's regressors index its own dictionary (a greedy model's is not a prefix of d_f)
     let columns = Columns {
         dict: &model.dictionary,
         columns: columns.columns,
     };
-    let Ok(sol) = fit::qr_fit(&regs, columns, rows, weights) else {
+    keep_if_stable(
+        model,
+        fit::qr_fit_with(&regs, columns, terms, rows, weights),
+    )
+}
+
+/// [`refit_with`] given `gram`, the Gram matrix of `problem.full` on `rows` with `weights` (a
+/// mode's Grams in the multiple-model fit): the model's block of it solved and refined against
+/// the data ([`fit::refined_fit`]) when well conditioned, else the same QR fit. The parameters
+/// agree with [`refit_with`]'s to rounding.
+pub fn refit_from_gram(
+    model: &mut LocalModel,
+    problem: &Problem,
+    gram: &Gram,
+    columns: Columns<'_>,
+    terms: &TermColumns,
+    rows: Rows<usize>,
+    weights: Option<&[f64]>,
+) -> bool {
+    // the model's terms as positions in d_f (a greedy model's are not a prefix)
+    let subset = model
+        .dictionary
+        .iter()
+        .map(|m| problem.dictionary.iter().position(|d| d == m))
+        .collect::<Option<Vec<usize>>>()
+        .and_then(|t| problem.subset_with(&model.structure, &t));
+    let Some(subset) = subset else {
+        return refit_with(model, columns, terms, rows, weights);
+    };
+    let regs = model.regressors();
+    let columns = Columns {
+        dict: &model.dictionary,
+        columns: columns.columns,
+    };
+    let sol = fit::refined_fit(&regs, columns, terms, rows, weights, gram, &subset);
+    keep_if_stable(model, sol)
+}
+
+/// Keeps the parameters of `sol` in `model` if it is a solution and the model stays stable with
+/// them; returns whether it did.
+fn keep_if_stable(model: &mut LocalModel, sol: Result<fit::Solution, FitError>) -> bool {
+    let Ok(sol) = sol else {
         return false;
     };
     let candidate = LocalModel {

@@ -33,10 +33,10 @@ use super::partition::{Axis, Partition, PartitionError, default_buffer};
 use super::refine::RefineError;
 use crate::identify::IdentifyError;
 use crate::identify::data::Dataset;
-use crate::identify::fit::{self, Columns};
+use crate::identify::fit::{self, Columns, Gram};
 use crate::identify::metrics;
-use crate::identify::model::{ErrorKind, LocalModel};
-use crate::identify::regressors::Structure;
+use crate::identify::model::{ErrorKind, LocalModel, TermColumns};
+use crate::identify::regressors::{Monomial, Structure};
 use crate::identify::search::{
     self, Entry, Fitting, Greedy, Problem, Scored, ScoredErrors, SearchSpec, Split, Status,
     Validation,
@@ -210,7 +210,8 @@ fn schedule_values(cols: &[&[f64]], signals: &[usize]) -> Vec<Vec<f64>> {
         .collect()
 }
 
-/// Per-mode weights (`modes × rows`) of the schedule values `xs` (one vector per axis).
+/// Per-mode weights (`modes × rows`) of the schedule values `xs` (one vector per axis). A row
+/// whose schedule values equal the row before's (a multi-level input held) copies its weights.
 pub(crate) fn mode_weights(
     partition: &Partition,
     xs: &[Vec<f64>],
@@ -220,11 +221,19 @@ pub(crate) fn mode_weights(
     let modes = partition.modes();
     let mut w = vec![vec![0.0; rows]; modes];
     let mut x = vec![0.0; xs.len()];
+    let mut previous = vec![f64::NAN; xs.len()];
     let mut s = vec![0.0; modes];
     for k in 0..rows {
         for (xi, axis) in x.iter_mut().zip(xs) {
             *xi = axis[k];
         }
+        if k > 0 && x == previous {
+            for wm in &mut w {
+                wm[k] = wm[k - 1];
+            }
+            continue;
+        }
+        previous.copy_from_slice(&x);
         match local {
             LocalFit::Hard => w[partition.mode_of(&x)?][k] = 1.0,
             LocalFit::Weighted => {
@@ -242,16 +251,19 @@ pub(crate) fn mode_weights(
 /// candidate simulates only them: each run of rows of positive weight (from `from` on), preceded
 /// by the `lag` measured rows it starts from (weight 0). Runs closer than `lag` rows share the rows
 /// between them. Scoring a local model of lag ≤ `lag` on the cut-out gives the same errors as on
-/// the whole record, with work proportional to the mode's share of it.
+/// the whole record, with work proportional to the mode's share of it. The columns of the
+/// dictionary terms on the kept rows are evaluated once here, for every candidate.
 struct ModeRows {
     /// The kept rows of every signal column.
     columns: Vec<Vec<f64>>,
     /// The mode's weight on each kept row (0 on the initial-condition rows).
     weights: Vec<f64>,
+    /// The output-free terms of `d_f` on the kept rows.
+    terms: TermColumns,
 }
 
 impl ModeRows {
-    fn new(cols: &[&[f64]], from: usize, lag: usize, w: &[f64]) -> Self {
+    fn new(cols: &[&[f64]], from: usize, lag: usize, w: &[f64], dict: &[Monomial]) -> Self {
         let mut keep: Vec<usize> = Vec::new();
         for (k, wk) in w.iter().enumerate().skip(from.max(lag)) {
             if *wk > 0.0 {
@@ -259,11 +271,14 @@ impl ModeRows {
                 keep.extend(first..=k);
             }
         }
+        let columns: Vec<Vec<f64>> = cols
+            .iter()
+            .map(|c| keep.iter().map(|&k| c[k]).collect())
+            .collect();
+        let refs: Vec<&[f64]> = columns.iter().map(Vec::as_slice).collect();
         Self {
-            columns: cols
-                .iter()
-                .map(|c| keep.iter().map(|&k| c[k]).collect())
-                .collect(),
+            terms: TermColumns::new(&refs, dict),
+            columns,
             weights: keep
                 .iter()
                 .map(|&k| if k >= from { w[k] } else { 0.0 })
@@ -273,10 +288,12 @@ impl ModeRows {
 }
 
 /// Weighted errors of a local model alone on the rows `from..` of `cols` where `w > 0`: free-run
-/// on each contiguous run (initial condition: the measured rows before it), or one-step.
+/// on each contiguous run (initial condition: the measured rows before it), or one-step. `terms`
+/// holds the term columns of `cols`.
 fn mode_errors(
     model: &LocalModel,
     cols: &[&[f64]],
+    terms: &TermColumns,
     from: usize,
     w: &[f64],
     kind: ErrorKind,
@@ -290,7 +307,7 @@ fn mode_errors(
     };
     let out = match kind {
         ErrorKind::Prediction => model.predict(cols),
-        ErrorKind::Simulation => model.simulate_runs(cols, from, |k| w[k] > 0.0),
+        ErrorKind::Simulation => model.simulate_runs_with(cols, terms, from, |k| w[k] > 0.0),
     };
     for k in from.max(model.max_lag())..y.len() {
         if w[k] > 0.0 {
@@ -305,8 +322,10 @@ fn mode_errors(
 
 /// Fits a multiple model: the partition of `multi`, one structure search per mode (exhaustive or
 /// greedy as [`MultiSpec::search`] says; candidates from `spec`, κ scored as `validation` says,
-/// see the module documentation), the winners refitted by weighted QR on the whole record as
-/// [`search::search`] does. `progress` is called once per finished candidate of any mode (per
+/// see the module documentation), the winners refitted on the whole record as
+/// [`search::search`] does: from the mode's Gram matrix of those rows, refined against the data,
+/// when it is well conditioned, else by weighted QR ([`search::refit_from_gram`]; the same
+/// parameters to rounding). `progress` is called once per finished candidate of any mode (per
 /// finished order triple with the greedy search, [`Problem::orders`]).
 ///
 /// ```
@@ -396,18 +415,27 @@ pub fn fit_multi(
         dict: &problem.dictionary,
         columns: &cols,
     };
+    // every term of d_f on the whole record, read by the Gram pass and every mode's refit
+    let terms = TermColumns::new(&cols, &problem.dictionary);
     let weight_refs: Vec<Option<&[f64]>> = weights.iter().map(|w| Some(w.as_slice())).collect();
-    let grams = fit::grams(&problem.full, columns, fit_rows.clone(), &weight_refs);
+    let grams = fit::grams_with(
+        &problem.full,
+        columns,
+        &terms,
+        fit_rows.clone(),
+        &weight_refs,
+    );
     let fit_cols: Vec<&[f64]> = cols.iter().map(|c| &c[..fit_rows.end]).collect();
     let mode_rows: Vec<ModeRows> = val_weights
         .iter()
         .zip(&weights)
         .map(|(w_val, w_fit)| {
-            let rows = ModeRows::new(&val_cols, val_from, lag, w_val);
+            let dict = &problem.dictionary;
+            let rows = ModeRows::new(&val_cols, val_from, lag, w_val, dict);
             if rows.weights.iter().any(|w| *w > 0.0) {
                 rows
             } else {
-                ModeRows::new(&fit_cols, fit_rows.start, lag, &w_fit[..fit_rows.end])
+                ModeRows::new(&fit_cols, fit_rows.start, lag, &w_fit[..fit_rows.end], dict)
             }
         })
         .collect();
@@ -429,8 +457,9 @@ pub fn fit_multi(
             };
             let rows = &mode_rows[m];
             let cols: Vec<&[f64]> = rows.columns.iter().map(Vec::as_slice).collect();
-            let errors =
-                |model: &LocalModel| mode_errors(model, &cols, lag, &rows.weights, spec.error);
+            let errors = |model: &LocalModel| {
+                mode_errors(model, &cols, &rows.terms, lag, &rows.weights, spec.error)
+            };
             let out = match multi.search {
                 ModeSearch::Exhaustive => vec![fitting.prefix(s, errors)],
                 ModeSearch::Greedy(greedy) => fitting.greedy(s, greedy, errors),
@@ -471,12 +500,30 @@ pub fn fit_multi(
     }
     let e = validation_errors(&fitted, &val_cols, val_from)?;
     let whole = matches!(validation, Validation::Fraction(_)) && spec.refit;
+    // the Grams of the refit rows: the fitting rows' plus the validation tail's
+    let summed: Vec<Gram>;
+    let refit_grams: &[Gram] = if whole {
+        let tail = fit::grams_with(
+            &problem.full,
+            columns,
+            &terms,
+            fit_rows.end..n,
+            &weight_refs,
+        );
+        summed = grams.iter().zip(&tail).map(|(a, b)| a.add(b)).collect();
+        &summed
+    } else {
+        &grams
+    };
     let refit_rows: Rows<usize> = if whole { lag..n } else { fit_rows };
     let mut refitted = whole;
     refitted &= winners
         .par_iter_mut()
-        .zip(&weights)
-        .map(|(model, w)| search::refit(model, columns, refit_rows.clone(), Some(w)))
+        .zip(weights.par_iter().zip(refit_grams))
+        .map(|(model, (w, gram))| {
+            let rows = refit_rows.clone();
+            search::refit_from_gram(model, &problem, gram, columns, &terms, rows, Some(w))
+        })
         .collect::<Vec<bool>>()
         .into_iter()
         .all(|ok| ok);
