@@ -7,7 +7,9 @@
 # tools on every data set of bench/data and on the synthetic records, collects JSON under
 # target/bench-results/, and writes bench/RESULTS.md (bench/report.py).
 # --quick: Cascaded Tanks, EMPS, synthetic N <= 1e5 (a few minutes).
-# Per real set: the single-model grid, then the multiple-model grid (MULTI_* below).
+# Per real set: the single-model grid, then the multiple-model grid (MULTI_* below), then the
+#   output-error stage (OE_* below: the single-model winner refitted with --output-error, alone and
+#   as a multiple model).
 # --mmnarx-only: reruns only mmnarx and merges with the sysidentpy_*.json already in the results dir
 #   (the full peer run takes ~12 min); --peer-only the converse.
 # The mmnarx binary is taken from cargo's target directory (honours CARGO_TARGET_DIR).
@@ -27,7 +29,7 @@ for a in "$@"; do
         --quick) quick=1 ;;
         --peer-only) run_mm=0 ;;
         --mmnarx-only) run_peer=0 ;;
-        -h|--help) sed -n '2,19p' "$0"; exit 0 ;;
+        -h|--help) sed -n '2,20p' "$0"; exit 0 ;;
         *) echo "run.sh: error: unknown option '$a' (use --quick, --peer-only, --mmnarx-only)" >&2; exit 2 ;;
     esac
 done
@@ -119,6 +121,44 @@ declare -A MULTI_MODES=(
   [wiener_hammerstein]="$MULTI_LONG_MODES"
 )
 declare -A MULTI_SCORE=([cascaded_tanks]=cv_J [emps]=J [silverbox]=J [wiener_hammerstein]=J)
+# Output-error stage (mmnarx fit --output-error: the parameters refined by Levenberg-Marquardt on the
+# free-run error), run after the least-squares stages of each real set. No new structure choice:
+# both fits start from the winning single-model setting of MM_GRID (its options as recorded in
+# mmnarx_<set>.grid.json, chosen there by validation J).
+#  * single model (mmnarx_oe_<set>): that command line plus --output-error; one fit, no choice.
+#  * multiple model (mmnarx_oe_multi_<set>): that command line plus --output-error --schedule y and
+#    one setting of OE_MODES (zones, buffer, shrinkage mu of the modes toward the global model);
+#    choice rule: smallest validation J of the fit JSON (free run on the last 30 % of the training
+#    record); ties: the earlier setting. Only the winner is simulated on the test set(s).
+# Cascaded Tanks: exactly the grid of tests/cascaded_tanks.rs (output_error_multiple_model_beats_the_
+# single_model), in its order: zones {6, 8, 9, 5|8, 4|6|8} x buffer {0.5, 1} x mu {0.001, 0.01, 0.1}
+# (30 fits, ~0.5 s each). Long records: zones auto:2, auto:3 (default buffer) x mu {0.001, 0.01, 0.1}.
+# Every refinement costs one free run per parameter per iteration, so the grids are cut where a set
+# would take more than ~5 min (measured on the shared 2-core machine): Silverbox (87k rows, 39
+# parameters: ~30 s for the single fit, ~80 s per multiple-model fit) keeps auto:2 only (3 fits);
+# Wiener-Hammerstein (100k rows, 88 parameters) gets the single model only: its one fit takes ~190 s,
+# and a multiple-model fit costs ~3x its single fit on EMPS and Silverbox (2 modes = twice the
+# parameters), i.e. ~10 min for one setting. An empty OE_MODES entry = output-error single model only.
+OE_MU="0.001 0.01 0.1"
+oe_grid() {  # "Z1;Z2" "B1;B2" -> zones x buffer x mu settings, ';'-separated ('-' = default buffer)
+    local out="" z b m zs=() bs=()
+    IFS=';' read -r -a zs <<< "$1"; IFS=';' read -r -a bs <<< "$2"
+    for z in "${zs[@]}"; do
+        for b in "${bs[@]}"; do
+            [[ $b == "-" ]] && b=""
+            for m in $OE_MU; do
+                out+="${out:+;}--zones $z${b:+ --buffer $b} --shrink $m"
+            done
+        done
+    done
+    echo "$out"
+}
+declare -A OE_MODES=(
+  [cascaded_tanks]="$(oe_grid "6;8;9;5,8;4,6,8" "0.5;1")"
+  [emps]="$(oe_grid "auto:2;auto:3" "-")"
+  [silverbox]="$(oe_grid "auto:2" "-")"
+  [wiener_hammerstein]=""
+)
 SYNTH_N_ALL=(1000 10000 100000 1000000)
 SYNTH_W=10
 SYNTH_PEER_GRID=(--ylags 1,2,3 --xlags 1,2 --degrees 2 --term-counts 2,3,4,5,6,8,10)
@@ -234,6 +274,20 @@ cross() {  # "a;b" "c;d" -> "a c;a d;b c;b d" ('-' = empty)
     echo "$out"
 }
 
+chosen_options() {  # grid.json -> the fit options of its chosen setting (fails if none was chosen)
+    python3 - "$1" <<'PYEOF'
+import json, sys
+try:
+    g = json.load(open(sys.argv[1]))
+except (OSError, ValueError):
+    sys.exit(1)
+opts = [r["options"] for r in g.get("settings", []) if r["index"] == g.get("chosen")]
+if not opts:
+    sys.exit(1)
+print(opts[0])
+PYEOF
+}
+
 run_mmnarx() {  # name train tests base-options grid(';'-separated, '-' = base alone) [score key, default J]
     local name="$1" train="$2" tests="$3" base="$4" grid="$5" key="${6:-J}"
     local out="$res/mmnarx_$name" gdir="$work/mmnarx_$name.grid"
@@ -344,6 +398,20 @@ for row in "${DATASETS[@]}"; do
                 "$(cross "${MULTI_DICT[$name]}" "${MULTI_MODES[$name]}")" "${MULTI_SCORE[$name]}"
         else
             log "mmnarx fit has no --schedule: skipping the multiple-model stage"
+        fi
+    fi
+    if [[ $mm_ok == 1 && -v OE_MODES[$name] ]]; then
+        if ! grep -q -- "--output-error" <<< "$fit_help"; then
+            log "mmnarx fit has no --output-error: skipping the output-error stage"
+        elif ! winner="$(chosen_options "$res/mmnarx_$name.grid.json")"; then
+            log "mmnarx $name: no single-model winner: skipping the output-error stage"
+        else
+            run_mmnarx "oe_$name" "$train" "$tests" "$winner --output-error" "-"
+            if [[ -n ${OE_MODES[$name]} ]]; then
+                run_mmnarx "oe_multi_$name" "$train" "$tests" "$winner --output-error --schedule y" "${OE_MODES[$name]}" J
+            else
+                log "mmnarx $name: no output-error multiple-model grid (OE_MODES): single model only"
+            fi
         fi
     fi
 done
