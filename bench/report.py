@@ -66,9 +66,10 @@ def grid_info(res, name):
     return load(os.path.join(res, f"mmnarx_{name}.grid.json"))
 
 
-def multi_rmse(res, name, test, unit):
-    """(rmse in unit or None, diverged?) of the chosen multiple model on one test set; None if not run."""
-    d = load(os.path.join(res, f"mmnarx_multi_{name}.{test}.sim.json"))
+def stage_rmse(res, stage, test, unit):
+    """(rmse in unit or None, diverged?) of the chosen model of one stage (run.sh's mmnarx_<stage>.*,
+    e.g. multi_emps, oe_emps) on one test set; None if not run."""
+    d = load(os.path.join(res, f"mmnarx_{stage}.{test}.sim.json"))
     if d is None:
         return None
     if d.get("diverged"):
@@ -76,11 +77,41 @@ def multi_rmse(res, name, test, unit):
     return (d["rmse"] * SCALE[unit], False) if d.get("rmse") is not None else None
 
 
-def multi_cell(res, name, test, unit):
-    r = multi_rmse(res, name, test, unit)
+def stage_cell(res, stage, test, unit):
+    r = stage_rmse(res, stage, test, unit)
     if r is None:
-        return "no setting fitted" if grid_info(res, f"multi_{name}") else "pending"
+        return "no setting fitted" if grid_info(res, stage) else "pending"
     return "diverged" if r[1] else f"{f(r[0])} {unit}"
+
+
+def multi_rmse(res, name, test, unit):
+    """(rmse in unit or None, diverged?) of the chosen multiple model on one test set; None if not run."""
+    return stage_rmse(res, f"multi_{name}", test, unit)
+
+
+def multi_cell(res, name, test, unit):
+    return stage_cell(res, f"multi_{name}", test, unit)
+
+
+def chosen_row(g):
+    """The chosen setting of a grid (run.sh's grid.json) or None."""
+    return next((r for r in (g or {}).get("settings", []) if r["index"] == g.get("chosen")), None)
+
+
+def j_text(v, unit):
+    return f"{f(v * SCALE[unit])} {unit}" if v is not None else "—"
+
+
+def oe_base(res, name):
+    """The options every output-error fit of a set starts with: the single-model winner's (run.sh)."""
+    ch = chosen_row(grid_info(res, name))
+    return (ch["options"] + " --output-error") if ch else ""
+
+
+def oe_setting(res, name, options):
+    """An output-error multiple-model setting without the winner's options: schedule, zones, buffer, μ."""
+    base = oe_base(res, name)
+    return options[len(base):].strip() if base and options.startswith(base) else options
 
 
 def modes_text(modes, unit):
@@ -95,6 +126,11 @@ def common_prefix(g):
         return ""
     pre = os.path.commonprefix(opts)
     return pre[: pre.rfind(" --") + 1].strip() if " --" in pre else ""
+
+
+def target_of(an):
+    """The published polynomial NARX figure of a set's anchors, or None."""
+    return (an.get("polynomial_narx") or {}).get("rmse")
 
 
 def machine_file(path):
@@ -147,7 +183,11 @@ def main():
           "the rolling-origin `J_cv` (`--cv 3`) on the short Cascaded Tanks record (the grid and rule of "
           "`tests/cascaded_tanks.rs`), the fit's mixed free-run validation `J` on the last 30 % of the long records "
           "(EMPS, Silverbox, Wiener–Hammerstein). Where it misses is stated under \"Targets missed\".\n")
-    else:
+    if have_multi and any(grid_info(res, f"oe_{n}") for n, *_ in REAL):
+        w("> **Output-error mmnarx** (`mmnarx fit ... --output-error`): the winning single-model setting refitted "
+          "with its parameters refined on the free-run error, alone and as a multiple model shrunk toward it; "
+          "table and choice rule under \"Output-error stage\".\n")
+    if not have_multi:
         w("> **Multiple-model mmnarx: pending.** No multiple-model results in this results directory "
           "(the binary has no `--schedule`, or the stage was not run); the multiple-model column reads \"pending\".\n")
 
@@ -184,6 +224,48 @@ def main():
           f"{secs(ptot)} | {secs(gt) if gt is not None else 'pending'} ({secs(wall)}) | "
           f"{(f(sp, 3) + '×') if sp else '—'} | {mgt} |")
     w("")
+    # ------------------------------------------------------------------ output-error stage
+    have_oe = any(grid_info(res, f"oe_{n}") or grid_info(res, f"oe_multi_{n}") for n, *_ in REAL)
+    if have_oe:
+        w("## Output-error stage\n")
+        w("The winning single-model setting above refitted with `--output-error` (its parameters refined by "
+          "Levenberg–Marquardt on the free-run error, from the least-squares estimate), alone and as a multiple "
+          "model (`--schedule y --zones Z --buffer B --shrink μ`: every mode starts as the refined global model and "
+          "is shrunk toward it by μ), the multiple model's setting chosen by the smallest validation `J` of the fit "
+          "(free run on the last 30 % of the training record; grids in `bench/run.sh`, `OE_*`). Main test set, "
+          "free-run RMSE; the least-squares columns repeat the main table. Validation J of the chosen fits, "
+          "least-squares single / output-error single / output-error multiple (each the free run of the model "
+          "fitted on the first 70 %, before the whole-record refit). Fit time: wall time of the one output-error "
+          "single fit; of the whole output-error multiple grid (in brackets its chosen fit). The bench does not "
+          "choose between least squares and output error (both are reported): the refined model's validation J "
+          "can exceed the least-squares J of the same structure while its test RMSE is lower, so validation "
+          "alone would not have picked output error there.\n")
+        w("| data set | test | mmnarx single (LS) | mmnarx multiple (LS) | single, output error | "
+          "multiple, output error | chosen multiple setting | polynomial NARX (published) | "
+          "validation J: LS / OE single / OE multiple | output-error single fit | output-error multiple fit: grid (chosen) |")
+        w("| --- | --- | ---: | ---: | ---: | ---: | --- | ---: | ---: | ---: | ---: |")
+        for name, title, unit, tests, main_test in REAL:
+            og, omg = grid_info(res, f"oe_{name}"), grid_info(res, f"oe_multi_{name}")
+            if og is None and omg is None:
+                continue
+            ms = load(os.path.join(res, f"mmnarx_{name}.{main_test}.sim.json"))
+            mr = ms["rmse"] * SCALE[unit] if ms and ms.get("rmse") is not None else None
+            an = (anchors.get(name, {}).get("polynomial_narx") or {}).get("rmse")
+            mmfit = load(os.path.join(res, f"mmnarx_{name}.fit.json")) or {}
+            och, omch = chosen_row(og), chosen_row(omg)
+            owall, _ = mm_time(res, f"oe_{name}")
+            omwall, _ = mm_time(res, f"oe_multi_{name}")
+            setting = oe_setting(res, name, omch["options"]) if omch else "—"
+            js = " / ".join(j_text(v, unit) for v in (mmfit.get("J"), (och or {}).get("J"), (omch or {}).get("J")))
+            w(f"| {title} | {main_test} | {f(mr) + ' ' + unit if mr is not None else 'pending'} | "
+              f"{multi_cell(res, name, main_test, unit)} | {stage_cell(res, f'oe_{name}', main_test, unit)} | "
+              f"{stage_cell(res, f'oe_multi_{name}', main_test, unit) if omg or og is None else 'not run'} | "
+              f"{'`' + setting + '`' if omg else '—'} | "
+              f"{f(an) + ' ' + unit if an is not None else '—'} | {js} | "
+              f"{secs(owall) if och else ('failed' if og else 'pending')} | "
+              f"{(secs(omg['grid_wall_seconds']) + ' (' + secs(omwall) + ')') if omch else ('no setting fitted' if omg else 'not run')} |")
+        w("")
+
     w("## Protocol (identical for both tools)\n")
     w("* Same training file, same test files (`bench/data/`, gzipped copies of the official splits).")
     w("* Settings chosen on the last 30 % of the training record only (free-run RMSE on that tail); "
@@ -207,6 +289,17 @@ def main():
       "the single-model dictionary grid × zones {auto:2, auto:3}, weighted, default buffers (16 fits), chosen by the "
       "smallest mixed free-run validation `J` on the last 30 %. Settings the fit refuses (a mode with too few samples "
       "or no stable candidate) drop out. Only the winner is simulated on the test sets.")
+    if have_oe:
+        w("* mmnarx (output error, `mmnarx fit ... --output-error`): no new structure choice. Single model: the chosen "
+          "single-model command line plus `--output-error` (its parameters refined by Levenberg–Marquardt on the free-run "
+          "error, from the least-squares estimate, on the first 70 % for the validation J, then on the whole record). "
+          "Multiple model: the same plus `--schedule y --zones Z [--buffer B] --shrink μ` (every mode a copy of the refined "
+          "global model, shrunk toward it by μ): Cascaded Tanks the grid of `tests/cascaded_tanks.rs` "
+          "(`output_error_multiple_model_beats_the_single_model`: zones {6, 8, 9, 5|8, 4|6|8} × buffer {0.5, 1} × "
+          "μ {0.001, 0.01, 0.1}, 30 fits); EMPS zones {auto:2, auto:3} × μ {0.001, 0.01, 0.1}, default buffer; "
+          "Silverbox auto:2 × the same μ; Wiener–Hammerstein none, single model only (the grids cut to keep each "
+          "set's output-error stage within about 5 min, `OE_MODES`); chosen by the smallest validation `J` of the fit "
+          "(free run, last 30 %), ties: the earlier setting. Only the winner is simulated on the test sets.")
     w("* SysIdentPy grid: ylag × xlag × degree (2, 3) × n_terms; FROLS with `LeastSquares`, one FROLS run "
       "per (ylag, xlag, degree) with the largest n_terms, every smaller n_terms evaluated as its prefix "
       "(FROLS is greedy, so that is the model FROLS returns for that n_terms).")
@@ -325,6 +418,93 @@ def main():
                   f"{' / '.join(f'({m.get(chr(110))}, {m.get(chr(112))}, {m.get(chr(110) + chr(107))}, {m.get(chr(108))})' for m in r.get('modes') or [])} | "
                   f"{secs(r['wall_seconds'])} |")
             w("")
+        og, omg = grid_info(res, f"oe_{name}"), grid_info(res, f"oe_multi_{name}")
+        oe_misses = []
+        if og or omg:
+            w("Output-error stage (the chosen single-model setting above refitted with `--output-error`; "
+              "table `OE_*` in `bench/run.sh`):\n")
+            w("| test set | single (LS) | single, output error | multiple (LS) | multiple, output error |")
+            w("| --- | ---: | ---: | ---: | ---: |")
+            for t in tests:
+                ms = load(os.path.join(res, f"mmnarx_{name}.{t}.sim.json"))
+                mr = ms.get("rmse") * SCALE[unit] if ms and ms.get("rmse") is not None else None
+                w(f"| {t} | {f(mr) if mr is not None else 'pending'} | "
+                  + " | ".join(stage_cell(res, st, t, unit).removesuffix(' ' + unit) if grid_info(res, st) else "not run"
+                               for st in (f"oe_{name}", f"multi_{name}", f"oe_multi_{name}")) + " |")
+            w("")
+            base = oe_base(res, name)
+            w(f"All output-error fits: `{base}` + the setting shown.")
+            och = chosen_row(og)
+            owall, okib = mm_time(res, f"oe_{name}")
+            if och:
+                w(f"Single model, output error: one fit (no choice); n={och['modes'][0].get('n')}, "
+                  f"p={och['modes'][0].get('p')}, nk={och['modes'][0].get('nk')}, l={och['modes'][0].get('l')} "
+                  f"(the structure of the least-squares search); validation J {j_text(och.get('J'), unit)} "
+                  f"(least squares, same structure: {j_text((mmfit or {}).get('J'), unit)}); fit wall {secs(owall)}, "
+                  f"peak {mib(okib)}.")
+            elif og:
+                why = "; ".join(fr["reason"] for fr in og.get("failed", [])) or "no finite validation J"
+                w(f"Single model, output error: the fit failed: `{why}`.")
+            omch = chosen_row(omg)
+            if og and not omg:
+                w("Multiple model, output error: not run (empty `OE_MODES` entry in `bench/run.sh`: one fit of it "
+                  "would take several times the single fit above, beyond the stage's ~5 min budget).")
+            if omg:
+                nf = len(omg.get("failed", []))
+                w(f"Multiple model, output error: {len(omg['settings'])} of {len(omg['settings']) + nf} settings fitted; "
+                  f"choice: {omg['rule']}.")
+            if omch:
+                omwall, omkib = mm_time(res, f"oe_multi_{name}")
+                w(f"Chosen: `{oe_setting(res, name, omch['options'])}` — zones {omch.get('zones')}, buffers "
+                  f"{omch.get('buffers')}; validation J {j_text(omch.get('J'), unit)}; chosen fit wall {secs(omwall)}, "
+                  f"peak {mib(omkib)}; whole grid {secs(omg['grid_wall_seconds'])}, peak {mib(omg['grid_peak_rss_kib'])}.")
+            for st in (f"oe_{name}", f"oe_multi_{name}"):
+                for t in tests:
+                    d = load(os.path.join(res, f"mmnarx_{st}.{t}.sim.json"))
+                    if d and d.get("diverged"):
+                        w(f"On {t} the chosen {'multiple' if 'multi' in st else 'single'} output-error model "
+                          f"diverged: `{d.get('reason')}`.")
+            if name == "cascaded_tanks" and omg:
+                w("(`tests/cascaded_tanks.rs` pins 0.3876 V for the single and 0.3624 V for the multiple output-error "
+                  "model (zones 9, buffer 1, μ 0.001) through the library with its own structure search, nk fixed at "
+                  "its default 1 (it finds n=2, p=3); the bench reuses its single-model winner, searched over nk 0..1, "
+                  "hence another structure and other figures.)")
+            w("")
+            if omg:
+                w("Output-error multiple-model grid (sorted by validation J; the test set is read only for the chosen row):\n")
+                w("| # | setting | validation J | fit wall |")
+                w("| ---: | --- | ---: | ---: |")
+                for r in sorted(omg["settings"], key=lambda r: (r["score"] if r.get("score") is not None else math.inf,
+                                                                r["index"])):
+                    mark = " **chosen**" if r["index"] == omg.get("chosen") else ""
+                    w(f"| {r['index']}{mark} | `{oe_setting(res, name, r['options'])}` | "
+                      f"{j_text(r.get('J'), unit) if r.get('J') is not None else 'unstable'} | {secs(r['wall_seconds'])} |")
+                for fr in omg.get("failed", []):
+                    w(f"| {fr['index']} | `{oe_setting(res, name, fr['options'])}` | failed: {fr['reason']} | |")
+                w("")
+            # where output error does not help (main test set); listed after the least-squares misses
+            oe_main = stage_rmse(res, f"oe_{name}", main_test, unit)
+            oem_main = stage_rmse(res, f"oe_multi_{name}", main_test, unit)
+            for label, r, ref, ref_label in (("single", oe_main, mm_main, "the least-squares single model"),
+                                             ("multiple", oem_main, mm_multi[0] if mm_multi and not mm_multi[1] else None,
+                                              "the least-squares multiple model")):
+                g_ = og if label == "single" else omg
+                if g_ is None:
+                    continue
+                if r is None:
+                    oe_misses.append(f"{title}: output-error {label} model: no setting could be fitted.")
+                elif r[1]:
+                    oe_misses.append(f"{title}: output-error {label} model DIVERGED on test set '{main_test}'.")
+                else:
+                    vs = []
+                    for what, v in ((ref_label, ref), ("the published polynomial NARX", target_of(an))):
+                        if v is not None:
+                            vs.append(f"{'below' if r[0] < v else 'NOT below'} {what} {f(v)} {unit}")
+                    if label == "multiple" and oe_main and not oe_main[1]:
+                        vs.append(f"{'below' if r[0] < oe_main[0] else 'NOT below'} the output-error single model "
+                                  f"{f(oe_main[0])} {unit}")
+                    if any(v.startswith("NOT") for v in vs):
+                        oe_misses.append(f"{title}: output-error {label} model {f(r[0])} {unit}: " + "; ".join(vs) + ".")
         pn = (an.get("polynomial_narx") or {})
         w("Published anchors (main test set):\n")
         for key, label in (("lti_arx", "LTI ARX / linear baseline"), ("polynomial_narx", "polynomial NARX"),
@@ -363,6 +543,7 @@ def main():
         if peer_main is not None and target is not None and peer_main > target:
             w(f"Note: our SysIdentPy run ({f(peer_main)} {unit}) is above the published polynomial NARX "
               f"figure ({f(target)} {unit}) with this modest grid.\n")
+        misses.extend(oe_misses)
 
     # ------------------------------------------------------------------ synthetic
     w("## Synthetic records: scaling with N\n")
@@ -437,7 +618,8 @@ def main():
       "under `/usr/bin/time -f '%e %M'`; the setting with the smallest validation `J` of its fit JSON is chosen, then "
       "`mmnarx simulate --model MODEL.json --data TEST --skip W --json` per test set. Chosen command lines:\n")
     w("```")
-    for name, *_ in REAL + [(f"multi_{n}",) for n, *_ in REAL] + [(f"synth_{n}",) for n in sorted(synth)]:
+    for name, *_ in (REAL + [(f"multi_{n}",) for n, *_ in REAL] + [(f"oe_{n}",) for n, *_ in REAL]
+                     + [(f"oe_multi_{n}",) for n, *_ in REAL] + [(f"synth_{n}",) for n in sorted(synth)]):
         g = grid_info(res, name)
         if g and g.get("chosen") is not None:
             opts = next(r["options"] for r in g["settings"] if r["index"] == g["chosen"])
