@@ -433,7 +433,7 @@ def main():
                                for st in (f"oe_{name}", f"multi_{name}", f"oe_multi_{name}")) + " |")
             w("")
             base = oe_base(res, name)
-            w(f"All output-error fits: `{base}` + the setting shown.")
+            w(f"All output-error fits: `{base}`" + (" + the setting shown." if omg else "."))
             och = chosen_row(og)
             owall, okib = mm_time(res, f"oe_{name}")
             if och:
