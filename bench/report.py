@@ -80,7 +80,9 @@ def stage_rmse(res, stage, test, unit):
 def stage_cell(res, stage, test, unit):
     r = stage_rmse(res, stage, test, unit)
     if r is None:
-        return "no setting fitted" if grid_info(res, stage) else "pending"
+        if not grid_info(res, stage):
+            return "pending"
+        return "fit failed" if stage.startswith("oe_") and not stage.startswith("oe_multi_") else "no setting fitted"
     return "diverged" if r[1] else f"{f(r[0])} {unit}"
 
 
@@ -492,7 +494,8 @@ def main():
                 if g_ is None:
                     continue
                 if r is None:
-                    oe_misses.append(f"{title}: output-error {label} model: no setting could be fitted.")
+                    oe_misses.append(f"{title}: output-error {label} model: " + ("the fit failed." if label == "single"
+                                     else "no setting of its grid could be fitted."))
                 elif r[1]:
                     oe_misses.append(f"{title}: output-error {label} model DIVERGED on test set '{main_test}'.")
                 else:
