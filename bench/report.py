@@ -450,7 +450,8 @@ def main():
             omch = chosen_row(omg)
             if og and not omg:
                 w("Multiple model, output error: not run (empty `OE_MODES` entry in `bench/run.sh`: one fit of it "
-                  "would take several times the single fit above, beyond the stage's ~5 min budget).")
+                  "takes about 1.5× the single fit above, timed once, so even one setting would take the stage "
+                  "beyond its ~5 min budget).")
             if omg:
                 nf = len(omg.get("failed", []))
                 w(f"Multiple model, output error: {len(omg['settings'])} of {len(omg['settings']) + nf} settings fitted; "

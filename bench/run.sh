@@ -136,9 +136,9 @@ declare -A MULTI_SCORE=([cascaded_tanks]=cv_J [emps]=J [silverbox]=J [wiener_ham
 # Every refinement costs one free run per parameter per iteration, so the grids are cut where a set
 # would take more than ~5 min (measured on the shared 2-core machine): Silverbox (87k rows, 39
 # parameters: ~30 s for the single fit, ~80 s per multiple-model fit) keeps auto:2 only (3 fits);
-# Wiener-Hammerstein (100k rows, 88 parameters) gets the single model only: its one fit takes ~190 s,
-# and a multiple-model fit costs ~3x its single fit on EMPS and Silverbox (2 modes = twice the
-# parameters), i.e. ~10 min for one setting. An empty OE_MODES entry = output-error single model only.
+# Wiener-Hammerstein (100k rows, 88 parameters) gets the single model only: its one fit takes ~190 s
+# and one multiple-model fit (auto:2, mu 0.001, timed once, never simulated) ~300 s, so even a single
+# setting would take the stage past 8 min. An empty OE_MODES entry = output-error single model only.
 OE_MU="0.001 0.01 0.1"
 oe_grid() {  # "Z1;Z2" "B1;B2" -> zones x buffer x mu settings, ';'-separated ('-' = default buffer)
     local out="" z b m zs=() bs=()
