@@ -253,7 +253,7 @@ fn output_error_fits_single_and_multiple_models() {
     let mut args = base(d, s_path);
     args.extend(["--output-error", "--cv", "3", "--json"]);
     let one = json_ok(&run(&args));
-    assert_eq!(one["output_error"]["shrink"], 0.01);
+    assert_eq!(one["output_error"], serde_json::json!({}));
     assert_eq!(one["modes"].as_array().unwrap().len(), 1);
     assert!(one["cv_J"].as_f64().unwrap().is_finite(), "{one}");
     // without a schedule the file holds a plain single model
@@ -280,6 +280,16 @@ fn output_error_fits_single_and_multiple_models() {
     let three = with(&["--output-error", "--shrink", "0"]);
     assert_eq!(three["modes"].as_array().unwrap().len(), 3);
     assert_eq!(three["output_error"]["from"], "global");
+    assert_eq!(three["output_error"]["shrink"], 0.0);
+    // each mode's effective rows: the three zones' shares of the fitting rows, not all of them
+    let samples: Vec<f64> = three["modes"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|m| m["samples"].as_f64().unwrap())
+        .collect();
+    let total: f64 = samples.iter().sum();
+    assert!(samples.iter().all(|s| *s < 0.6 * total), "{samples:?}");
     let (j1, j3) = (one["J"].as_f64().unwrap(), three["J"].as_f64().unwrap());
     assert!(j3 < 0.5 * j1, "{j3} vs {j1}");
     // from the modes' own least squares: better on validation than least squares alone

@@ -511,13 +511,18 @@ fn run_multi(
                 ModeSearch::Exhaustive => "exhaustive",
                 ModeSearch::Greedy(_) => "greedy",
             },
-            "output_error": multi.output_error.map(|oe| json!({
-                "shrink": oe.shrink,
-                "from": match oe.start {
-                    Start::Global => "global",
-                    Start::Modes => "modes",
-                },
-            })),
+            // shrinkage and start concern the modes: an empty object for a single model
+            "output_error": multi.output_error.map(|oe| if multi.schedule.is_empty() {
+                json!({})
+            } else {
+                json!({
+                    "shrink": oe.shrink,
+                    "from": match oe.start {
+                        Start::Global => "global",
+                        Start::Modes => "modes",
+                    },
+                })
+            }),
             "modes": modes, "zones": result.boundaries, "buffers": result.buffers,
             "J": result.j, "e_m": result.e_m, "scored_samples": result.samples,
             "refitted": result.refitted, "seconds": seconds, "model": args.out,

@@ -95,11 +95,14 @@ pub(crate) fn fit(
     let oe = &checked(oe, spec)?;
     let problem = Problem::new(spec)?;
     let cols = problem.columns(data)?;
-    let partition = if multi.schedule.is_empty() {
-        None
+    let (partition, weights) = if multi.schedule.is_empty() {
+        (None, Vec::new())
     } else {
-        let Scheduled { partition, .. } = scheduled(&problem, &cols, multi)?;
-        Some(partition)
+        let Scheduled {
+            partition, values, ..
+        } = scheduled(&problem, &cols, multi)?;
+        let weights = mode_weights(&partition, &values, multi.local)?;
+        (Some(partition), weights)
     };
     // the global structure on the fitting rows only: the whole-record refit comes below
     let no_refit = SearchSpec {
@@ -150,7 +153,10 @@ pub(crate) fn fit(
                 .as_ref()
                 .and_then(|p| p.describe(m).ok())
                 .unwrap_or_else(|| "all rows".into()),
-            samples: fit_rows.len() as f64,
+            // a mode's effective fitting rows: the sum of its salience over them
+            samples: weights
+                .get(m)
+                .map_or(fit_rows.len() as f64, |w| w[fit_rows.clone()].iter().sum()),
             leaderboard: found.leaderboard.clone(),
         })
         .collect();
