@@ -52,7 +52,7 @@ pub enum Start {
     Global,
     /// The paper's per-mode structure searches and least-squares estimates, refined jointly:
     /// for records long enough to identify every mode on its own (the engine of `mmnarx demo`:
-    /// free-run test RMSE 0.0191 → 0.0128 with μ = 0).
+    /// free-run test RMSE 0.0191 → 0.0110 with μ = 0, 0.0147 kept invertible).
     Modes,
 }
 
