@@ -776,7 +776,7 @@ fn build_report(
             Section {
                 heading: "Re-deriving the numbers".into(),
                 blocks: vec![Block::Preformatted(format!(
-                    "mmnarx fit --data data/train.csv --y lambda --u u {} --schedule torque --zones {} --buffer {} --joint-nk --out model.json\nmmnarx simulate --model model.json --data data/test.csv --skip 10\nmmnarx control --model {} --plant-cmd 'mmnarx plant engine --seed {}' --reference data/reference.csv --u-min 0.5 --u-max 20 --poles {pole}{} --out log.csv",
+                    "mmnarx fit --data data/train.csv --y lambda --u u {} --schedule torque --zones {} --buffer {} --joint-nk{} --out model.json\nmmnarx simulate --model model.json --data data/test.csv --skip 10\nmmnarx control --model {} --plant-cmd 'mmnarx plant engine --seed {}' --reference data/reference.csv --u-min 0.5 --u-max 20 --poles {pole}{} --out log.csv",
                     spec_options(&spec),
                     chosen_row
                         .zones
@@ -785,6 +785,11 @@ fn build_report(
                         .collect::<Vec<_>>()
                         .join(","),
                     chosen_row.buffer,
+                    if chosen_row.output_error {
+                        " --output-error --output-error-from modes --shrink 0"
+                    } else {
+                        ""
+                    },
                     chosen_row
                         .model
                         .strip_prefix(&opts.out)
