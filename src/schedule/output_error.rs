@@ -82,7 +82,9 @@ impl Default for OutputError {
 
 /// The fit of the module documentation; `multi.schedule` may be empty (the output-error single
 /// model, as a [`MultiModel::single`]). `multi.local` and `multi.joint_nk` do not apply: every
-/// mode has the global model's structure and delay. Called by
+/// mode has the global model's structure and delay. Nor does the per-mode sample check of the
+/// least-squares fit: a mode the data hardly visits has little to gain from leaving the global
+/// model, so the prior keeps it there (`μ > 0`). Called by
 /// [`fit_multi`](super::local_fit::fit_multi) when `multi.output_error` is set.
 pub(crate) fn fit(
     data: &Dataset,
