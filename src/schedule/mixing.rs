@@ -634,8 +634,40 @@ impl MultiModel {
         })
     }
 
+    /// The slopes `∂s̄_m(k)/∂y(k − 1)` of the normalised saliences (7) of row `k` with respect to
+    /// the output the output-scheduled axes read (`y_prev`, the model's own in a free run), into
+    /// `out` (one per mode), exactly ([`Partition::salience_slope`]); all zero when no axis reads
+    /// the output. `xs` and `dxs` are scratch, one per axis. Allocation-free.
+    pub(crate) fn weight_slopes(
+        &self,
+        columns: &[&[f64]],
+        y_prev: f64,
+        k: usize,
+        xs: &mut [f64],
+        dxs: &mut [f64],
+        out: &mut [f64],
+    ) -> Result<(), MixingError> {
+        match &self.partition {
+            Some(p) if self.output_scheduled() => {
+                self.schedule_values(columns, y_prev, k, xs);
+                for (d, s) in dxs.iter_mut().zip(&self.sources) {
+                    *d = if *s == ScheduleSource::Output {
+                        1.0
+                    } else {
+                        0.0
+                    };
+                }
+                Ok(p.salience_slope(xs, dxs, out)?)
+            }
+            _ => {
+                out.fill(0.0);
+                Ok(())
+            }
+        }
+    }
+
     /// Whether some axis reads the output.
-    fn output_scheduled(&self) -> bool {
+    pub(crate) fn output_scheduled(&self) -> bool {
         self.sources.contains(&ScheduleSource::Output)
     }
 

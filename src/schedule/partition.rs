@@ -481,6 +481,21 @@ impl Axis {
         }
     }
 
+    /// The slope `∂(6)/∂x` of the trapezoid of a zone known to exist, at a value known not to be
+    /// NaN: `±1/Δ_Z` on the ramps (where the trapezoid is strictly between 0 and 1, or at 1 on
+    /// the zone's side of a ramp: the one-sided slope of the branch [`Axis::ramp`] takes), 0
+    /// elsewhere.
+    fn ramp_slope(&self, zone: usize, x: f64) -> f64 {
+        let (lo, hi) = zone_bounds(&self.boundaries, zone);
+        if x < lo && 1.0 - (lo - x) / self.buffer > 0.0 {
+            1.0 / self.buffer
+        } else if x > hi && 1.0 - (x - hi) / self.buffer > 0.0 {
+            -1.0 / self.buffer
+        } else {
+            0.0
+        }
+    }
+
     /// [`Axis::zone_of`] for a value known not to be NaN.
     fn zone_unchecked(&self, x: f64) -> usize {
         self.boundaries.partition_point(|&z| z <= x)
@@ -688,6 +703,57 @@ impl Partition {
         Ok(())
     }
 
+    /// The directional derivative `Σ_a dx_a ∂s̄_m/∂x_a` of the normalised saliences (7) at `xs`
+    /// along `dxs` (one per axis), written into `out` (one per mode), exactly: with the raw
+    /// saliences `s_m = Π_a r_{a,m}(x_a)` (6) and `S = Σ_m s_m`,
+    /// `ds_m = Σ_a dx_a r'_{a,m}(x_a) Π_{b≠a} r_{b,m}(x_b)` and
+    /// `ds̄_m = (ds_m − s̄_m dS) / S`, the ramp slopes `r'` being `±1/Δ_Z` on a ramp and 0 elsewhere
+    /// (piecewise linear: at a kink, the one-sided slope of the branch the value falls in).
+    /// Allocation-free.
+    pub(crate) fn salience_slope(
+        &self,
+        xs: &[f64],
+        dxs: &[f64],
+        out: &mut [f64],
+    ) -> Result<(), PartitionError> {
+        self.check_values(xs)?;
+        check_len("slopes (one per mode)", self.modes(), out.len())?;
+        check_len("directions (one per axis)", self.axes.len(), dxs.len())?;
+        let (mut sum, mut dsum) = (0.0, 0.0);
+        for (mode, o) in out.iter_mut().enumerate() {
+            let (s, ds) = self.raw_and_slope(mode, xs, dxs);
+            *o = ds;
+            sum += s;
+            dsum += ds;
+        }
+        for (mode, o) in out.iter_mut().enumerate() {
+            let (s, _) = self.raw_and_slope(mode, xs, dxs);
+            *o = (*o - s / sum * dsum) / sum;
+        }
+        Ok(())
+    }
+
+    /// `(s_m, ds_m)` of [`Partition::salience_slope`] for one mode, by the product rule one axis
+    /// at a time (values already checked).
+    fn raw_and_slope(&self, mode: usize, xs: &[f64], dxs: &[f64]) -> (f64, f64) {
+        let (mut s, mut ds) = (1.0, 0.0);
+        let mut inner = self.modes();
+        for ((axis, &x), &dx) in self.axes.iter().zip(xs).zip(dxs) {
+            let zones = axis.modes();
+            inner /= zones;
+            let zone = mode / inner % zones;
+            let r = axis.ramp(zone, x);
+            let slope = if dx == 0.0 {
+                0.0
+            } else {
+                dx * axis.ramp_slope(zone, x)
+            };
+            ds = ds * r + s * slope;
+            s *= r;
+        }
+        (s, ds)
+    }
+
     /// The cell (mode) containing the scheduling values `xs`: each axis's [`Axis::zone_of`]
     /// (upper zone at a boundary), combined row-major with the first axis slowest.
     ///
@@ -864,6 +930,40 @@ mod tests {
                 );
             }
         }
+    }
+
+    #[test]
+    fn salience_slopes_are_the_derivatives_of_the_normalised_saliences() {
+        let p = Partition::new(vec![
+            torque(),
+            Axis::new("speed", vec![1000.0, 2000.0], 100.0).unwrap(),
+        ])
+        .unwrap();
+        let (mut slope, mut up, mut down) = ([0.0; 12], [0.0; 12], [0.0; 12]);
+        // on ramps of both axes, inside zones, and between the ramps of two zones
+        for xs in [
+            [25.0, 1050.0],
+            [45.0, 1500.0],
+            [118.0, 1960.0],
+            [65.0, 930.0],
+        ] {
+            for dxs in [[1.0, 0.0], [0.0, 1.0], [1.0, 2.0]] {
+                p.salience_slope(&xs, &dxs, &mut slope).unwrap();
+                let h = 1e-6;
+                let at = |t: f64| [xs[0] + t * dxs[0], xs[1] + t * dxs[1]];
+                p.salience(&at(h), &mut up).unwrap();
+                p.salience(&at(-h), &mut down).unwrap();
+                for m in 0..12 {
+                    assert_relative_eq!(slope[m], (up[m] - down[m]) / (2.0 * h), epsilon = 1e-8);
+                }
+                assert!(slope.iter().sum::<f64>().abs() < 1e-15);
+            }
+        }
+        assert!(
+            p.salience_slope(&[f64::NAN, 0.0], &[1.0, 0.0], &mut slope)
+                .is_err()
+        );
+        assert!(p.salience_slope(&[0.0, 0.0], &[1.0], &mut slope).is_err());
     }
 
     #[test]

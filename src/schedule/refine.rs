@@ -10,8 +10,10 @@
 //! `V(θ) = Σ_{k = start}^{N−1} (y*(k) − ŷ_θ(k))²`,  `ŷ_θ` the free-run mixed output (9),
 //!
 //! over `θ = (θ_1, …, θ_Nz)` by Levenberg–Marquardt with Marquardt's scaling: the step solves
-//! `(JᵀJ + λ diag(JᵀJ)) δ = Jᵀr`, `J = ∂ŷ/∂θ` by forward differences (one free run per
-//! parameter, run in parallel), and is taken only if `V` falls, every local model keeps its
+//! `(JᵀJ + λ diag(JᵀJ)) δ = Jᵀr`, `J = ∂ŷ/∂θ` exactly, by one forward pass of the sensitivity
+//! recursion `s_j(k) = w_{m_j}(k) φ_{m_j,r_j}(k) + Σ_ℓ g_ℓ(k) s_j(k−ℓ)` along the free run (the
+//! gains `g_ℓ(k) = ∂ŷ(k)/∂ŷ(k−ℓ)` include the slope of output-scheduled weights; see
+//! `jacobian`), and is taken only if `V` falls, every local model keeps its
 //! characteristic roots inside the unit circle (η of (5) finite) and the free run stays finite;
 //! otherwise `λ` grows. The least-squares estimate is the starting point, so the result is never
 //! worse than it on the rows refined on. The structures (lags, terms) do not change.
@@ -21,7 +23,8 @@ use faer::{Mat, Side};
 use rayon::prelude::*;
 use thiserror::Error;
 
-use super::mixing::{MixingError, MultiModel, Switching};
+use super::mixing::{Mixed, MixingError, MultiModel, Switching};
+use crate::identify::regressors::{Monomial, Regressor};
 
 /// What can stop a refinement.
 #[derive(Debug, Clone, PartialEq, Error)]
@@ -148,8 +151,6 @@ pub struct Refined {
 /// largest lowers `V`.
 const LAMBDA_START: f64 = 1e-3;
 const LAMBDA_MAX: f64 = 1e10;
-/// Relative forward-difference step for the Jacobian (`√ε` scaled to the parameter).
-const STEP: f64 = 1.5e-8;
 
 /// Output-error refinement of `model` (module documentation) on the record `columns` (the
 /// model's signal columns, output first), free-run from `start` (rows before are the measured
@@ -239,22 +240,21 @@ pub fn refine(
             .zip(&checked)
             .all(|(mode, rows)| mode.max_control_zero(columns, rows.iter().copied()) < 1.0)
     };
-    // the free run from `theta`, `None` outside the admissible region (a trial `step` must also
-    // keep the model invertible if asked; a Jacobian column need not)
-    let run = |theta: &[f64], step: bool| -> Result<Option<Vec<f64>>, RefineError> {
+    // the free run from `theta` (all rows, and the weights it mixed with), `None` outside the
+    // admissible region (a trial `step` must also keep the model invertible if asked)
+    let run = |theta: &[f64], step: bool| -> Result<Option<Mixed>, RefineError> {
         let m = model.with_parameters(theta)?;
         let unstable = m.modes().iter().any(|mode| !mode.eta().is_finite());
         if unstable || (step && settings.invertible && !invertible(&m)) {
             return Ok(None);
         }
-        let mut out = m.simulate(columns, start, Switching::Mixing, None)?;
-        let sim = out.y.split_off(start);
-        Ok(sim.iter().all(|v| v.is_finite()).then_some(sim))
+        let out = m.simulate(columns, start, Switching::Mixing, None)?;
+        Ok(out.y.iter().all(|v| v.is_finite()).then_some(out))
     };
-    let cost = |sim: &[f64]| -> f64 {
+    let cost = |sim: &Mixed| -> f64 {
         y[start..]
             .iter()
-            .zip(sim)
+            .zip(&sim.y[start..])
             .zip(&w)
             .map(|((a, b), w)| w * (a - b) * (a - b))
             .sum()
@@ -277,8 +277,12 @@ pub fn refine(
     let mut information = Vec::new();
     while iterations < settings.iterations && total > 0.0 {
         iterations += 1;
-        let jac = jacobian(&theta, &sim, &run)?;
-        let residual: Vec<f64> = y[start..].iter().zip(&sim).map(|(a, b)| a - b).collect();
+        let jac = jacobian(&model.with_parameters(&theta)?, columns, start, &sim)?;
+        let residual: Vec<f64> = y[start..]
+            .iter()
+            .zip(&sim.y[start..])
+            .map(|(a, b)| a - b)
+            .collect();
         let (mut a, mut g) = normal_equations(&jac, &residual, &w);
         information = (0..params).map(|j| a[(j, j)]).collect();
         if let Some(p) = prior {
@@ -313,7 +317,7 @@ pub fn refine(
         }
     }
     if information.is_empty() {
-        let jac = jacobian(&theta, &sim, &run)?;
+        let jac = jacobian(&model.with_parameters(&theta)?, columns, start, &sim)?;
         information = jac
             .iter()
             .map(|c| c.iter().zip(&w).map(|(v, w)| w * v * v).sum())
@@ -328,24 +332,146 @@ pub fn refine(
     })
 }
 
-/// `∂ŷ/∂θ_j` by forward differences, one column per parameter; a parameter whose perturbed run
-/// leaves the stable or finite region gets a zero column (it is held in this step).
-fn jacobian<F>(theta: &[f64], sim: &[f64], run: &F) -> Result<Vec<Vec<f64>>, RefineError>
-where
-    F: Fn(&[f64], bool) -> Result<Option<Vec<f64>>, RefineError> + Sync,
-{
-    (0..theta.len())
-        .into_par_iter()
-        .map(|j| {
-            let h = STEP * theta[j].abs().max(1e-8);
-            let mut t = theta.to_vec();
-            t[j] += h;
-            Ok(match run(&t, false)? {
-                Some(s) => s.iter().zip(sim).map(|(a, b)| (a - b) / h).collect(),
-                None => vec![0.0; sim.len()],
-            })
+/// Rows per block of the gain pass of [`jacobian`] (each block allocates its scratch once).
+const BLOCK: usize = 1024;
+
+/// The exact Jacobian `J_{kj} = ∂ŷ(k)/∂θ_j` of the free run `sim` of `model` on `columns` (rows
+/// `start..`, one column per parameter, in [`MultiModel::parameters`] order), by one forward pass
+/// of the sensitivity recursion of the mixed output (9) `ŷ(k) = Σ_m w_m(k) θ_mᵀφ_m(k)`:
+///
+/// `s_j(k) = w_{m_j}(k) φ_{m_j,r_j}(k) + Σ_{ℓ=1}^{L} g_ℓ(k) s_j(k−ℓ)`,  `s_j(k) = 0` for `k < start`
+///
+/// (`θ_j` is entry `r_j` of mode `m_j`; `L` the largest lag), with the feedback gains
+/// `g_ℓ(k) = ∂ŷ(k)/∂ŷ(k−ℓ)` at fixed `θ`:
+///
+/// `g_ℓ(k) = Σ_m w_m(k) Σ_r θ_{m,r} ∂φ_{m,r}(k)/∂y(k−ℓ) + [ℓ = 1] Σ_m (∂w_m(k)/∂ŷ(k−1)) θ_mᵀφ_m(k)`.
+///
+/// `∂φ/∂y(k−ℓ)` is 1 for the autoregressive regressor `y(k−ℓ)`, `p y^{p−1} Π(other factors)` at
+/// `k − ℓ` for a dictionary term of output power `p` at lag `ℓ`, and 0 for the intercept and
+/// the output-free terms. The second sum is there only when an axis reads the output: the
+/// normalised salience is piecewise rational in the schedule value and is differentiated
+/// exactly (`Partition::salience_slope`; at a ramp's kink, the one-sided slope of the branch the
+/// value falls in, a set of measure zero). Everything is evaluated on the model's own output
+/// `sim.y` and the weights `sim.weights` it was mixed with, so the Jacobian is that of exactly
+/// the run the cost was taken on.
+///
+/// Two passes: the gains, row by row (`O(N P)`, blocks of rows in parallel), then each
+/// parameter's recursion (`O(N L)` each, the parameters in parallel): `O(N P L)` in all, against
+/// the `O(N P²)` of one finite-difference free run per parameter.
+fn jacobian(
+    model: &MultiModel,
+    columns: &[&[f64]],
+    start: usize,
+    sim: &Mixed,
+) -> Result<Vec<Vec<f64>>, RefineError> {
+    let yhat = &sim.y;
+    let n = yhat.len();
+    let start = start.max(model.max_lag()).min(n);
+    let rows = n - start;
+    let lags = model.max_lag().max(1);
+    let modes = model.modes();
+    let regressors: Vec<Vec<Regressor>> = modes.iter().map(|m| m.regressors()).collect();
+    let axes = model.schedule_sources().len();
+    let scheduled_on_output = model.output_scheduled();
+    let weight = |k: usize, m: usize| sim.weights_row(k).get(m).copied().unwrap_or(0.0);
+    // g_ℓ(k), row-major: row k − start holds g_1 … g_L
+    let mut gains = vec![0.0; rows * lags];
+    gains
+        .par_chunks_mut(BLOCK * lags)
+        .enumerate()
+        .try_for_each(|(b, block)| -> Result<(), RefineError> {
+            let mut slopes = vec![0.0; modes.len()];
+            let (mut xs, mut dxs) = (vec![0.0; axes], vec![0.0; axes]);
+            for (i, g) in block.chunks_mut(lags).enumerate() {
+                let k = start + b * BLOCK + i;
+                if scheduled_on_output {
+                    let y_prev = yhat[k.saturating_sub(1)];
+                    model.weight_slopes(columns, y_prev, k, &mut xs, &mut dxs, &mut slopes)?;
+                }
+                for (m, (mode, regs)) in modes.iter().zip(&regressors).enumerate() {
+                    let (wm, dm) = (weight(k, m), slopes[m]);
+                    if wm == 0.0 && dm == 0.0 {
+                        continue;
+                    }
+                    let mut f = 0.0; // θ_mᵀφ_m(k), needed for the weight slope only
+                    for (r, &t) in regs.iter().zip(&mode.theta) {
+                        if dm != 0.0 {
+                            f += t * r.value(&mode.dictionary, yhat, columns, k);
+                        }
+                        if wm != 0.0
+                            && let Some((lag, d)) =
+                                output_derivative(r, &mode.dictionary, yhat, columns, k)
+                            && let Some(gl) = lag.checked_sub(1).and_then(|l| g.get_mut(l))
+                        {
+                            *gl += wm * t * d;
+                        }
+                    }
+                    if let Some(g1) = g.first_mut() {
+                        *g1 += dm * f;
+                    }
+                }
+            }
+            Ok(())
+        })?;
+    let owners: Vec<(usize, Regressor)> = regressors
+        .iter()
+        .enumerate()
+        .flat_map(|(m, regs)| regs.iter().map(move |r| (m, *r)))
+        .collect();
+    Ok(owners
+        .par_iter()
+        .map(|&(m, r)| {
+            let dict = &modes[m].dictionary;
+            let mut col = vec![0.0; rows];
+            for (i, g) in gains.chunks_exact(lags).enumerate() {
+                let k = start + i;
+                let wm = weight(k, m);
+                let direct = if wm == 0.0 {
+                    0.0
+                } else {
+                    wm * r.value(dict, yhat, columns, k)
+                };
+                // Σ_ℓ g_ℓ(k) s_j(k − ℓ) over the lags that reach back no further than `start`
+                let feedback: f64 = g
+                    .iter()
+                    .zip(col[..i].iter().rev())
+                    .map(|(g, s)| g * s)
+                    .sum();
+                col[i] = direct + feedback;
+            }
+            col
         })
-        .collect()
+        .collect())
+}
+
+/// `(ℓ, ∂φ_r(k)/∂y(k−ℓ))` for a regressor that holds the output (at its lag `ℓ`), `None` for
+/// one that does not: 1 for `y(k−ℓ)`, `p y^{p−1} Π(other factors)` at `k − ℓ` for a dictionary
+/// monomial of output power `p`.
+fn output_derivative(
+    r: &Regressor,
+    dict: &[Monomial],
+    y: &[f64],
+    columns: &[&[f64]],
+    k: usize,
+) -> Option<(usize, f64)> {
+    match *r {
+        Regressor::Autoregressive { lag } => Some((lag, 1.0)),
+        Regressor::Term { term, lag } => {
+            let m = dict.get(term)?;
+            let p = m.power_of(0);
+            (p > 0).then(|| {
+                let d = m.factors.iter().fold(1.0, |acc, &(s, pw)| {
+                    if s == 0 {
+                        acc * f64::from(pw) * y[k - lag].powi(pw as i32 - 1)
+                    } else {
+                        acc * columns[s][k - lag].powi(pw as i32)
+                    }
+                });
+                (lag, d)
+            })
+        }
+        Regressor::Intercept => None,
+    }
 }
 
 /// `A = JᵀWJ` and `g = JᵀWr` for the Jacobian columns `jac` and row weights `w`.
@@ -396,6 +522,7 @@ mod tests {
     use super::*;
     use crate::identify::model::{Indices, LocalModel, Range};
     use crate::identify::regressors::{Role, Signal, Structure, dictionary};
+    use crate::schedule::partition::{Axis, Partition};
 
     /// `y(k) = a y(k−1) + b u(k−1)`.
     fn first_order(a: f64, b: f64) -> MultiModel {
@@ -575,6 +702,145 @@ mod tests {
         let kept = refine(&start, &cols, 2, settings, None, None).unwrap();
         assert!(zero(&kept.model) < 1.0, "{:?}", kept.model.modes()[0].theta);
         assert!(kept.rmse_after < kept.rmse_before && kept.rmse_after > free.rmse_after);
+    }
+
+    /// `y(k) = Σ θ_r φ_r(k)` with `φ = y(k−1), y(k−2), then u, u·y, y² at k−1 and k−2, then 1`:
+    /// a polynomial NARX with output-holding terms.
+    fn polynomial(theta: Vec<f64>) -> LocalModel {
+        let mut m = first_order(0.0, 0.0).modes()[0].clone();
+        m.dictionary = dictionary(&[1, 0], 2); // u, u·y, y²
+        m.structure = Structure {
+            n: 2,
+            p: 1,
+            nk: 1,
+            l: 3,
+            intercept: true,
+        };
+        assert_eq!(m.regressors().len(), theta.len());
+        m.theta = theta;
+        m
+    }
+
+    /// The Jacobian of the free run by central differences, `(ŷ(θ + h e_j) − ŷ(θ − h e_j)) / 2h`.
+    fn central_difference(model: &MultiModel, columns: &[&[f64]], start: usize) -> Vec<Vec<f64>> {
+        let theta = model.parameters();
+        let run = |t: &[f64]| {
+            let mut out = model
+                .with_parameters(t)
+                .unwrap()
+                .simulate(columns, start, Switching::Mixing, None)
+                .unwrap();
+            out.y.split_off(start)
+        };
+        (0..theta.len())
+            .map(|j| {
+                let h = 1e-6 * theta[j].abs().max(1e-2);
+                let (mut up, mut down) = (theta.clone(), theta.clone());
+                up[j] += h;
+                down[j] -= h;
+                run(&up)
+                    .iter()
+                    .zip(run(&down))
+                    .map(|(a, b)| (a - b) / (2.0 * h))
+                    .collect()
+            })
+            .collect()
+    }
+
+    /// The exact Jacobian of `model`'s free run agrees with central differences: per column, the
+    /// largest difference is at most 1e-5 of the column's largest entry. Central differences of
+    /// step `h ≈ 1e-6 |θ_j|` carry a truncation error `O(h²)` and a rounding error
+    /// `O(ε ‖ŷ‖ / h) ≈ 1e-10` relative; 1e-5 leaves room for the rare row where `ŷ(k−1)`
+    /// straddles a kink of a trapezoid within `±h`, where the difference quotient averages the
+    /// two slopes, and is far below any error of the model (a wrong gain is off by O(1)).
+    fn assert_exact_jacobian(model: &MultiModel, columns: &[&[f64]], start: usize) {
+        let sim = model
+            .simulate(columns, start, Switching::Mixing, None)
+            .unwrap();
+        assert!(sim.y.iter().all(|v| v.is_finite() && v.abs() < 10.0));
+        let exact = jacobian(model, columns, start, &sim).unwrap();
+        let numeric = central_difference(model, columns, start);
+        assert_eq!(exact.len(), model.parameters().len());
+        for (j, (e, d)) in exact.iter().zip(&numeric).enumerate() {
+            assert_eq!(e.len(), d.len());
+            let scale = d.iter().fold(0.0f64, |a, v| a.max(v.abs()));
+            let worst = e
+                .iter()
+                .zip(d)
+                .fold(0.0f64, |a, (x, y)| a.max((x - y).abs()));
+            assert!(scale > 1e-3, "parameter {j} has no influence");
+            assert!(worst <= 1e-5 * scale, "parameter {j}: {worst} of {scale}");
+        }
+    }
+
+    /// A held random input of amplitude `amp` and the measured output of `model` on it (its free
+    /// run from zero initial rows plus a little noise).
+    fn record(model: &MultiModel, n: usize, amp: f64) -> (Vec<f64>, Vec<f64>) {
+        let u: Vec<f64> = noise(n / 4 + 1, 3)
+            .iter()
+            .flat_map(|v| [amp * v; 4])
+            .take(n)
+            .collect();
+        let zero = vec![0.0; n];
+        let clean = model
+            .simulate(&[&zero, &u], 2, Switching::Mixing, None)
+            .unwrap()
+            .y;
+        let y = clean
+            .iter()
+            .zip(noise(n, 5))
+            .map(|(v, e)| v + 0.01 * e)
+            .collect();
+        (u, y)
+    }
+
+    const POLY: [f64; 9] = [0.5, -0.2, 0.8, 0.1, -0.05, 0.3, 0.05, 0.02, 0.1];
+
+    #[test]
+    fn exact_jacobian_of_a_polynomial_model_with_output_terms() {
+        let model = MultiModel::single(polynomial(POLY.to_vec()));
+        let (u, y) = record(&model, 400, 1.0);
+        // a starting point off the data's model, as in a refinement
+        let off: Vec<f64> = POLY.iter().map(|t| 0.9 * t + 0.01).collect();
+        let start = model.with_parameters(&off).unwrap();
+        assert_exact_jacobian(&start, &[&y, &u], 2);
+    }
+
+    #[test]
+    fn exact_jacobian_of_a_mixed_model_scheduled_on_its_output() {
+        // three modes on y with buffers: the weights follow the model's own output
+        let p = Partition::new(vec![Axis::new("y", vec![-0.4, 0.6], 0.3).unwrap()]).unwrap();
+        let scaled = |a: f64, b: f64| {
+            let theta = POLY
+                .iter()
+                .enumerate()
+                .map(|(i, t)| if i < 2 { a * t } else { b * t })
+                .collect();
+            polynomial(theta)
+        };
+        let model = MultiModel::new(
+            p,
+            vec![scaled(1.2, 0.7), scaled(1.0, 1.0), scaled(0.8, 1.4)],
+        )
+        .unwrap();
+        let (u, y) = record(&model, 600, 1.2);
+        let cols: [&[f64]; 2] = [&y, &u];
+        // the free run visits every mode and the ramps between them
+        let sim = model.simulate(&cols, 2, Switching::Mixing, None).unwrap();
+        for m in 0..3 {
+            assert!((2..600).any(|k| sim.weights_row(k)[m] == 1.0), "mode {m}");
+        }
+        assert!((2..600).any(|k| sim.weights_row(k).iter().all(|w| *w < 1.0)));
+        assert_exact_jacobian(&model, &cols, 2);
+    }
+
+    #[test]
+    fn exact_jacobian_of_a_mixed_model_scheduled_on_an_input() {
+        let p = Partition::new(vec![Axis::new("u", vec![0.0], 0.4).unwrap()]).unwrap();
+        let other: Vec<f64> = POLY.iter().map(|t| -0.5 * t + 0.05).collect();
+        let model = MultiModel::new(p, vec![polynomial(POLY.to_vec()), polynomial(other)]).unwrap();
+        let (u, y) = record(&model, 400, 1.0);
+        assert_exact_jacobian(&model, &[&y, &u], 3);
     }
 
     #[test]
