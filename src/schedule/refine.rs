@@ -18,8 +18,9 @@
 //! otherwise `λ` grows. The least-squares estimate is the starting point, so the result is never
 //! worse than it on the rows refined on. The structures (lags, terms) do not change.
 
+use faer::linalg::matmul::matmul;
 use faer::linalg::solvers::Solve;
-use faer::{Mat, Side};
+use faer::{Accum, Mat, Par, Side};
 use rayon::prelude::*;
 use thiserror::Error;
 
@@ -142,8 +143,9 @@ pub struct Refined {
     pub rmse_after: f64,
     /// Jacobian evaluations made.
     pub iterations: usize,
-    /// `Σ_k (∂ŷ(k)/∂θ_j)²` per parameter at the last linearisation point: how strongly the free
-    /// run feels each parameter (the scale `d_j` of a [`Prior`] built on this model).
+    /// `Σ_k w_k (∂ŷ(k)/∂θ_j)²` per parameter (`w_k` the row weights, 1 without) at the last
+    /// linearisation point, the exact sensitivities of the free run: how strongly it feels each
+    /// parameter (the scale `d_j` of a [`Prior`] built on this model).
     pub information: Vec<f64>,
 }
 
@@ -474,26 +476,47 @@ fn output_derivative(
     }
 }
 
-/// `A = JᵀWJ` and `g = JᵀWr` for the Jacobian columns `jac` and row weights `w`.
+/// Rows per block of [`normal_equations`].
+const GRAM_ROWS: usize = 256;
+
+/// `A = JᵀWJ` and `g = JᵀWr` for the Jacobian columns `jac`, residuals `r` and row weights `w`:
+/// blocks of rows in parallel, each block's `(W^{1/2} J_b)ᵀ (W^{1/2} J_b)` by a matrix product
+/// accumulated per thread (the `O(N P²)` of an iteration, which dominates once the Jacobian is
+/// `O(N P L)`).
 fn normal_equations(jac: &[Vec<f64>], r: &[f64], w: &[f64]) -> (Mat<f64>, Vec<f64>) {
-    let dot = |a: &[f64], b: &[f64]| {
-        a.iter()
-            .zip(b)
-            .zip(w)
-            .map(|((x, y), w)| w * x * y)
-            .sum::<f64>()
-    };
     let p = jac.len();
-    let mut a = Mat::<f64>::zeros(p, p);
-    for i in 0..p {
-        for j in 0..=i {
-            let v = dot(&jac[i], &jac[j]);
-            a[(i, j)] = v;
-            a[(j, i)] = v;
-        }
-    }
-    let g = jac.iter().map(|c| dot(c, r)).collect();
-    (a, g)
+    let zero = || (Mat::<f64>::zeros(p, p), vec![0.0; p]);
+    (0..r.len())
+        .step_by(GRAM_ROWS)
+        .collect::<Vec<_>>()
+        .into_par_iter()
+        .fold(zero, |(mut a, mut g), k0| {
+            let k1 = (k0 + GRAM_ROWS).min(r.len());
+            let sw: Vec<f64> = w[k0..k1].iter().map(|v| v.sqrt()).collect();
+            let block = Mat::<f64>::from_fn(k1 - k0, p, |i, j| jac[j][k0 + i] * sw[i]);
+            matmul(
+                a.as_mut(),
+                Accum::Add,
+                block.transpose(),
+                block.as_ref(),
+                1.0,
+                Par::Seq,
+            );
+            for (gj, c) in g.iter_mut().zip(jac) {
+                *gj += c[k0..k1]
+                    .iter()
+                    .zip(&r[k0..k1])
+                    .zip(&w[k0..k1])
+                    .map(|((x, r), w)| w * x * r)
+                    .sum::<f64>();
+            }
+            (a, g)
+        })
+        .reduce(zero, |(mut a, mut g), (b, h)| {
+            a += &b;
+            g.iter_mut().zip(h).for_each(|(x, y)| *x += y);
+            (a, g)
+        })
 }
 
 /// The Marquardt step `(A + λ diag A) δ = g`, solved in Jacobi-scaled form; a parameter without
