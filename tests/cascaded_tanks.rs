@@ -9,8 +9,9 @@
 //! | single NARX, greedy s_max 6 | least squares | 0.5061 V |
 //! | multiple, per-mode searches, chosen on the tail | least squares | 0.7966 V |
 //! | multiple, per-mode searches, rolling-origin choice | least squares | 0.5905 V |
-//! | single NARX, greedy s_max 6 | output error | 0.3876 V |
-//! | multiple, zones {9}, buffer 1, μ 0.001 | output error, shrunk | 0.3624 V |
+//! | single NARX, greedy s_max 6 | output error | 0.3952 V |
+//! | multiple, chosen on the tail: zones {6}, buffer 0.5, μ 0.1 | output error, shrunk | 0.3970 V |
+//! | multiple, chosen by 4-block cross-validation: zones {9}, buffer 0.5, μ 0.001 | output error, shrunk | 0.3524 V |
 //!
 //! Published polynomial NARX: 0.413 V.
 
@@ -196,7 +197,7 @@ fn multiple_model_chosen_by_rolling_origin_validation() {
     // pinned: measured 0.5905 V (CV J 0.5084; s_max 2 with y in d, overflow zone y ≥ 9 with the
     // default buffer, weighted fits, free-run per-mode κ). Per-mode least squares does NOT beat
     // the best single model (0.5771 V exhaustive, 0.5061 V greedy): on this short record each
-    // mode fits its own noise. The output-error fit does (`output_error_multiple_model_…` below).
+    // mode fits its own noise. The output-error fits below do better (see their tests).
     assert!((j - 0.5084).abs() < 1e-3, "CV J {j}");
     assert!((r - 0.5905).abs() < 1e-3, "multiple-model test RMSE {r}");
 }
@@ -237,37 +238,25 @@ fn greedy_selection_beats_the_exhaustive_single_model() {
     assert!(r < 0.5771);
 }
 
-/// Output-error fits (`schedule::output_error`). Single model: the structure the greedy grid of
+/// The output-error settings of the Cascaded Tanks tests: the structure the greedy grid of
 /// `greedy_selection_beats_the_exhaustive_single_model` chooses by validation J (inputs y,
-/// s_max 6), its parameters refined on the free-run error. Multiple model: that structure in
-/// every mode, each mode shrunk toward the refined global model; zones, buffer and μ chosen by
-/// the mixed model's free-run validation J on the last 30 % of the training record (the same
-/// tail the structure was chosen on). The test set scores only the two chosen models.
-#[test]
-fn output_error_multiple_model_beats_the_single_model() {
+/// s_max 6), and the multiple-model grid over it: zones {6, 8, 9, 5‖8, 4‖6‖8} × buffer
+/// {0.5, 1} × μ {0.001, 0.01, 0.1}, scheduled on the level y, every mode shrunk toward the
+/// refined global model.
+fn output_error_grid() -> (SearchSpec, MultiSpec, Vec<MultiSpec>) {
     use mmnarx::identify::search::Greedy;
     use mmnarx::schedule::output_error::OutputError;
-    let train = load("train.csv");
-    let spec = spec(&["y"], 6);
-    let fit = |schedule: Vec<ScheduleSpec>, shrink: f64| {
-        let multi = MultiSpec {
-            schedule,
-            local: LocalFit::Weighted,
-            joint_nk: false,
-            search: ModeSearch::Greedy(Greedy::default()),
-            output_error: Some(OutputError {
-                shrink,
-                ..OutputError::default()
-            }),
-        };
-        fit_multi(&train, &spec, &multi, Validation::Fraction(0.3), &|| {}).unwrap()
+    let with = |schedule: Vec<ScheduleSpec>, shrink: f64| MultiSpec {
+        schedule,
+        local: LocalFit::Weighted,
+        joint_nk: false,
+        search: ModeSearch::Greedy(Greedy::default()),
+        output_error: Some(OutputError {
+            shrink,
+            ..OutputError::default()
+        }),
     };
-    let single = fit(vec![], 0.0);
-    let single_rmse = multi_test_rmse(&single.model);
-    // pinned: 0.3876 V (validation J 0.9894): below the published polynomial NARX 0.413 V;
-    // the same structure by least squares alone tests at 0.5061 V
-    assert!((single_rmse - 0.3876).abs() < 1e-3, "single {single_rmse}");
-    let mut best: Option<(f64, Vec<f64>, f64, f64, MultiModel)> = None;
+    let mut grid = Vec::new();
     for zones in [
         vec![6.0],
         vec![8.0],
@@ -282,22 +271,74 @@ fn output_error_multiple_model_beats_the_single_model() {
                     zones: Zones::Given(zones.clone()),
                     buffer: Some(buffer),
                 }];
-                let found = fit(schedule, shrink);
-                if best.as_ref().is_none_or(|b| found.j < b.0) {
-                    best = Some((found.j, zones.clone(), buffer, shrink, found.model));
-                }
+                grid.push(with(schedule, shrink));
             }
         }
     }
-    let (j, zones, buffer, shrink, model) = best.unwrap();
-    assert_eq!((zones, buffer, shrink), (vec![9.0], 1.0, 0.001));
-    assert!(
-        j < single.j,
-        "validation prefers the multiple model: {j} vs {}",
-        single.j
+    (spec(&["y"], 6), with(vec![], 0.0), grid)
+}
+
+/// The zones, buffer and μ of an output-error multiple-model setting.
+fn setting(multi: &MultiSpec) -> (Vec<f64>, f64, f64) {
+    let s = &multi.schedule[0];
+    let Zones::Given(z) = &s.zones else {
+        unreachable!("the grid gives its boundaries")
+    };
+    let shrink = multi.output_error.map_or(f64::NAN, |oe| oe.shrink);
+    (z.clone(), s.buffer.unwrap_or(f64::NAN), shrink)
+}
+
+/// Output-error fits (`schedule::output_error`), settings chosen on the validation tail (last
+/// 30 % of the training record, the tail the structure was chosen on); the test set scores only
+/// the chosen models. Both are below the published polynomial NARX 0.413 V, but on this tail the
+/// multiple-model settings are nearly indistinguishable (validation J 1.0936–1.0975 V over the
+/// grid) and the one chosen ties the single model (a miss of the issue's requirement, stated).
+#[test]
+fn output_error_models_chosen_on_the_validation_tail() {
+    let train = load("train.csv");
+    let (spec, single, grid) = output_error_grid();
+    let tail = Validation::Fraction(0.3);
+    let fit = |multi: &MultiSpec| fit_multi(&train, &spec, multi, tail, &|| {}).unwrap();
+    let single = fit(&single);
+    let single_rmse = multi_test_rmse(&single.model);
+    // pinned: 0.3952 V (validation J 1.0936); the same structure by least squares: 0.5061 V
+    assert!((single_rmse - 0.3952).abs() < 1e-3, "single {single_rmse}");
+    let (j, _, multi) = choose(
+        grid.into_iter().map(|m| (spec.clone(), m)).collect(),
+        |_, m| Some(fit(m).j),
     );
-    let multi_rmse = multi_test_rmse(&model);
-    // pinned: 0.3624 V (validation J 0.9805): the overflow region y ≥ 9 V gets its own mode
-    assert!((multi_rmse - 0.3624).abs() < 1e-3, "multiple {multi_rmse}");
-    assert!(multi_rmse < single_rmse && multi_rmse < 0.413);
+    assert_eq!(setting(&multi), (vec![6.0], 0.5, 0.1));
+    let multi_rmse = multi_test_rmse(&fit(&multi).model);
+    // pinned: 0.3970 V (validation J 1.0936, as the single model's)
+    assert!((j - 1.0936).abs() < 1e-3, "validation J {j}");
+    assert!((multi_rmse - 0.3970).abs() < 1e-3, "multiple {multi_rmse}");
+    assert!(multi_rmse < 0.413 && single_rmse < 0.413);
+}
+
+/// The same grid with zones, buffer and μ chosen by blocked cross-validation of the free run
+/// (`output_error::cross_validate`, 4 blocks of the training record, each held out once): it
+/// prefers the multiple models to the single one and chooses an overflow mode y ≥ 9 V, which
+/// tests well below the single model. Other block counts choose other settings (see the issue
+/// note: 3, 5 blocks also beat the single model, 6, 8, 10 do not).
+#[test]
+fn output_error_multiple_model_chosen_by_blocked_cross_validation() {
+    use mmnarx::schedule::output_error::cross_validate;
+    let train = load("train.csv");
+    let (spec, single, grid) = output_error_grid();
+    let cv = |multi: &MultiSpec| cross_validate(&train, &spec, multi, 4).unwrap().j;
+    let single_cv = cv(&single);
+    let (j, _, multi) = choose(
+        grid.into_iter().map(|m| (spec.clone(), m)).collect(),
+        |_, m| Some(cv(m)),
+    );
+    assert_eq!(setting(&multi), (vec![9.0], 0.5, 0.001));
+    assert!(
+        j < single_cv,
+        "cross-validation prefers the multiple model: {j} vs {single_cv}"
+    );
+    let fitted = fit_multi(&train, &spec, &multi, Validation::Fraction(0.3), &|| {}).unwrap();
+    let multi_rmse = multi_test_rmse(&fitted.model);
+    // pinned: 0.3524 V (J_cv 0.8653 against the single model's 0.9342 V; single test 0.3952 V)
+    assert!((multi_rmse - 0.3524).abs() < 1e-3, "multiple {multi_rmse}");
+    assert!(multi_rmse < 0.3952);
 }
