@@ -68,9 +68,9 @@ pub struct OutputError {
 }
 
 impl Default for OutputError {
-    /// [`Start::Global`], `μ = 0.01` (Cascaded Tanks: every `μ` in 0.001–1 gave a mixed model
-    /// better than the output-error global model, see `tests/cascaded_tanks.rs`), default
-    /// [`Refine`].
+    /// [`Start::Global`], `μ = 0.01` (Cascaded Tanks: with a boundary in the overflow region,
+    /// every `μ` in 0.001–0.1 gave a mixed model better than the output-error global model, see
+    /// `tests/cascaded_tanks.rs`), default [`Refine`].
     fn default() -> Self {
         Self {
             start: Start::Global,
