@@ -478,6 +478,15 @@ fn mixed_plant(n: usize) -> (MultiModel, Dataset) {
     (plant, uxy("mixed plant", u, x, y))
 }
 
+/// Every mode's θ of `fitted` within 1e-6 of `truth`'s.
+fn assert_recovers(fitted: &MultiModel, truth: &MultiModel) {
+    for (f, t) in fitted.modes().iter().zip(truth.modes()) {
+        for (a, b) in f.theta.iter().zip(&t.theta) {
+            assert!((a - b).abs() < 1e-6, "{:?} vs {:?}", f.theta, t.theta);
+        }
+    }
+}
+
 fn output_error_spec(shrink: f64) -> MultiSpec {
     MultiSpec {
         output_error: Some(OutputError {
@@ -500,16 +509,7 @@ fn output_error_fit_recovers_a_mixed_plant_from_one_global_start() {
         &|| {},
     )
     .unwrap();
-    for (fitted, truth) in found.model.modes().iter().zip(plant.modes()) {
-        for (a, b) in fitted.theta.iter().zip(&truth.theta) {
-            assert!(
-                (a - b).abs() < 1e-6,
-                "{:?} vs {:?}",
-                fitted.theta,
-                truth.theta
-            );
-        }
-    }
+    assert_recovers(&found.model, &plant);
     assert!(found.j < 1e-6 && found.refitted);
     // a huge μ keeps every mode at the (refined) global model
     let stiff = fit_multi(
@@ -615,16 +615,7 @@ fn output_error_from_the_modes_least_squares_recovers_the_mixed_plant() {
     // weighted least squares of a blended plant is biased; the joint free-run fit is exact
     assert!(ls.j > 1e-4, "least squares J {}", ls.j);
     assert!(found.j < 1e-6, "output-error J {}", found.j);
-    for (fitted, truth) in found.model.modes().iter().zip(plant.modes()) {
-        for (a, b) in fitted.theta.iter().zip(&truth.theta) {
-            assert!(
-                (a - b).abs() < 1e-6,
-                "{:?} vs {:?}",
-                fitted.theta,
-                truth.theta
-            );
-        }
-    }
+    assert_recovers(&found.model, &plant);
     let cv = mmnarx::schedule::output_error::cross_validate(&data, &arx_spec(), &spec, 3).unwrap();
     assert!(cv.j < 1e-6 && cv.samples == 1499, "{cv:?}");
 }
