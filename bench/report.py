@@ -297,10 +297,9 @@ def main():
           "error, from the least-squares estimate, on the first 70 % for the validation J, then on the whole record). "
           "Multiple model: the same plus `--schedule y --zones Z [--buffer B] --shrink μ` (every mode a copy of the refined "
           "global model, shrunk toward it by μ): Cascaded Tanks the grid of `tests/cascaded_tanks.rs` "
-          "(`output_error_multiple_model_beats_the_single_model`: zones {6, 8, 9, 5|8, 4|6|8} × buffer {0.5, 1} × "
-          "μ {0.001, 0.01, 0.1}, 30 fits); EMPS zones {auto:2, auto:3} × μ {0.001, 0.01, 0.1}, default buffer; "
-          "Silverbox auto:2 × the same μ; Wiener–Hammerstein none, single model only (the grids cut to keep each "
-          "set's output-error stage within about 5 min, `OE_MODES`); chosen by the smallest validation `J` of the fit "
+          "(`output_error_grid`: zones {6, 8, 9, 5|8, 4|6|8} × buffer {0.5, 1} × "
+          "μ {0.001, 0.01, 0.1}, 30 fits); EMPS and Silverbox zones {auto:2, auto:3} × μ {0.001, 0.01, 0.1}, default "
+          "buffer; Wiener–Hammerstein auto:2 × the same μ (its fits take ~45 s each, `OE_MODES`); chosen by the smallest validation `J` of the fit "
           "(free run, last 30 %), ties: the earlier setting. Only the winner is simulated on the test sets.")
     w("* SysIdentPy grid: ylag × xlag × degree (2, 3) × n_terms; FROLS with `LeastSquares`, one FROLS run "
       "per (ylag, xlag, degree) with the largest n_terms, every smaller n_terms evaluated as its prefix "

@@ -130,15 +130,14 @@ declare -A MULTI_SCORE=([cascaded_tanks]=cv_J [emps]=J [silverbox]=J [wiener_ham
 #    one setting of OE_MODES (zones, buffer, shrinkage mu of the modes toward the global model);
 #    choice rule: smallest validation J of the fit JSON (free run on the last 30 % of the training
 #    record); ties: the earlier setting. Only the winner is simulated on the test set(s).
-# Cascaded Tanks: exactly the grid of tests/cascaded_tanks.rs (output_error_multiple_model_beats_the_
-# single_model), in its order: zones {6, 8, 9, 5|8, 4|6|8} x buffer {0.5, 1} x mu {0.001, 0.01, 0.1}
-# (30 fits, ~0.5 s each). Long records: zones auto:2, auto:3 (default buffer) x mu {0.001, 0.01, 0.1}.
-# Every refinement costs one free run per parameter per iteration, so the grids are cut where a set
-# would take more than ~5 min (measured on the shared 2-core machine): Silverbox (87k rows, 39
-# parameters: ~30 s for the single fit, ~80 s per multiple-model fit) keeps auto:2 only (3 fits);
-# Wiener-Hammerstein (100k rows, 88 parameters) gets the single model only: its one fit takes ~190 s
-# and one multiple-model fit (auto:2, mu 0.001, timed once, never simulated) ~300 s, so even a single
-# setting would take the stage past 8 min. An empty OE_MODES entry = output-error single model only.
+# Cascaded Tanks: exactly the grid of tests/cascaded_tanks.rs (output_error_grid), in its order:
+# zones {6, 8, 9, 5|8, 4|6|8} x buffer {0.5, 1} x mu {0.001, 0.01, 0.1} (30 fits, ~0.07 s each).
+# Long records: zones auto:2, auto:3 (default buffer) x mu {0.001, 0.01, 0.1}. A refinement
+# iteration costs one free run plus the exact sensitivity pass and the normal equations, so most
+# of a long record's fit time is its least-squares structure search: Silverbox (87k rows) ~4 s
+# single, ~5 s per multiple-model fit; Wiener-Hammerstein (100k rows, greedy search ~36 s) ~42 s
+# single, ~45 s per multiple-model fit, so it keeps auto:2 only (3 fits, ~2.5 min).
+# An empty OE_MODES entry = output-error single model only.
 OE_MU="0.001 0.01 0.1"
 oe_grid() {  # "Z1;Z2" "B1;B2" -> zones x buffer x mu settings, ';'-separated ('-' = default buffer)
     local out="" z b m zs=() bs=()
@@ -156,8 +155,8 @@ oe_grid() {  # "Z1;Z2" "B1;B2" -> zones x buffer x mu settings, ';'-separated ('
 declare -A OE_MODES=(
   [cascaded_tanks]="$(oe_grid "6;8;9;5,8;4,6,8" "0.5;1")"
   [emps]="$(oe_grid "auto:2;auto:3" "-")"
-  [silverbox]="$(oe_grid "auto:2" "-")"
-  [wiener_hammerstein]=""
+  [silverbox]="$(oe_grid "auto:2;auto:3" "-")"
+  [wiener_hammerstein]="$(oe_grid "auto:2" "-")"
 )
 SYNTH_N_ALL=(1000 10000 100000 1000000)
 SYNTH_W=10
