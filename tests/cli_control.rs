@@ -228,9 +228,9 @@ fn pi_controller_runs_against_the_linear_plant() {
 }
 
 /// The run stops with one error line naming the step, and the rows before it stay in the log.
-fn stops_at_step_5(name: &str, special: &str, needles: &[&str]) {
+fn stops_at_step_5(name: &str, special: &str, needles: &[&str], extra: &[&str]) {
     let log = tmp(&format!("{name}.csv"));
-    let out = control(&plant(name, "y", 5, special), &log, &[]);
+    let out = control(&plant(name, "y", 5, special), &log, extra);
     let mut all = vec!["step 5"];
     all.extend(needles);
     all.push(log.to_str().unwrap());
@@ -251,12 +251,26 @@ fn garbage_answer_stops_with_the_step_and_keeps_the_log() {
         "garbage",
         r#"echo "hello"; continue"#,
         &["malformed", "hello"],
+        &[],
     );
 }
 
 #[test]
 fn plant_dying_mid_run_stops_with_the_step_and_keeps_the_log() {
-    stops_at_step_5("dies", "exit 3", &["died", "exit status: 3"]);
+    stops_at_step_5("dies", "exit 3", &["died", "exit status: 3"], &[]);
+}
+
+#[test]
+fn plant_hanging_mid_run_times_out_with_the_step_and_keeps_the_log() {
+    stops_at_step_5(
+        "hangs",
+        "exec sleep 1",
+        &["sent nothing", "may hang"],
+        &["--plant-timeout", "0.3"],
+    );
+    let log = tmp("bad-timeout.csv");
+    let out = control(&plant("ok", "y", 0, ""), &log, &["--plant-timeout", "0"]);
+    fails_with(&out, &["--plant-timeout", "positive"]);
 }
 
 #[test]
@@ -265,6 +279,7 @@ fn wrong_field_count_stops_with_the_step_and_keeps_the_log() {
         "fields",
         r#"echo "1,2"; continue"#,
         &["sent 2 values", "expected 1"],
+        &[],
     );
 }
 

@@ -1,6 +1,7 @@
 //! `mmnarx control`: the closed loop against an external plant process.
 
 use std::path::PathBuf;
+use std::time::Duration;
 
 use clap::{Args, ValueEnum};
 use serde_json::json;
@@ -12,7 +13,7 @@ use mmnarx::control::pid::PidGains;
 use mmnarx::identify::data::Dataset;
 use mmnarx::model_file;
 use mmnarx::plants::Plant;
-use mmnarx::plants::protocol::ProcessPlant;
+use mmnarx::plants::protocol::{DEFAULT_TIMEOUT, ProcessPlant};
 
 use super::output::{json_line, parse_list};
 
@@ -42,6 +43,10 @@ pub struct ControlArgs {
     /// Plant command, run with `sh -c`.
     #[arg(long)]
     plant_cmd: String,
+    /// Seconds to wait for each line of the plant (header, initial values, every answer) before
+    /// stopping with an error: a plant that hangs without dying.
+    #[arg(long, value_name = "SECONDS", default_value_t = DEFAULT_TIMEOUT.as_secs_f64())]
+    plant_timeout: f64,
     /// Reference: CSV with a column `r`; the loop runs for its length.
     #[arg(long)]
     reference: PathBuf,
@@ -153,7 +158,13 @@ pub fn run_cmd(args: ControlArgs) -> anyhow::Result<()> {
     let bounds = Bounds::new(args.u_min, args.u_max)?;
     let reference = Dataset::load_selected(&args.reference, Some(&["r"]))?;
     let r = reference.column("r")?.to_vec();
-    let mut plant = ProcessPlant::spawn(&args.plant_cmd)?;
+    anyhow::ensure!(
+        args.plant_timeout.is_finite() && args.plant_timeout > 0.0,
+        "--plant-timeout takes a positive number of seconds (got {})",
+        args.plant_timeout
+    );
+    let timeout = Duration::from_secs_f64(args.plant_timeout);
+    let mut plant = ProcessPlant::spawn_with_timeout(&args.plant_cmd, timeout)?;
     let names: Vec<String> = plant.signal_names().to_vec();
     let (mut law, output): (Box<dyn ControlLaw>, usize) = match args.controller {
         LawArg::Model => {

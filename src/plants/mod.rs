@@ -46,6 +46,16 @@ pub enum PlantError {
         /// Its exit status if known, e.g. `exit status: 3`.
         status: String,
     },
+    /// The plant process is alive but sent no line within the timeout.
+    #[error(
+        "the plant process sent nothing for {waited:?} while the measurements of step {step} were due; it may hang (kill it, or raise the timeout)"
+    )]
+    Timeout {
+        /// The sample index of the measurements being read (0: header and initial values).
+        step: usize,
+        /// How long it was waited for.
+        waited: std::time::Duration,
+    },
     /// A line from the plant that is not comma-separated numbers (NaN allowed).
     #[error("malformed measurement line from the plant at step {step}: {line:?}")]
     Malformed {

@@ -15,6 +15,7 @@
 use std::collections::HashSet;
 use std::io::{self, BufRead, BufReader, BufWriter, Write};
 use std::process::{Child, ChildStdin, ChildStdout, Command, Stdio};
+use std::sync::mpsc::{self, Receiver, RecvTimeoutError};
 use std::thread::sleep;
 use std::time::{Duration, Instant};
 
@@ -24,6 +25,11 @@ use super::{Plant, PlantError};
 /// its input closed in [`ProcessPlant::finish`].
 const STATUS_WAIT: Duration = Duration::from_millis(500);
 const EXIT_WAIT: Duration = Duration::from_secs(5);
+
+/// How long [`ProcessPlant::spawn`] waits for each line of the plant (its header, its initial
+/// values, each answer) before giving up: generous for any real-time rig, finite for a plant
+/// that hangs without dying.
+pub const DEFAULT_TIMEOUT: Duration = Duration::from_secs(30);
 
 /// A line, truncated to 80 characters for an error message.
 fn excerpt(line: &str) -> String {
@@ -100,7 +106,9 @@ fn write_values(out: &mut impl Write, values: &[f64]) -> io::Result<()> {
 
 /// A plant running as a separate process (`sh -c CMD`), driven over its stdin/stdout with the
 /// module's line protocol; its stderr is inherited. Reading is line-based, so a plant that dies is
-/// seen as end-of-file, never as a hang.
+/// seen as end-of-file; a plant that stays alive but does not answer within the timeout
+/// ([`DEFAULT_TIMEOUT`], or [`ProcessPlant::spawn_with_timeout`]) is an error, never a hang (a
+/// reader thread hands the lines over).
 ///
 /// Errors carry `step`, the sample index of the measurements being read: 0 for the header and the
 /// initial values, `k + 1` for the answer to `u(k)`. Dropping a plant that has not been
@@ -123,7 +131,8 @@ fn write_values(out: &mut impl Write, values: &[f64]) -> io::Result<()> {
 pub struct ProcessPlant {
     child: Child,
     stdin: Option<BufWriter<ChildStdin>>,
-    stdout: BufReader<ChildStdout>,
+    lines: Receiver<io::Result<String>>,
+    timeout: Duration,
     names: Vec<String>,
     initial: Vec<f64>,
     line: String,
@@ -140,6 +149,20 @@ impl ProcessPlant {
     /// assert!(matches!(err, PlantError::DuplicateSignal { .. }));
     /// ```
     pub fn spawn(command: &str) -> Result<Self, PlantError> {
+        Self::spawn_with_timeout(command, DEFAULT_TIMEOUT)
+    }
+
+    /// [`ProcessPlant::spawn`] waiting at most `timeout` for each line of the plant.
+    ///
+    /// ```
+    /// use std::time::Duration;
+    /// use mmnarx::plants::{protocol::ProcessPlant, PlantError};
+    /// // alive, but silent after its header
+    /// let err = ProcessPlant::spawn_with_timeout("echo y; exec sleep 5", Duration::from_millis(100))
+    ///     .unwrap_err();
+    /// assert!(matches!(err, PlantError::Timeout { step: 0, .. }), "{err}");
+    /// ```
+    pub fn spawn_with_timeout(command: &str, timeout: Duration) -> Result<Self, PlantError> {
         let mut child = Command::new("sh")
             .arg("-c")
             .arg(command)
@@ -163,7 +186,8 @@ impl ProcessPlant {
         let mut plant = ProcessPlant {
             child,
             stdin: Some(BufWriter::new(stdin)),
-            stdout: BufReader::new(stdout),
+            lines: line_reader(stdout),
+            timeout,
             names: Vec::new(),
             initial: Vec::new(),
             line: String::new(),
@@ -266,18 +290,51 @@ impl ProcessPlant {
         }
     }
 
-    /// Reads one line into `self.line`; end-of-file means the plant died or closed its output.
+    /// Reads one line into `self.line`; end-of-file means the plant died or closed its output, no
+    /// line within the timeout a plant that hangs.
     fn read_line(&mut self, step: usize) -> Result<(), PlantError> {
-        self.line.clear();
-        match self.stdout.read_line(&mut self.line) {
-            Ok(0) => Err(PlantError::Died {
+        match self.lines.recv_timeout(self.timeout) {
+            Ok(Ok(line)) => {
+                self.line = line;
+                Ok(())
+            }
+            Ok(Err(source)) => Err(PlantError::Io { step, source }),
+            Err(RecvTimeoutError::Disconnected) => Err(PlantError::Died {
                 step,
                 status: self.status(),
             }),
-            Ok(_) => Ok(()),
-            Err(source) => Err(PlantError::Io { step, source }),
+            Err(RecvTimeoutError::Timeout) => Err(PlantError::Timeout {
+                step,
+                waited: self.timeout,
+            }),
         }
     }
+}
+
+/// A thread that reads `stdout` line by line and sends each line (or the read error) until
+/// end-of-file, then hangs up; it ends when the plant's output closes (the plant exits or is
+/// killed).
+fn line_reader(stdout: ChildStdout) -> Receiver<io::Result<String>> {
+    let (send, receive) = mpsc::channel();
+    std::thread::spawn(move || {
+        let mut reader = BufReader::new(stdout);
+        loop {
+            let mut line = String::new();
+            match reader.read_line(&mut line) {
+                Ok(0) => return,
+                Ok(_) => {
+                    if send.send(Ok(line)).is_err() {
+                        return; // the plant handle is gone
+                    }
+                }
+                Err(e) => {
+                    let _ = send.send(Err(e));
+                    return;
+                }
+            }
+        }
+    });
+    receive
 }
 
 impl Plant for ProcessPlant {
@@ -465,6 +522,24 @@ mod tests {
             matches!(&err, PlantError::Died { step: 0, status } if status.contains("127")),
             "{err}"
         );
+    }
+
+    #[test]
+    fn a_plant_that_hangs_is_a_timeout_naming_the_step() {
+        // answers two controls, then stays alive without answering
+        let script = "echo y; echo 0; read u; echo 1; read u; echo 2; read u; exec sleep 5";
+        let mut plant =
+            ProcessPlant::spawn_with_timeout(script, Duration::from_millis(200)).unwrap();
+        let mut out = [0.0];
+        plant.step(0.0, &mut out).unwrap();
+        plant.step(0.0, &mut out).unwrap();
+        assert_eq!(out, [2.0]);
+        match plant.step(0.0, &mut out) {
+            Err(PlantError::Timeout { step: 3, waited }) => {
+                assert_eq!(waited, Duration::from_millis(200));
+            }
+            other => panic!("{other:?}"),
+        }
     }
 
     #[test]
