@@ -148,6 +148,13 @@ pub struct DemoResult {
     pub report: PathBuf,
 }
 
+/// Index of the Table 1 row of lowest validation J (0 for none).
+fn lowest_j(rows: &[IdentRow]) -> usize {
+    (0..rows.len())
+        .min_by(|&a, &b| rows[a].j.total_cmp(&rows[b].j))
+        .unwrap_or(0)
+}
+
 /// Sampling period of the engine model, s.
 const TS: f64 = 0.02;
 
@@ -282,9 +289,7 @@ pub fn run(opts: &DemoOptions, progress: &mut dyn FnMut(&str)) -> Result<DemoRes
     }
     // the best least-squares setting on validation, its modes re-estimated jointly on the
     // free-run error (kept invertible: the search spec asks for it)
-    let best_ls = (0..models.len())
-        .min_by(|&a, &b| identification[a].j.total_cmp(&identification[b].j))
-        .unwrap_or(0);
+    let best_ls = lowest_j(&identification[..models.len()]);
     if let Some((label, buffer, multi)) = settings.get(best_ls) {
         progress("Table 1: the best setting, refined on the free-run error");
         let refined = MultiSpec {
@@ -322,9 +327,7 @@ pub fn run(opts: &DemoOptions, progress: &mut dyn FnMut(&str)) -> Result<DemoRes
         label: "single model".into(),
         output_error: false,
     });
-    let chosen = (0..models.len())
-        .min_by(|&a, &b| identification[a].j.total_cmp(&identification[b].j))
-        .unwrap_or(0);
+    let chosen = lowest_j(&identification[..models.len()]);
     let model = models
         .get(chosen)
         .cloned()

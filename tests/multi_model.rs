@@ -501,25 +501,11 @@ fn output_error_spec(shrink: f64) -> MultiSpec {
 fn output_error_fit_recovers_a_mixed_plant_from_one_global_start() {
     let (plant, data) = mixed_plant(1500);
     // μ = 0: both modes start as the one global least-squares model and move to the truth
-    let found = fit_multi(
-        &data,
-        &arx_spec(),
-        &output_error_spec(0.0),
-        Validation::Fraction(0.3),
-        &|| {},
-    )
-    .unwrap();
+    let found = fit_tail(&data, &arx_spec(), &output_error_spec(0.0)).unwrap();
     assert_recovers(&found.model, &plant);
     assert!(found.j < 1e-6 && found.refitted);
     // a huge μ keeps every mode at the (refined) global model
-    let stiff = fit_multi(
-        &data,
-        &arx_spec(),
-        &output_error_spec(1e9),
-        Validation::Fraction(0.3),
-        &|| {},
-    )
-    .unwrap();
+    let stiff = fit_tail(&data, &arx_spec(), &output_error_spec(1e9)).unwrap();
     let [m0, m1] = [&stiff.model.modes()[0], &stiff.model.modes()[1]];
     for (a, b) in m0.theta.iter().zip(&m1.theta) {
         assert!((a - b).abs() < 1e-6, "{:?} vs {:?}", m0.theta, m1.theta);
@@ -538,21 +524,12 @@ fn output_error_without_a_schedule_is_the_refined_single_model() {
         schedule: vec![],
         ..output_error_spec(0.01)
     };
-    let found = fit_multi(
-        &data,
-        &arx_spec(),
-        &single,
-        Validation::Fraction(0.3),
-        &|| {},
-    )
-    .unwrap();
+    let found = fit_tail(&data, &arx_spec(), &single).unwrap();
     assert!(found.model.partition().is_none() && found.boundaries.is_empty());
-    let ls = fit_multi(
+    let ls = fit_tail(
         &data,
         &arx_spec(),
         &schedule("x", Zones::Given(vec![0.0]), Some(0.5), LocalFit::Weighted),
-        Validation::Fraction(0.3),
-        &|| {},
     )
     .unwrap();
     // one refined global model against the exact two-mode least squares: worse, but finite
@@ -566,7 +543,7 @@ fn output_error_without_a_schedule_is_the_refined_single_model() {
         schedule: vec![],
         ..output_error_spec(-1.0)
     };
-    let err = fit_multi(&data, &arx_spec(), &bad, Validation::Fraction(0.3), &|| {}).unwrap_err();
+    let err = fit_tail(&data, &arx_spec(), &bad).unwrap_err();
     assert!(err.to_string().contains("shrinkage"), "{err}");
 }
 
@@ -600,18 +577,16 @@ fn output_error_from_the_modes_least_squares_recovers_the_mixed_plant() {
         }),
         ..output_error_spec(0.0)
     };
-    let ls = fit_multi(
+    let ls = fit_tail(
         &data,
         &arx_spec(),
         &MultiSpec {
             output_error: None,
             ..spec.clone()
         },
-        Validation::Fraction(0.3),
-        &|| {},
     )
     .unwrap();
-    let found = fit_multi(&data, &arx_spec(), &spec, Validation::Fraction(0.3), &|| {}).unwrap();
+    let found = fit_tail(&data, &arx_spec(), &spec).unwrap();
     // weighted least squares of a blended plant is biased; the joint free-run fit is exact
     assert!(ls.j > 1e-4, "least squares J {}", ls.j);
     assert!(found.j < 1e-6, "output-error J {}", found.j);

@@ -33,7 +33,7 @@ use super::local_fit::{
     ModeReport, ModeSearch, MultiFitError, MultiResult, MultiSpec, Scheduled, fit_multi,
     mode_weights, scheduled, validation_errors, with_schedule_signals,
 };
-use super::mixing::{MixingError, MultiModel, Switching};
+use super::mixing::{MultiModel, Switching};
 use super::partition::{Axis, Partition};
 use super::refine::{Prior, Refine, refine};
 use super::select::CvScore;
@@ -41,7 +41,7 @@ use crate::identify::data::Dataset;
 use crate::identify::fit::Columns;
 use crate::identify::metrics;
 use crate::identify::model::{ErrorKind, Indices, LocalModel};
-use crate::identify::search::{self, Problem, SearchSpec, Split, Validation};
+use crate::identify::search::{self, Problem, SearchResult, SearchSpec, Split, Validation};
 
 /// Where the modes of an output-error fit start, and what they are shrunk toward.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
@@ -107,14 +107,7 @@ pub(crate) fn fit(
         (Some(partition), weights)
     };
     // the global structure on the fitting rows only: the whole-record refit comes below
-    let no_refit = SearchSpec {
-        refit: false,
-        ..spec.clone()
-    };
-    let found = match multi.search {
-        ModeSearch::Exhaustive => search::search(data, &no_refit, validation, progress)?,
-        ModeSearch::Greedy(g) => search::greedy_search(data, &no_refit, validation, g, progress)?,
-    };
+    let found = global_search(data, spec, multi.search, validation, progress)?;
     let params = found.model.theta.len();
     let Split {
         fit_rows,
@@ -273,10 +266,6 @@ pub fn cross_validate(
     } else {
         Some(scheduled(&problem, &cols, multi)?)
     };
-    let no_refit = SearchSpec {
-        refit: false,
-        ..spec.clone()
-    };
     let validation = Validation::Fraction(0.3);
     // the structures, chosen once: the global model's, or every mode's own
     let start = match &scheduled {
@@ -285,19 +274,15 @@ pub fn cross_validate(
                 output_error: None,
                 ..multi.clone()
             };
+            let no_refit = SearchSpec {
+                refit: false,
+                ..spec.clone()
+            };
             let found = fit_multi(data, &no_refit, &least_squares, validation, &|| {})?;
             let weights = mode_weights(&sch.partition, &sch.values, multi.local)?;
             Structures::Modes(found.model, weights)
         }
-        _ => Structures::Global(
-            match multi.search {
-                ModeSearch::Exhaustive => search::search(data, &no_refit, validation, &|| {})?,
-                ModeSearch::Greedy(g) => {
-                    search::greedy_search(data, &no_refit, validation, g, &|| {})?
-                }
-            }
-            .model,
-        ),
+        _ => Structures::Global(global_search(data, spec, multi.search, validation, &|| {})?.model),
     };
     let partition = scheduled.as_ref().map(|s| &s.partition);
     let columns = Columns {
@@ -332,8 +317,9 @@ pub fn cross_validate(
                     chain(&global, partition, &cols, lag, &oe, Some(&oe_rows))?
                 }
                 Structures::Modes(found, weights) => {
-                    let mut modes = found.modes().to_vec();
-                    for (mode, w) in modes.iter_mut().zip(weights) {
+                    // the refits keep every mode's structure, so the mixed model stays valid
+                    let mut least_squares = found.clone();
+                    for (mode, w) in least_squares.modes_mut().iter_mut().zip(weights) {
                         let ls: Vec<f64> = (0..n)
                             .map(|k| if held(k, to + lag) { 0.0 } else { w[k] })
                             .collect();
@@ -341,11 +327,6 @@ pub fn cross_validate(
                             return Err(refit_failed());
                         }
                     }
-                    let p = partition.cloned().ok_or(MixingError::ModeCount {
-                        expected: 1,
-                        found: modes.len(),
-                    })?;
-                    let least_squares = MultiModel::new(p, modes)?;
                     polished(&least_squares, &cols, lag, &oe, Some(&oe_rows))?
                 }
             };
@@ -359,6 +340,25 @@ pub fn cross_validate(
         j: if j.is_finite() { j } else { f64::INFINITY },
         e_m: metrics::max_abs(&errors),
         samples: errors.len(),
+    })
+}
+
+/// The global model's structure search (`multi.search`'s kind) with its winner fitted on the
+/// search's fitting rows only (no whole-record refit).
+fn global_search(
+    data: &Dataset,
+    spec: &SearchSpec,
+    kind: ModeSearch,
+    validation: Validation<'_>,
+    progress: &(dyn Fn() + Sync),
+) -> Result<SearchResult, MultiFitError> {
+    let no_refit = SearchSpec {
+        refit: false,
+        ..spec.clone()
+    };
+    Ok(match kind {
+        ModeSearch::Exhaustive => search::search(data, &no_refit, validation, progress)?,
+        ModeSearch::Greedy(g) => search::greedy_search(data, &no_refit, validation, g, progress)?,
     })
 }
 
