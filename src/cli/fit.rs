@@ -442,8 +442,11 @@ fn run_multi(
     start: Instant,
 ) -> anyhow::Result<()> {
     let problem = search::Problem::new(spec)?;
-    // the output-error fit runs one (global) search
-    let total: usize = if multi.output_error.is_some() {
+    // an output-error fit from the global model runs one search, any other fit one per mode
+    let global = multi
+        .output_error
+        .is_some_and(|oe| oe.start == Start::Global || multi.schedule.is_empty());
+    let total: usize = if global {
         1
     } else {
         multi
@@ -455,15 +458,12 @@ fn run_multi(
             })
             .product()
     };
-    let (per_mode, what) = match (multi.search, multi.output_error.is_some()) {
-        (ModeSearch::Exhaustive, false) => (problem.structures.len(), "per-mode structure search"),
-        (ModeSearch::Greedy(_), false) => {
-            (problem.orders().len(), "per-mode greedy term selection")
-        }
-        (ModeSearch::Exhaustive, true) => (problem.structures.len(), "global structure search"),
-        (ModeSearch::Greedy(_), true) => (problem.orders().len(), "global greedy term selection"),
+    let (per_mode, kind) = match multi.search {
+        ModeSearch::Exhaustive => (problem.structures.len(), "structure search"),
+        ModeSearch::Greedy(_) => (problem.orders().len(), "greedy term selection"),
     };
-    let progress = LateProgress::new((per_mode * total) as u64, what);
+    let what = format!("{} {kind}", if global { "global" } else { "per-mode" });
+    let progress = LateProgress::new((per_mode * total) as u64, &what);
     let result = local_fit::fit_multi(data, spec, multi, validation, &|| progress.tick());
     progress.finish();
     let result = result?;
