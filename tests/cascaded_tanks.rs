@@ -1,6 +1,7 @@
 //! Cascaded Tanks (Schoukens et al. 2016; data and README in tests/data/cascaded_tanks/):
-//! free-run test RMSE with the 50-sample initialisation window, every setting chosen on a
-//! validation tail cut from the training record, never on the test set.
+//! free-run test RMSE with the 50-sample initialisation window, every setting chosen on
+//! validation data cut from the training record (its tail, rolling-origin windows or blocked
+//! cross-validation), never on the test set.
 //!
 //! | model | fit | test RMSE |
 //! | --- | --- | ---: |
@@ -12,6 +13,7 @@
 //! | single NARX, greedy s_max 6 | output error | 0.3952 V |
 //! | multiple, chosen on the tail: zones {6}, buffer 0.5, μ 0.1 | output error, shrunk | 0.3970 V |
 //! | multiple, chosen by 4-block cross-validation: zones {9}, buffer 0.5, μ 0.001 | output error, shrunk | 0.3524 V |
+//! | multiple, split:{2,3,4} boundaries, chosen by 4-block cross-validation: split:3 (7.31, 8.59 V), buffer 1, μ 0.001 | output error, shrunk | 0.3800 V |
 //!
 //! Published polynomial NARX: 0.413 V.
 
@@ -340,5 +342,54 @@ fn output_error_multiple_model_chosen_by_blocked_cross_validation() {
     let multi_rmse = multi_test_rmse(&fitted.model);
     // pinned: 0.3524 V (J_cv 0.8653 against the single model's 0.9342 V; single test 0.3952 V)
     assert!((multi_rmse - 0.3524).abs() < 1e-3, "multiple {multi_rmse}");
+    assert!(multi_rmse < 0.3952);
+}
+
+/// Boundaries placed by the data instead of by hand (`Zones::Split`, `schedule::split`: each at
+/// the 5 %-quantile candidate that lowers the fitted model's free-run error over the fitting
+/// rows most), the number of modes, buffer and μ chosen by 4-block cross-validation as above:
+/// grid split:{2, 3, 4} × buffer {0.5, 1} × μ {0.001, 0.01, 0.1}. The split search moves the
+/// boundaries toward the overflow on its own, and the chosen model tests below the single model.
+#[test]
+fn output_error_split_boundaries_chosen_by_blocked_cross_validation() {
+    use mmnarx::schedule::output_error::{OutputError, cross_validate};
+    let train = load("train.csv");
+    let (spec, single, _) = output_error_grid();
+    let mut grid = Vec::new();
+    for modes in 2..=4 {
+        for buffer in [0.5, 1.0] {
+            for shrink in [0.001, 0.01, 0.1] {
+                let schedule = vec![ScheduleSpec {
+                    column: "y".into(),
+                    zones: Zones::Split(modes),
+                    buffer: Some(buffer),
+                }];
+                let oe = single.output_error.map(|oe| OutputError { shrink, ..oe });
+                grid.push(MultiSpec {
+                    schedule,
+                    output_error: oe,
+                    ..single.clone()
+                });
+            }
+        }
+    }
+    let cv = |multi: &MultiSpec| cross_validate(&train, &spec, multi, 4).unwrap().j;
+    let (j, _, multi) = choose(
+        grid.into_iter().map(|m| (spec.clone(), m)).collect(),
+        |_, m| Some(cv(m)),
+    );
+    let s = &multi.schedule[0];
+    assert_eq!((&s.zones, s.buffer), (&Zones::Split(3), Some(1.0)));
+    assert_eq!(multi.output_error.map(|oe| oe.shrink), Some(0.001));
+    let fitted = fit_multi(&train, &spec, &multi, Validation::Fraction(0.3), &|| {}).unwrap();
+    let z = &fitted.boundaries[0];
+    assert!(
+        (z[0] - 7.3089).abs() < 1e-3 && (z[1] - 8.5928).abs() < 1e-3,
+        "{z:?}"
+    );
+    let multi_rmse = multi_test_rmse(&fitted.model);
+    // pinned: 0.3800 V (J_cv 0.8758, the single model's 0.9342 V; single test 0.3952 V)
+    assert!((j - 0.8758).abs() < 1e-3, "J_cv {j}");
+    assert!((multi_rmse - 0.3800).abs() < 1e-3, "multiple {multi_rmse}");
     assert!(multi_rmse < 0.3952);
 }

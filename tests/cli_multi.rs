@@ -131,6 +131,40 @@ fn fit_simulate_predict_multiple() {
     );
 }
 
+/// `--zones split:3` finds the record's two switches (u = ±0.4) among the 5 %-quantiles of u
+/// (0.1 apart on this uniform input) and reports them.
+#[test]
+fn split_zones_find_the_switches() {
+    let d = data();
+    let m = tmp("ms.json");
+    let (d, m) = (d.to_str().unwrap(), m.to_str().unwrap());
+    let mut args = base(d, m);
+    args.extend([
+        "--schedule",
+        "u",
+        "--zones",
+        "split:3",
+        "--buffer",
+        "0.02",
+        "--local",
+        "hard",
+        "--json",
+    ]);
+    let v = json_ok(&run(&args));
+    let z: Vec<f64> = v["zones"][0]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|z| z.as_f64().unwrap())
+        .collect();
+    assert_eq!(z.len(), 2);
+    assert!(
+        (z[0] + 0.4).abs() < 0.1 && (z[1] - 0.4).abs() < 0.1,
+        "{z:?}"
+    );
+    assert_eq!(v["modes"].as_array().unwrap().len(), 3);
+}
+
 #[test]
 fn greedy_per_mode_search_with_a_schedule() {
     let d = data();
@@ -179,7 +213,7 @@ fn bad_multiple_inputs_are_one_line_errors() {
     let d = data();
     let m = tmp("bad.json");
     let (d, m) = (d.to_str().unwrap(), m.to_str().unwrap());
-    let cases: [(&[&str], &str); 11] = [
+    let cases: [(&[&str], &str); 14] = [
         (&["--schedule", "u", "--zones", "0.4,-0.4"], "must increase"),
         (&["--schedule", "u", "--zones", "0.4,0.4"], "given twice"),
         (
@@ -209,6 +243,12 @@ fn bad_multiple_inputs_are_one_line_errors() {
         (
             &["--schedule", "u", "--zones=-0.4,0.4", "--cv", "0"],
             "at least one fold",
+        ),
+        (&["--schedule", "u", "--zones", "split:x"], "split:K takes"),
+        (&["--schedule", "u", "--zones", "split:1"], "at least 2"),
+        (
+            &["--schedule", "u", "--zones", "split:30"],
+            "at most 20 modes",
         ),
     ];
     for (extra, needle) in cases {

@@ -15,6 +15,7 @@ use mmnarx::model_file::{self, ModelBody};
 use mmnarx::schedule::local_fit::{self, LocalFit, ModeSearch, MultiSpec, ScheduleSpec, Zones};
 use mmnarx::schedule::output_error::{self, OutputError, Start};
 use mmnarx::schedule::select::{RollingOrigin, rolling_origin};
+use mmnarx::schedule::split::SPLIT_CANDIDATES;
 
 use super::output::{LateProgress, json_line, parse_list};
 
@@ -124,8 +125,9 @@ pub struct FitArgs {
     /// comma-separated.
     #[arg(long, value_delimiter = ',')]
     schedule: Vec<String>,
-    /// Boundaries Z1,Z2,… or auto:K, once per schedule column (write --zones=-0.4,0.4 for
-    /// negative values).
+    /// Boundaries Z1,Z2,…, auto:K (k-means) or split:K (placed where they lower the training
+    /// free-run error most), once per schedule column (write --zones=-0.4,0.4 for negative
+    /// values).
     #[arg(long, allow_hyphen_values = true)]
     zones: Vec<String>,
     /// Buffers DZ[,DZ…], one per schedule column (default: a quarter of the narrowest zone).
@@ -290,11 +292,17 @@ impl FitArgs {
             .zip(&self.zones)
             .zip(buffers)
             .map(|((column, z), buffer)| {
-                let zones = match z.strip_prefix("auto:") {
-                    Some(k) => Zones::Auto(k.trim().parse().map_err(|_| {
-                        anyhow::anyhow!("--zones {z}: auto:K takes a whole number of zones K ≥ 2")
-                    })?),
-                    None => Zones::Given(parse_list(z, "--zones")?),
+                let modes = |k: &str, kind: &str| {
+                    k.trim().parse().map_err(|_| {
+                        anyhow::anyhow!("--zones {z}: {kind}:K takes a whole number of zones K ≥ 2")
+                    })
+                };
+                let zones = if let Some(k) = z.strip_prefix("auto:") {
+                    Zones::Auto(modes(k, "auto")?)
+                } else if let Some(k) = z.strip_prefix("split:") {
+                    Zones::Split(modes(k, "split")?)
+                } else {
+                    Zones::Given(parse_list(z, "--zones")?)
                 };
                 Ok(ScheduleSpec {
                     column: column.clone(),
@@ -446,24 +454,31 @@ fn run_multi(
     let global = multi
         .output_error
         .is_some_and(|oe| oe.start == Start::Global || multi.schedule.is_empty());
+    let modes = |z: &Zones| match z {
+        Zones::Given(z) => z.len() + 1,
+        Zones::Auto(k) | Zones::Split(k) => *k,
+    };
     let total: usize = if global {
         1
     } else {
-        multi
-            .schedule
-            .iter()
-            .map(|s| match &s.zones {
-                Zones::Given(z) => z.len() + 1,
-                Zones::Auto(k) => *k,
-            })
-            .product()
+        multi.schedule.iter().map(|s| modes(&s.zones)).product()
     };
+    // every split boundary is one (unreported) fit per candidate
+    let splits: usize = multi
+        .schedule
+        .iter()
+        .filter(|s| matches!(s.zones, Zones::Split(_)))
+        .map(|s| (modes(&s.zones).saturating_sub(1)) * SPLIT_CANDIDATES)
+        .sum();
     let (per_mode, kind) = match multi.search {
         ModeSearch::Exhaustive => (problem.structures.len(), "structure search"),
         ModeSearch::Greedy(_) => (problem.orders().len(), "greedy term selection"),
     };
-    let what = format!("{} {kind}", if global { "global" } else { "per-mode" });
-    let progress = LateProgress::new((per_mode * total) as u64, &what);
+    let mut what = format!("{} {kind}", if global { "global" } else { "per-mode" });
+    if splits > 0 {
+        what = format!("split candidates, then {what}");
+    }
+    let progress = LateProgress::new((per_mode * total + splits) as u64, &what);
     let result = local_fit::fit_multi(data, spec, multi, validation, &|| progress.tick());
     progress.finish();
     let result = result?;

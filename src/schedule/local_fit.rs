@@ -31,6 +31,7 @@ use super::mixing::{MixingError, MultiModel, Switching};
 use super::output_error::{self, OutputError, Start};
 use super::partition::{Axis, Partition, PartitionError, default_buffer};
 use super::refine::RefineError;
+use super::split;
 use crate::identify::IdentifyError;
 use crate::identify::data::Dataset;
 use crate::identify::fit::{self, Columns, Gram};
@@ -49,6 +50,9 @@ pub enum Zones {
     Given(Vec<f64>),
     /// `k` zones placed by [`auto_boundaries`] on the training record's schedule values.
     Auto(usize),
+    /// `k` zones, each boundary placed where it lowers the fitted model's training free-run
+    /// error most ([`split`](super::split)).
+    Split(usize),
 }
 
 /// One axis of the partition to fit with.
@@ -145,6 +149,16 @@ pub enum MultiFitError {
         /// `2 · params + 10`.
         needed: usize,
     },
+    /// `split:K` boundaries could not be placed ([`split`](super::split)).
+    #[error("split:{modes} on '{column}': {reason}")]
+    Split {
+        /// The schedule column.
+        column: String,
+        /// The modes asked for.
+        modes: usize,
+        /// Why.
+        reason: String,
+    },
     /// No candidate of a mode could be scored.
     #[error("mode {mode} ({description}): {reason}")]
     Mode {
@@ -196,7 +210,7 @@ pub fn needed_samples(params: usize) -> usize {
 
 /// The schedule values of every row of `cols`: an input column at `k`, the output at `k − 1`
 /// (row 0 reads `y(0)`). Returns one vector per axis.
-fn schedule_values(cols: &[&[f64]], signals: &[usize]) -> Vec<Vec<f64>> {
+pub(crate) fn schedule_values(cols: &[&[f64]], signals: &[usize]) -> Vec<Vec<f64>> {
     signals
         .iter()
         .map(|&s| {
@@ -357,6 +371,7 @@ pub fn fit_multi(
     progress: &(dyn Fn() + Sync),
 ) -> Result<MultiResult, MultiFitError> {
     let spec = &with_schedule_signals(spec, multi);
+    let multi = &split::place(data, spec, multi, validation, progress)?;
     let polish = match multi.output_error {
         Some(oe) if oe.start == Start::Modes && !multi.schedule.is_empty() => Some(oe),
         Some(oe) => return output_error::fit(data, spec, multi, &oe, validation, progress),
@@ -604,12 +619,11 @@ pub(crate) struct Scheduled {
     pub values: Vec<Vec<f64>>,
 }
 
-/// Builds the partition `multi` asks for from the training columns `cols` of `problem`.
-pub(crate) fn scheduled(
+/// The signal index of every schedule column of `multi` in `problem`.
+pub(crate) fn signal_indices(
     problem: &Problem,
-    cols: &[&[f64]],
     multi: &MultiSpec,
-) -> Result<Scheduled, MultiFitError> {
+) -> Result<Vec<usize>, MultiFitError> {
     let signal_names = || {
         problem
             .signals
@@ -618,7 +632,7 @@ pub(crate) fn scheduled(
             .collect::<Vec<_>>()
             .join(", ")
     };
-    let signals = multi
+    multi
         .schedule
         .iter()
         .map(|s| {
@@ -631,13 +645,32 @@ pub(crate) fn scheduled(
                     signals: signal_names(),
                 })
         })
-        .collect::<Result<Vec<_>, _>>()?;
+        .collect()
+}
+
+/// Builds the partition `multi` asks for from the training columns `cols` of `problem`
+/// (split axes placed first, [`split`](super::split)).
+pub(crate) fn scheduled(
+    problem: &Problem,
+    cols: &[&[f64]],
+    multi: &MultiSpec,
+) -> Result<Scheduled, MultiFitError> {
+    let signals = signal_indices(problem, multi)?;
     let values = schedule_values(cols, &signals);
     let mut axes = Vec::new();
     for (s, x) in multi.schedule.iter().zip(&values) {
         let boundaries = match &s.zones {
             Zones::Given(z) => z.clone(),
             Zones::Auto(k) => auto_boundaries(x, *k)?,
+            Zones::Split(modes) => {
+                return Err(MultiFitError::Split {
+                    column: s.column.clone(),
+                    modes: *modes,
+                    reason:
+                        "split boundaries are placed by fit_multi before the partition is built"
+                            .into(),
+                });
+            }
         };
         let lo = x.iter().copied().fold(f64::INFINITY, f64::min);
         let hi = x.iter().copied().fold(f64::NEG_INFINITY, f64::max);

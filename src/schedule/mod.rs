@@ -4,6 +4,8 @@
 //!   trapezoidal salience (6) with the corrected ramps of method.md §4, its normalisation (7),
 //!   and grids of several variables (Remark 3);
 //! * [`auto`]: boundaries chosen by clustering the scheduling variable (the paper's future work);
+//! * [`split`]: boundaries placed one by one where they lower the fitted model's training
+//!   free-run error most, as local model trees place theirs;
 //! * [`hysteresis`]: hierarchical (hard) switching with a hysteresis band, the paper's baseline;
 //! * [`reweight`]: the online re-weighting (8) by recent one-step prediction errors, renormalised
 //!   to sum 1 (method.md §5), ready for the mixed output (9);
@@ -27,3 +29,4 @@ pub mod partition;
 pub mod refine;
 pub mod reweight;
 pub mod select;
+pub mod split;

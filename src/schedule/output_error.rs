@@ -37,6 +37,7 @@ use super::mixing::{MultiModel, Switching};
 use super::partition::{Axis, Partition};
 use super::refine::{Prior, Refine, refine};
 use super::select::CvScore;
+use super::split;
 use crate::identify::data::Dataset;
 use crate::identify::fit::Columns;
 use crate::identify::metrics;
@@ -217,7 +218,9 @@ fn chain(
 /// the rows whose regressors reach into the block, the refinements run with the block's errors
 /// weighted 0, and the model is then simulated free-run over the **whole** record (from the
 /// measured initial rows, inputs only: the block's measured outputs are never read) and scored
-/// on the block. `J_cv` pools the squared errors of all blocks. Unlike a validation tail, every
+/// on the block. `J_cv` pools the squared errors of all blocks. Split boundaries
+/// ([`Zones::Split`](super::local_fit::Zones::Split)) are placed once on the whole record, as
+/// the structures are chosen. Unlike a validation tail, every
 /// row is held out once, which matters on a record as short as Cascaded Tanks' (1024 rows, two
 /// overflow episodes).
 ///
@@ -252,6 +255,9 @@ pub fn cross_validate(
 ) -> Result<CvScore, MultiFitError> {
     let spec = &with_schedule_signals(spec, multi);
     let oe = checked(&multi.output_error.unwrap_or_default(), spec)?;
+    let validation = Validation::Fraction(0.3);
+    // split boundaries, like the structures, are placed once on the whole record
+    let multi = &split::place(data, spec, multi, validation, &|| {})?;
     let problem = Problem::new(spec)?;
     let cols = problem.columns(data)?;
     let n = data.len();
@@ -266,7 +272,6 @@ pub fn cross_validate(
     } else {
         Some(scheduled(&problem, &cols, multi)?)
     };
-    let validation = Validation::Fraction(0.3);
     // the structures, chosen once: the global model's, or every mode's own
     let start = match &scheduled {
         Some(sch) if oe.start == Start::Modes => {

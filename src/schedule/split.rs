@@ -1,0 +1,324 @@
+//! Boundaries placed where they lower the training error most: **greedy error-driven
+//! splitting** ([`Zones::Split`]), the way regression trees (CART) and local model trees
+//! (LOLIMOT, Nelles 2001) grow theirs.
+//!
+//! [`Zones::Auto`] clusters the scheduling values and never looks at the dynamics: on Cascaded
+//! Tanks it cuts the level range where the data are dense, not where the plant changes (the
+//! overflow at the top of the range). Splitting asks the model instead. Boundaries are placed
+//! one at a time; each is the candidate that gives the fitted multiple model (the whole fit of
+//! [`fit_multi`]: per-mode searches and least squares, or the output-error fit, on the fitting
+//! rows only) the smallest **free-run RMSE over the fitting rows**. The validation rows are not
+//! read, so the validation J of the final fit still scores the whole setting honestly, and the
+//! number of modes and the buffer stay settings to choose on it.
+//!
+//! Candidates: the 5 %, 10 %, …, 95 % quantiles of the scheduling values over the fitting rows
+//! ([`SPLIT_CANDIDATES`] of them; repeated values tried once); a candidate whose partition is
+//! invalid (inside the buffer of a placed boundary) or whose fit fails is skipped. Axes are
+//! split in order, all boundaries of one before the next; an axis not split yet is left out of
+//! the partition. Ties go to the lower candidate. Each boundary costs one fit per candidate
+//! (in parallel).
+//!
+//! On Cascaded Tanks (`tests/cascaded_tanks.rs`, output-error fits) `split:3` placed both
+//! boundaries in the upper half of the level range, toward the overflow (e.g. 7.31 and 8.59 V,
+//! where k-means cuts at 4.93 and 7.61 V, where the data are dense), and every one of the 18
+//! settings `split:2..4` × buffer × μ but one tested below the single model.
+//!
+//! ```
+//! use mmnarx::identify::data::Dataset;
+//! use mmnarx::identify::search::{OrderRange, SearchSpec, Validation};
+//! use mmnarx::schedule::local_fit::{fit_multi, LocalFit, ModeSearch, MultiSpec, ScheduleSpec, Zones};
+//! // y(k) = 0.5 y(k-1) + g u(k-1), the gain g = 1 while x(k) < 0.62 and 3 above
+//! let n = 2000;
+//! let mut seed = 7_u64;
+//! let mut draw = || { seed = seed.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407); (seed >> 11) as f64 / (1u64 << 53) as f64 };
+//! let u: Vec<f64> = (0..n).map(|_| draw() - 0.5).collect();
+//! let x: Vec<f64> = (0..n).map(|_| draw()).collect();
+//! let mut y = vec![0.0; n];
+//! for k in 1..n { y[k] = 0.5 * y[k - 1] + if x[k] < 0.62 { 1.0 } else { 3.0 } * u[k - 1]; }
+//! let data = Dataset::new("doc", vec!["u".into(), "x".into(), "y".into()], vec![u, x, y])?;
+//! let spec = SearchSpec { n: OrderRange::single(1), p: OrderRange::single(0), ..SearchSpec::new("y", "u") };
+//! let multi = MultiSpec {
+//!     schedule: vec![ScheduleSpec { column: "x".into(), zones: Zones::Split(2), buffer: Some(0.01) }],
+//!     local: LocalFit::Hard,
+//!     joint_nk: false,
+//!     search: ModeSearch::Exhaustive,
+//!     output_error: None,
+//! };
+//! let found = fit_multi(&data, &spec, &multi, Validation::Fraction(0.3), &|| {})?;
+//! let z = found.boundaries[0][0];
+//! assert!((z - 0.62).abs() < 0.05, "boundary {z}"); // the candidates are 0.05 apart
+//! # Ok::<(), Box<dyn std::error::Error>>(())
+//! ```
+
+use rayon::prelude::*;
+
+use super::local_fit::{
+    MultiFitError, MultiSpec, ScheduleSpec, Zones, fit_multi, schedule_values, signal_indices,
+};
+use super::mixing::Switching;
+use super::partition::PartitionError;
+use crate::identify::data::Dataset;
+use crate::identify::metrics;
+use crate::identify::search::{Problem, SearchSpec, Split, Validation};
+
+/// Candidate boundaries tried per split boundary: the 5 %, 10 %, …, 95 % quantiles.
+pub const SPLIT_CANDIDATES: usize = 19;
+
+/// `multi` with every [`Zones::Split`] axis given the boundaries the module documentation
+/// places; `multi` itself if no axis is split. `spec` must already carry the scheduling
+/// columns (as [`fit_multi`] prepares it). `progress` is called once per candidate and boundary
+/// ([`SPLIT_CANDIDATES`] times per boundary), skipped candidates included.
+pub(crate) fn place(
+    data: &Dataset,
+    spec: &SearchSpec,
+    multi: &MultiSpec,
+    validation: Validation<'_>,
+    progress: &(dyn Fn() + Sync),
+) -> Result<MultiSpec, MultiFitError> {
+    let wanted: Vec<Option<usize>> = multi
+        .schedule
+        .iter()
+        .map(|s| match s.zones {
+            Zones::Split(k) => Some(k),
+            _ => None,
+        })
+        .collect();
+    if wanted.iter().all(Option::is_none) {
+        return Ok(multi.clone());
+    }
+    if let Some(&modes) = wanted.iter().flatten().find(|&&k| k < 2) {
+        return Err(PartitionError::TooFewModes { modes }.into());
+    }
+    let problem = Problem::new(spec)?;
+    let cols = problem.columns(data)?;
+    let fit_rows = Split::new(&problem, &cols, validation, 0)?.fit_rows;
+    let values = schedule_values(&cols, &signal_indices(&problem, multi)?);
+    // without the whole-record refit: every trial is scored on the rows it was fitted on
+    let trial_spec = SearchSpec {
+        refit: false,
+        ..spec.clone()
+    };
+    let score = |trial: &MultiSpec| -> Option<f64> {
+        let model = fit_multi(data, &trial_spec, trial, validation, &|| {})
+            .ok()?
+            .model;
+        let out = model
+            .simulate(&cols, problem.lag, Switching::Mixing, None)
+            .ok()?;
+        let e: Vec<f64> = fit_rows.clone().map(|k| cols[0][k] - out.y[k]).collect();
+        Some(metrics::rmse(&e)).filter(|j| j.is_finite())
+    };
+    let mut placed: Vec<Vec<f64>> = vec![Vec::new(); multi.schedule.len()];
+    for (axis, modes) in wanted.iter().enumerate() {
+        let Some(modes) = *modes else { continue };
+        let candidates = quantiles(&values[axis], fit_rows.clone());
+        if modes > candidates.len() + 1 {
+            return Err(MultiFitError::Split {
+                column: multi.schedule[axis].column.clone(),
+                modes,
+                reason: format!(
+                    "at most {} modes: its fitting values give {} distinct candidate boundaries",
+                    candidates.len() + 1,
+                    candidates.len()
+                ),
+            });
+        }
+        for boundary in 1..modes {
+            let scored: Vec<(f64, f64)> = candidates
+                .par_iter()
+                .filter_map(|&z| {
+                    let trial = (!placed[axis].contains(&z)).then(|| {
+                        let mut b = placed.clone();
+                        b[axis].push(z);
+                        b[axis].sort_by(f64::total_cmp);
+                        with_boundaries(multi, &b)
+                    });
+                    let j = trial.as_ref().and_then(score);
+                    progress();
+                    j.map(|j| (j, z))
+                })
+                .collect();
+            // repeated quantiles were tried once: the bar still counts every candidate
+            for _ in candidates.len()..SPLIT_CANDIDATES {
+                progress();
+            }
+            let best = scored
+                .iter()
+                .min_by(|a, b| a.0.total_cmp(&b.0).then(a.1.total_cmp(&b.1)))
+                .ok_or_else(|| MultiFitError::Split {
+                    column: multi.schedule[axis].column.clone(),
+                    modes,
+                    reason: format!(
+                        "no candidate (the 5–95 % quantiles of its fitting values) gives a usable fit for boundary {boundary} after {:?}: use fewer modes, a narrower buffer, or give the boundaries",
+                        placed[axis]
+                    ),
+                })?;
+            placed[axis].push(best.1);
+            placed[axis].sort_by(f64::total_cmp);
+        }
+    }
+    Ok(with_boundaries(multi, &placed))
+}
+
+/// The distinct 5 %, 10 %, …, 95 % quantiles of `values[rows]`, ascending.
+fn quantiles(values: &[f64], rows: std::ops::Range<usize>) -> Vec<f64> {
+    let mut v: Vec<f64> = values.get(rows).unwrap_or_default().to_vec();
+    v.sort_by(f64::total_cmp);
+    let mut q: Vec<f64> = (1..=SPLIT_CANDIDATES)
+        .filter_map(|i| {
+            let at = (i as f64 / (SPLIT_CANDIDATES + 1) as f64 * (v.len() as f64 - 1.0)).round();
+            v.get(at as usize).copied()
+        })
+        .collect();
+    q.dedup();
+    q
+}
+
+/// `multi` with the split axes given the boundaries `placed`; a split axis with none yet is left
+/// out.
+fn with_boundaries(multi: &MultiSpec, placed: &[Vec<f64>]) -> MultiSpec {
+    let schedule = multi
+        .schedule
+        .iter()
+        .zip(placed)
+        .filter_map(|(s, b)| match s.zones {
+            Zones::Split(_) if b.is_empty() => None,
+            Zones::Split(_) => Some(ScheduleSpec {
+                zones: Zones::Given(b.clone()),
+                ..s.clone()
+            }),
+            _ => Some(s.clone()),
+        })
+        .collect();
+    MultiSpec {
+        schedule,
+        ..multi.clone()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use std::sync::atomic::{AtomicUsize, Ordering};
+
+    use super::*;
+    use crate::identify::search::OrderRange;
+    use crate::schedule::local_fit::{LocalFit, ModeSearch};
+
+    /// `y(k) = 0.5 y(k−1) + g u(k−1)`, the gain `g = gains[i]` with `i` the number of
+    /// `switches` at or below `x(k)`; `x` and `u` uniform pseudo-random.
+    fn switched(n: usize, switches: &[f64], gains: &[f64]) -> Dataset {
+        let mut seed = 11_u64;
+        let mut draw = || {
+            seed = seed
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            (seed >> 11) as f64 / (1u64 << 53) as f64
+        };
+        let u: Vec<f64> = (0..n).map(|_| draw() - 0.5).collect();
+        let x: Vec<f64> = (0..n).map(|_| draw()).collect();
+        let mut y = vec![0.0; n];
+        for k in 1..n {
+            let g = gains[switches.iter().filter(|&&s| s <= x[k]).count()];
+            y[k] = 0.5 * y[k - 1] + g * u[k - 1];
+        }
+        let names = vec!["u".into(), "x".into(), "y".into()];
+        Dataset::new("switched", names, vec![u, x, y]).unwrap()
+    }
+
+    fn spec() -> SearchSpec {
+        let spec = SearchSpec {
+            n: OrderRange::single(1),
+            p: OrderRange::single(0),
+            ..SearchSpec::new("y", "u")
+        };
+        SearchSpec {
+            carried: vec!["x".into()],
+            ..spec
+        }
+    }
+
+    fn multi(zones: Zones, buffer: f64) -> MultiSpec {
+        MultiSpec {
+            schedule: vec![ScheduleSpec {
+                column: "x".into(),
+                zones,
+                buffer: Some(buffer),
+            }],
+            local: LocalFit::Hard,
+            joint_nk: false,
+            search: ModeSearch::Exhaustive,
+            output_error: None,
+        }
+    }
+
+    #[test]
+    fn quantile_candidates_by_hand() {
+        let v: Vec<f64> = (0..100).map(f64::from).collect();
+        // the i/20 quantile of 0..=99 is the value at round(i/20 · 99)
+        let q = quantiles(&v, 0..100);
+        assert_eq!(q.len(), SPLIT_CANDIDATES);
+        assert_eq!(q[0], 5.0); // round(4.95)
+        assert_eq!(q[9], 50.0); // round(49.5)
+        assert_eq!(q[18], 94.0); // round(94.05)
+        // only the rows asked for; repeated values once
+        assert_eq!(quantiles(&v, 0..1), [0.0]);
+        assert_eq!(quantiles(&[2.0; 50], 0..50), [2.0]);
+        assert!(quantiles(&v, 200..300).is_empty());
+    }
+
+    #[test]
+    fn boundaries_land_at_the_switches_one_at_a_time() {
+        let data = switched(3000, &[0.3, 0.7], &[1.0, 3.0, -1.0]);
+        let ticks = AtomicUsize::new(0);
+        let placed = place(
+            &data,
+            &spec(),
+            &multi(Zones::Split(3), 0.01),
+            Validation::Fraction(0.3),
+            &|| {
+                ticks.fetch_add(1, Ordering::Relaxed);
+            },
+        )
+        .unwrap();
+        let Zones::Given(z) = &placed.schedule[0].zones else {
+            panic!("not placed: {:?}", placed.schedule[0].zones)
+        };
+        assert_eq!(z.len(), 2);
+        assert!(
+            (z[0] - 0.3).abs() < 0.05 && (z[1] - 0.7).abs() < 0.05,
+            "{z:?}"
+        );
+        assert_eq!(ticks.into_inner(), 2 * SPLIT_CANDIDATES);
+    }
+
+    #[test]
+    fn given_zones_pass_through_and_bad_splits_are_errors() {
+        let (spec, tail) = (spec(), Validation::Fraction(0.3));
+        let placed =
+            |data: &Dataset, zones: Zones| place(data, &spec, &multi(zones, 0.01), tail, &|| {});
+        let data = switched(600, &[0.62], &[1.0, 3.0]);
+        let given = multi(Zones::Given(vec![0.5]), 0.01);
+        assert_eq!(
+            placed(&data, given.schedule[0].zones.clone()).unwrap(),
+            given
+        );
+        assert!(matches!(
+            placed(&data, Zones::Split(1)),
+            Err(MultiFitError::Partition(PartitionError::TooFewModes {
+                modes: 1
+            }))
+        ));
+        // 40 rows, 28 to fit: no boundary leaves both hard modes the 14 rows each needs
+        let short = switched(40, &[0.62], &[1.0, 3.0]);
+        let err = placed(&short, Zones::Split(2)).unwrap_err();
+        assert!(
+            matches!(&err, MultiFitError::Split { column, modes: 2, .. } if column == "x"),
+            "{err}"
+        );
+        assert!(err.to_string().contains("use fewer modes"), "{err}");
+        // and fit_multi reports the same
+        let err =
+            fit_multi(&short, &spec, &multi(Zones::Split(2), 0.01), tail, &|| {}).unwrap_err();
+        assert!(matches!(err, MultiFitError::Split { .. }), "{err}");
+    }
+}
