@@ -81,3 +81,45 @@ fn garbage_mid_run_stops_the_loop_with_the_line() {
     );
     assert_eq!(log.rows().len(), 2);
 }
+
+/// A plant script whose own child outlives its answers: when the plant times out and is
+/// dropped, the kill reaches the whole process group, the grandchild included (Unix).
+#[cfg(unix)]
+#[test]
+fn a_killed_plant_leaves_no_grandchild_behind() {
+    use mmnarx::plants::Plant;
+    use std::time::{Duration, Instant};
+    let pidfile = temp("grandchild.pid");
+    let _ = std::fs::remove_file(&pidfile);
+    let script = format!(
+        "echo y; echo 0; sh -c 'echo $$ > {}; exec sleep 60' & wait",
+        pidfile.display()
+    );
+    let mut plant = ProcessPlant::spawn_with_timeout(&script, Duration::from_millis(300)).unwrap();
+    let mut out = [0.0];
+    assert!(matches!(
+        plant.step(1.0, &mut out),
+        Err(PlantError::Timeout { step: 1, .. })
+    ));
+    let pid = std::fs::read_to_string(&pidfile)
+        .unwrap()
+        .trim()
+        .to_string();
+    let alive = || {
+        std::process::Command::new("kill")
+            .args(["-0", &pid])
+            .stderr(std::process::Stdio::null())
+            .status()
+            .is_ok_and(|s| s.success())
+    };
+    assert!(
+        alive(),
+        "the grandchild {pid} should run until the plant is dropped"
+    );
+    drop(plant);
+    let deadline = Instant::now() + Duration::from_secs(5);
+    while alive() && Instant::now() < deadline {
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    assert!(!alive(), "grandchild {pid} survived the plant");
+}

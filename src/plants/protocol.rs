@@ -112,7 +112,10 @@ fn write_values(out: &mut impl Write, values: &[f64]) -> io::Result<()> {
 ///
 /// Errors carry `step`, the sample index of the measurements being read: 0 for the header and the
 /// initial values, `k + 1` for the answer to `u(k)`. Dropping a plant that has not been
-/// [`finish`](ProcessPlant::finish)ed kills the process.
+/// [`finish`](ProcessPlant::finish)ed kills the process. On Unix the plant runs in a process
+/// group of its own and a kill reaches the whole group, so a plant script that starts
+/// programs of its own (`sh rig.sh` running `sleep`, a simulator) leaves none of them behind;
+/// a terminal's Ctrl-C reaches mmnarx only, and the plant sees its input close (end-of-file).
 ///
 /// ```
 /// use mmnarx::plants::{protocol::ProcessPlant, Plant};
@@ -163,20 +166,22 @@ impl ProcessPlant {
     /// assert!(matches!(err, PlantError::Timeout { step: 0, .. }), "{err}");
     /// ```
     pub fn spawn_with_timeout(command: &str, timeout: Duration) -> Result<Self, PlantError> {
-        let mut child = Command::new("sh")
+        let mut shell = Command::new("sh");
+        shell
             .arg("-c")
             .arg(command)
             .stdin(Stdio::piped())
             .stdout(Stdio::piped())
-            .stderr(Stdio::inherit())
-            .spawn()
-            .map_err(|source| PlantError::Spawn {
-                command: command.to_string(),
-                source,
-            })?;
+            .stderr(Stdio::inherit());
+        #[cfg(unix)]
+        std::os::unix::process::CommandExt::process_group(&mut shell, 0);
+        let mut child = shell.spawn().map_err(|source| PlantError::Spawn {
+            command: command.to_string(),
+            source,
+        })?;
         let (Some(stdin), Some(stdout)) = (child.stdin.take(), child.stdout.take()) else {
             // Unreachable with piped stdio; reported rather than assumed.
-            let _ = child.kill();
+            kill(&mut child);
             let _ = child.wait();
             return Err(PlantError::Spawn {
                 command: command.to_string(),
@@ -259,7 +264,7 @@ impl ProcessPlant {
                 }
                 Ok(None) if Instant::now() < deadline => sleep(Duration::from_millis(5)),
                 Ok(None) => {
-                    let _ = self.child.kill();
+                    kill(&mut self.child);
                     let _ = self.child.wait();
                     return Err(PlantError::ExitStatus {
                         status: format!(
@@ -377,11 +382,25 @@ impl Drop for ProcessPlant {
         if !self.finished {
             drop(self.stdin.take());
             if let Ok(None) = self.child.try_wait() {
-                let _ = self.child.kill();
+                kill(&mut self.child);
             }
             let _ = self.child.wait();
         }
     }
+}
+
+/// Kills the plant: on Unix its whole process group (the plant's `sh` leads it, see
+/// [`ProcessPlant`]), elsewhere the process.
+fn kill(child: &mut Child) {
+    #[cfg(unix)]
+    if let Ok(group) = libc::pid_t::try_from(child.id()) {
+        // SAFETY: kill(2) takes plain integers and touches no memory of ours; −group names the
+        // process group the plant was spawned into, which only the plant's processes belong to.
+        unsafe {
+            libc::kill(-group, libc::SIGKILL);
+        }
+    }
+    let _ = child.kill();
 }
 
 /// The plant side of the protocol: prints `plant`'s header and its values at `k = 0` on `output`,
