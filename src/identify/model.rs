@@ -202,8 +202,9 @@ impl LocalModel {
 
     /// [`LocalModel::simulate_runs`] reading the term columns held in `terms` (computed on
     /// `columns`, [`TermColumns::new`]) instead of evaluating them again; terms it does not hold
-    /// are evaluated here. Many models simulated on the same columns (the candidates of a mode's
-    /// search) then evaluate each dictionary term once between them; the output is the same.
+    /// are evaluated here. Many models simulated on the same columns (the candidates of a search
+    /// on its validation rows, or of a mode's search) then evaluate each dictionary term once
+    /// between them; the output is the same.
     pub fn simulate_runs_with(
         &self,
         columns: &[&[f64]],

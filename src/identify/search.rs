@@ -486,8 +486,22 @@ pub fn model_errors(
     from: usize,
     kind: ErrorKind,
 ) -> Vec<f64> {
+    model_errors_with(model, columns, &TermColumns::default(), from, kind)
+}
+
+/// [`model_errors`] reading the term columns held in `terms` (evaluated on `columns`,
+/// [`TermColumns::new`]) in a free-run simulation instead of evaluating them again: the
+/// candidates of a search, all scored on the same validation rows, then evaluate each
+/// dictionary term once between them. The same errors.
+pub fn model_errors_with(
+    model: &LocalModel,
+    columns: &[&[f64]],
+    terms: &TermColumns,
+    from: usize,
+    kind: ErrorKind,
+) -> Vec<f64> {
     let out = match kind {
-        ErrorKind::Simulation => model.simulate(columns, from),
+        ErrorKind::Simulation => model.simulate_runs_with(columns, terms, from, |_| true),
         ErrorKind::Prediction => model.predict(columns),
     };
     let from = from.max(model.max_lag()).min(out.len());
@@ -801,24 +815,27 @@ pub fn greedy_search(
 /// A leaderboard row and its model (when it could be fitted).
 pub type Scored = (Entry, Option<LocalModel>);
 
-/// A candidate scorer: the fit plus the validation rows, shared by [`search`] and
-/// [`greedy_search`].
+/// A candidate scorer: the fit plus the validation rows and their term columns, shared by
+/// [`search`] and [`greedy_search`].
 struct Scoring<'a> {
     fit: Fitting<'a>,
     val_cols: &'a [&'a [f64]],
+    val_terms: &'a TermColumns,
     val_from: usize,
 }
 
 impl Scoring<'_> {
     /// The errors of `model` on the validation rows.
     fn errors(&self, model: &LocalModel) -> ScoredErrors {
-        model_errors(model, self.val_cols, self.val_from, self.fit.spec.error).into()
+        let kind = self.fit.spec.error;
+        model_errors_with(model, self.val_cols, self.val_terms, self.val_from, kind).into()
     }
 }
 
 /// The frame of both searches: the problem, the split, the one Gram matrix; `candidates`
 /// scores whatever it tries; then the leaderboard, the winner (best κ, fewest parameters) and
-/// its final QR refit.
+/// its final QR refit. The terms of `d_f` are evaluated once on the validation rows, read by every
+/// candidate's simulation.
 fn run_search(
     data: &Dataset,
     spec: &SearchSpec,
@@ -839,6 +856,7 @@ fn run_search(
         columns: &cols,
     };
     let gram = fit::grams(&problem.full, columns, fit_rows.clone(), &[None]).remove(0);
+    let val_terms = TermColumns::new(&val_cols, &problem.dictionary);
     let ranges = ranges(&cols);
     let scoring = Scoring {
         fit: Fitting {
@@ -851,6 +869,7 @@ fn run_search(
             spec,
         },
         val_cols: &val_cols,
+        val_terms: &val_terms,
         val_from,
     };
     let mut entries = candidates(&scoring);
