@@ -834,8 +834,8 @@ impl Scoring<'_> {
 
 /// The frame of both searches: the problem, the split, the one Gram matrix; `candidates`
 /// scores whatever it tries; then the leaderboard, the winner (best κ, fewest parameters) and
-/// its final QR refit. The terms of `d_f` are evaluated once on the validation rows, read by every
-/// candidate's simulation.
+/// its final QR refit. The terms of `d_f` are evaluated once on the record (read by the Gram
+/// pass and the refit) and once on the validation rows (read by every candidate's simulation).
 fn run_search(
     data: &Dataset,
     spec: &SearchSpec,
@@ -855,7 +855,8 @@ fn run_search(
         dict: &problem.dictionary,
         columns: &cols,
     };
-    let gram = fit::grams(&problem.full, columns, fit_rows.clone(), &[None]).remove(0);
+    let terms = TermColumns::new(&cols, &problem.dictionary);
+    let gram = fit::grams_with(&problem.full, columns, &terms, fit_rows.clone(), &[None]).remove(0);
     let val_terms = TermColumns::new(&val_cols, &problem.dictionary);
     let ranges = ranges(&cols);
     let scoring = Scoring {
@@ -885,7 +886,7 @@ fn run_search(
     // a validation tail was held out and refit is on.
     let whole = matches!(validation, Validation::Fraction(_)) && spec.refit;
     let refit_rows = if whole { lag..n } else { fit_rows };
-    let refitted = refit(&mut best, columns, refit_rows, None) && whole;
+    let refitted = refit_with(&mut best, columns, &terms, refit_rows, None) && whole;
     Ok(SearchResult {
         model: best,
         leaderboard,
