@@ -9,12 +9,11 @@
 //!   the structure search screens candidates with: O(d³) per candidate.
 //! * [`qr_fit`] fits one regressor set directly from the data with a streaming Householder QR of
 //!   `[Φ | Y]` (the `R` factor is updated chunk by chunk), which keeps the accuracy of an
-//!   orthogonal factorisation for ill-conditioned polynomial regressors. The search refits its
-//!   winner this way.
+//!   orthogonal factorisation for ill-conditioned polynomial regressors.
 //! * [`refined_fit`] solves from a Gram matrix that is already there and refines the solution
 //!   against the data (iterative refinement) when the block is well conditioned, reaching the QR
-//!   fit's parameters to rounding; otherwise it is [`qr_fit_with`]. The multiple-model fit refits
-//!   its modes this way, from their Grams.
+//!   fit's parameters to rounding; otherwise it is [`qr_fit_with`]. The search refits its winner
+//!   and the multiple-model fit its modes this way, from their Grams.
 
 use std::ops::Range;
 

@@ -765,7 +765,7 @@ impl Greedy {
 /// steps that lower κ (a pair of terms can help where either alone does not), and returns the
 /// point of the path with the best κ, a later point only if it raises κ by more than the
 /// fraction [`Greedy::min_gain`] of the earlier one. The triples'
-/// final models are ranked by κ and the winner refitted by QR as [`search`] does; the
+/// final models are ranked by κ and the winner refitted as [`search`] does; the
 /// leaderboard holds one row per triple, with the chosen terms in [`Entry::terms`] (all of a
 /// triple's first-step failures when none of them could be scored). The returned model's own
 /// dictionary is the chosen terms in `d_f` order, so it reads and runs like any other model.
@@ -834,8 +834,9 @@ impl Scoring<'_> {
 
 /// The frame of both searches: the problem, the split, the one Gram matrix; `candidates`
 /// scores whatever it tries; then the leaderboard, the winner (best κ, fewest parameters) and
-/// its final QR refit. The terms of `d_f` are evaluated once on the record (read by the Gram
-/// pass and the refit) and once on the validation rows (read by every candidate's simulation).
+/// its final refit from the Gram matrix of the refit rows ([`refit_from_gram`]). The terms of
+/// `d_f` are evaluated once on the record (read by the Gram passes and the refit) and once on the
+/// validation rows (read by every candidate's simulation).
 fn run_search(
     data: &Dataset,
     spec: &SearchSpec,
@@ -882,11 +883,25 @@ fn run_search(
     else {
         return Err(no_winner(&leaderboard));
     };
-    // Final parameters by QR (accurate for ill-conditioned regressors), on the whole record when
-    // a validation tail was held out and refit is on.
+    // Final parameters to the accuracy of QR (Gram solution refined against the data, or QR for
+    // ill-conditioned regressors), on the whole record when a validation tail was held out and
+    // refit is on: the Gram of the fitting rows plus that of the tail.
     let whole = matches!(validation, Validation::Fraction(_)) && spec.refit;
-    let refit_rows = if whole { lag..n } else { fit_rows };
-    let refitted = refit_with(&mut best, columns, &terms, refit_rows, None) && whole;
+    let (refit_rows, refit_gram) = if whole {
+        let tail = fit::grams_with(&problem.full, columns, &terms, fit_rows.end..n, &[None]);
+        (lag..n, gram.add(&tail[0]))
+    } else {
+        (fit_rows, gram)
+    };
+    let refitted = refit_from_gram(
+        &mut best,
+        &problem,
+        &refit_gram,
+        columns,
+        &terms,
+        refit_rows,
+        None,
+    ) && whole;
     Ok(SearchResult {
         model: best,
         leaderboard,
@@ -996,10 +1011,10 @@ pub fn refit_with(
     )
 }
 
-/// [`refit_with`] given `gram`, the Gram matrix of `problem.full` on `rows` with `weights` (a
-/// mode's Grams in the multiple-model fit): the model's block of it solved and refined against
-/// the data ([`fit::refined_fit`]) when well conditioned, else the same QR fit. The parameters
-/// agree with [`refit_with`]'s to rounding.
+/// [`refit_with`] given `gram`, the Gram matrix of `problem.full` on `rows` with `weights` (the
+/// search's, or a mode's in the multiple-model fit): the model's block of it solved and refined
+/// against the data ([`fit::refined_fit`]) when well conditioned, else the same QR fit. The
+/// parameters agree with [`refit_with`]'s to rounding.
 pub fn refit_from_gram(
     model: &mut LocalModel,
     problem: &Problem,
