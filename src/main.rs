@@ -9,10 +9,14 @@ fn main() -> ExitCode {
     match cli::run() {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
-            // one readable line: the error and its causes
+            // one readable line: the error and its causes, each cause once (an error whose
+            // message already quotes its source is not followed by that source again)
             let mut line = format!("error: {e}");
             for cause in e.chain().skip(1) {
-                line.push_str(&format!(": {cause}"));
+                let cause = cause.to_string();
+                if !line.contains(&cause) {
+                    line.push_str(&format!(": {cause}"));
+                }
             }
             eprintln!("{line}");
             ExitCode::FAILURE

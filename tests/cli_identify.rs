@@ -197,6 +197,27 @@ fn bad_settings_are_one_line_errors() {
 }
 
 #[test]
+fn an_unreadable_file_names_the_system_error_once() {
+    let out = fit(Path::new("/nonexistent/log.csv"), &tmp("unread.json"), &[]);
+    fails_with(&out, "/nonexistent/log.csv: cannot read: No such file");
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(err.matches("os error 2").count(), 1, "{err}");
+    let (data, model) = fitted("unwritable");
+    let out = run(&[
+        "simulate",
+        "--model",
+        s(&model),
+        "--data",
+        s(&data),
+        "--out",
+        "/nonexistent/sim.csv",
+    ]);
+    fails_with(&out, "/nonexistent/sim.csv: cannot write");
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(err.matches("os error 2").count(), 1, "{err}");
+}
+
+#[test]
 fn no_partial_model_file_on_error() {
     let out_path = tmp("never.json");
     let out = fit(&write("tiny2.csv", "u,y\n1,2\n2,3\n"), &out_path, &[]);
