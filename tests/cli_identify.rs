@@ -183,11 +183,12 @@ fn too_few_samples_and_collinear_and_unstable() {
 fn bad_settings_are_one_line_errors() {
     let data = synthetic_csv("settings.csv");
     let null = Path::new("/dev/null");
-    let cases: [(&[&str], &str); 5] = [
+    let cases: [(&[&str], &str); 6] = [
         (&["--n", "0..2"], "n must be at least 1"),
         (&["--p", "3..1"], "MIN is above MAX"),
         (&["--error", "sideways"], "sideways"),
         (&["--kappa", "1,2"], "--kappa"),
+        (&["--kappa", "0,0,0"], "not all zero"),
         (&["--validation-fraction", "1.5"], "fraction"),
     ];
     for (extra, message) in cases {

@@ -180,8 +180,8 @@ impl FitArgs {
     pub fn spec(&self) -> anyhow::Result<SearchSpec> {
         let k = parse_list(&self.kappa, "--kappa")?;
         anyhow::ensure!(
-            k.len() == 3 && k.iter().all(|v| *v >= 0.0),
-            "--kappa takes three non-negative weights K1,K2,K3"
+            k.len() == 3 && k.iter().all(|v| *v >= 0.0) && k.iter().any(|v| *v > 0.0),
+            "--kappa takes three non-negative weights K1,K2,K3, not all zero (with κ = 0 for every candidate the winner would be arbitrary)"
         );
         let mut spec = SearchSpec::new(&self.y, &self.u);
         spec.inputs = self
