@@ -198,6 +198,42 @@ fn bad_settings_are_one_line_errors() {
 }
 
 #[test]
+fn absurd_orders_and_degrees_are_refused_at_once() {
+    // each of these used to overflow the stack, panic or run for hours
+    let data = synthetic_csv("absurd.csv");
+    let null = Path::new("/dev/null");
+    let cases: [(&[&str], &str); 5] = [
+        (
+            &["--inputs", "y", "--smax", "1000000"],
+            "more than 1000 terms",
+        ),
+        (&["--p", "0..100000"], "100004 regressors"),
+        (
+            &["--n", "1..18446744073709551615"],
+            "lags beyond the largest",
+        ),
+        (
+            &[
+                "--nk",
+                "0..333",
+                "--p",
+                "0..333",
+                "--n",
+                "1..333",
+                "--no-order-rule",
+            ],
+            "candidate structures",
+        ),
+        (&["--inputs", "u@18446744073709551615"], "NAME@D"),
+    ];
+    for (extra, message) in cases {
+        fails_with(&fit(&data, null, extra), message);
+    }
+    // with the control alone d_f is u whatever s_max is
+    json_ok(&fit(&data, null, &["--smax", "1000000", "--json"]));
+}
+
+#[test]
 fn an_unreadable_file_names_the_system_error_once() {
     let out = fit(Path::new("/nonexistent/log.csv"), &tmp("unread.json"), &[]);
     fails_with(&out, "/nonexistent/log.csv: cannot read: No such file");

@@ -9,6 +9,8 @@ use std::path::{Path, PathBuf};
 
 use thiserror::Error;
 
+use super::regressors::MAX_LAG;
+
 /// Everything that can go wrong reading or building a [`Dataset`].
 #[derive(Debug, Error)]
 pub enum DataError {
@@ -422,9 +424,9 @@ pub fn split_delayed(name: &str) -> Result<Option<(&str, usize)>, DataError> {
         return Ok(None);
     };
     match d.parse::<usize>() {
-        Ok(delay) if delay >= 1 && !base.is_empty() => Ok(Some((base, delay))),
+        Ok(delay) if (1..=MAX_LAG).contains(&delay) && !base.is_empty() => Ok(Some((base, delay))),
         _ => Err(DataError::Invalid(format!(
-            "'{name}': a delayed copy is written NAME@D with a whole number D ≥ 1"
+            "'{name}': a delayed copy is written NAME@D with a whole number D from 1 to {MAX_LAG}"
         ))),
     }
 }

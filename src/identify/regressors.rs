@@ -116,23 +116,50 @@ fn signal_at(signals: &[Signal], s: usize, lag: usize) -> String {
 ///
 /// `d_signals` lists the signal indices that enter `d`, the control (1) first; `s_max ≥ 1`.
 pub fn dictionary(d_signals: &[usize], s_max: u32) -> Vec<Monomial> {
+    dictionary_within(d_signals, s_max, usize::MAX).unwrap_or_default()
+}
+
+/// [`dictionary`], or `None` when it holds more than `limit` terms; then no more than
+/// `limit + 1` of them are built. The degrees stop early once one adds no term (the control
+/// alone: `u²…` are dropped), so a huge `s_max` costs nothing there.
+///
+/// ```
+/// use mmnarx::identify::regressors::dictionary_within;
+/// assert_eq!(dictionary_within(&[1], u32::MAX, 10).map(|d| d.len()), Some(1));
+/// assert_eq!(dictionary_within(&[1, 2], 3, 6).map(|d| d.len()), Some(6));
+/// assert!(dictionary_within(&[1, 2], u32::MAX, 1000).is_none());
+/// ```
+pub fn dictionary_within(d_signals: &[usize], s_max: u32, limit: usize) -> Option<Vec<Monomial>> {
     let mut out = Vec::new();
     for degree in 1..=s_max {
+        let before = out.len();
         let mut combo = Vec::with_capacity(degree as usize);
-        combinations(d_signals, degree as usize, 0, &mut combo, &mut out);
+        combinations(d_signals, degree as usize, 0, limit, &mut combo, &mut out);
+        if out.len() > limit {
+            return None;
+        }
+        if out.len() == before {
+            // every term of a higher degree would hold this degree's (dropped) ones
+            break;
+        }
     }
-    out
+    Some(out)
 }
 
 /// Appends, in lexicographic order, every multiset of `k` positions of `signals` starting at
-/// `from`, as monomials, skipping `u²…` and the bare output.
+/// `from`, as monomials, skipping `u²…` and the bare output; stops once `out` holds more than
+/// `limit`.
 fn combinations(
     signals: &[usize],
     k: usize,
     from: usize,
+    limit: usize,
     combo: &mut Vec<usize>,
     out: &mut Vec<Monomial>,
 ) {
+    if out.len() > limit {
+        return;
+    }
     if combo.len() == k {
         let mut factors: Vec<(usize, u32)> = Vec::new();
         for &pos in combo.iter() {
@@ -152,7 +179,7 @@ fn combinations(
     }
     for pos in from..signals.len() {
         combo.push(pos);
-        combinations(signals, k, pos, combo, out);
+        combinations(signals, k, pos, limit, combo, out);
         combo.pop();
     }
 }
@@ -214,6 +241,11 @@ impl Regressor {
         }
     }
 }
+
+/// The largest lag a model may have (`n`, `nk + p`, and a delayed copy's `D`): far beyond any
+/// record a polynomial NARX model is fitted on, and small enough that sums of lags never
+/// overflow.
+pub const MAX_LAG: usize = 1_000_000;
 
 /// The structure of one local model: the orders of (1) and the number of terms taken from `d_f`.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]

@@ -18,7 +18,14 @@ use super::data::Dataset;
 use super::fit::{self, Columns, FitError, Gram};
 use super::metrics::{self, KappaWeights};
 use super::model::{ErrorKind, Indices, LocalModel, Range, TermColumns};
-use super::regressors::{Monomial, Regressor, Role, Signal, Structure, dictionary};
+use super::regressors::{MAX_LAG, Monomial, Regressor, Role, Signal, Structure, dictionary_within};
+
+/// The most regressors the candidates of one search may span together: the Gram matrix of
+/// them all (8 MB at this size, one per mode) is built in one pass over the data.
+pub const MAX_REGRESSORS: usize = 1000;
+
+/// The most candidate structures one search tries.
+pub const MAX_CANDIDATES: usize = 1_000_000;
 
 /// An inclusive range of orders `min..=max`.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
@@ -283,13 +290,51 @@ impl Problem {
                 });
             }
         }
-        let dict = dictionary(&d_signals, spec.smax);
+        let (n, p, nk) = (spec.n, spec.p, spec.nk);
+        if n.max > MAX_LAG || nk.max.saturating_add(p.max) > MAX_LAG {
+            return Err(IdentifyError::Spec(format!(
+                "lags beyond the largest, {MAX_LAG}: n up to {}, nk + p up to {}",
+                n.max,
+                nk.max.saturating_add(p.max)
+            )));
+        }
+        let too_large = |what: String| {
+            IdentifyError::Spec(format!(
+                "{what}: narrow --n, --p or --nk, or lower --smax or the inputs"
+            ))
+        };
+        let dict = dictionary_within(&d_signals, spec.smax, MAX_REGRESSORS).ok_or_else(|| {
+            too_large(format!(
+                "s_max {} gives a dictionary d_f of more than {MAX_REGRESSORS} terms",
+                spec.smax
+            ))
+        })?;
+        // every candidate's regressors are a subset of y(k-1..n) and d_f at lags nk.min..nk.max+p
+        let n_top = if spec.order_rule {
+            n.max.min(p.max + 1)
+        } else {
+            n.max
+        };
+        let lags = nk.max.saturating_sub(nk.min) + p.max + 1;
+        let regressors = n_top + dict.len() * lags + usize::from(spec.intercept);
+        if regressors > MAX_REGRESSORS {
+            return Err(too_large(format!(
+                "the candidates span up to {regressors} regressors, more than the {MAX_REGRESSORS} a search fits"
+            )));
+        }
         let mut structures = Vec::new();
-        for nk in spec.nk.iter() {
-            for p in spec.p.iter() {
-                for n in spec.n.iter() {
-                    if spec.order_rule && p + 1 < n {
-                        continue;
+        for nk in nk.iter() {
+            for p in p.iter() {
+                let n_top = if spec.order_rule {
+                    n.max.min(p + 1)
+                } else {
+                    n.max
+                };
+                for n in n.min..=n_top {
+                    if structures.len() >= MAX_CANDIDATES {
+                        return Err(too_large(format!(
+                            "more than {MAX_CANDIDATES} candidate structures"
+                        )));
                     }
                     for l in 1..=dict.len() {
                         structures.push(Structure {
