@@ -289,6 +289,19 @@ fn missing_corrupt_and_future_model_files() {
         &simulate(&write("tampered.json", &v.to_string())),
         "parameters for",
     );
+    // forged lags: refused before the regressors of such a structure are built
+    let mut v: serde_json::Value = serde_json::from_str(&text).unwrap();
+    v["model"]["structure"]["n"] = 1_000_000_000_000_000_000u64.into();
+    fails_with(
+        &simulate(&write("far.json", &v.to_string())),
+        "lags beyond the largest",
+    );
+    let mut v: serde_json::Value = serde_json::from_str(&text).unwrap();
+    v["model"]["structure"]["p"] = 100_000.into();
+    fails_with(
+        &simulate(&write("long.json", &v.to_string())),
+        "parameters for",
+    );
     // data that lacks a column the model needs
     let other = write("other.csv", "v,y\n1,2\n2,3\n");
     fails_with(

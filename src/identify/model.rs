@@ -6,7 +6,7 @@ use serde::{Deserialize, Serialize};
 use super::IdentifyError;
 use super::data::Dataset;
 use super::metrics;
-use super::regressors::{Monomial, Regressor, Role, Signal, Structure};
+use super::regressors::{MAX_LAG, Monomial, Regressor, Role, Signal, Structure};
 
 /// How a model output is produced when it is scored.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
@@ -93,8 +93,15 @@ impl LocalModel {
         {
             return bad("signals must be the output, then the control, then inputs".into());
         }
-        if self.structure.n == 0 {
+        let s = &self.structure;
+        if s.n == 0 {
             return bad("n must be at least 1".into());
+        }
+        if s.n > MAX_LAG || s.nk.saturating_add(s.p) > MAX_LAG {
+            return bad(format!(
+                "lags beyond the largest, {MAX_LAG}: n = {}, nk = {}, p = {}",
+                s.n, s.nk, s.p
+            ));
         }
         if self.dictionary.len() != self.structure.l {
             return bad(format!(
@@ -112,6 +119,17 @@ impl LocalModel {
             {
                 return bad("a dictionary term refers to an unknown signal or power".into());
             }
+        }
+        // φ has at least n + p·l regressors (a term in the output drops out at lag 0 only): a
+        // shorter θ is refused before the regressor list of a forged structure is built
+        if s.p.saturating_mul(s.l).saturating_add(s.n) > self.theta.len() {
+            return bad(format!(
+                "{} parameters for n = {}, p = {}, l = {}",
+                self.theta.len(),
+                s.n,
+                s.p,
+                s.l
+            ));
         }
         let regs = self.regressors().len();
         if self.theta.len() != regs {
