@@ -284,6 +284,17 @@ fn wrong_field_count_stops_with_the_step_and_keeps_the_log() {
 }
 
 #[test]
+fn a_log_path_naming_an_input_is_refused_and_the_input_kept() {
+    let plant = plant("clobber", "y", 0, "");
+    for input in [reference(), model()] {
+        let text = std::fs::read_to_string(&input).unwrap();
+        let out = control(&plant, &input, &[]);
+        fails_with(&out, &["is the --", "would destroy"]);
+        assert_eq!(std::fs::read_to_string(&input).unwrap(), text);
+    }
+}
+
+#[test]
 fn wrong_header_is_an_error_before_the_first_step() {
     let log = tmp("header.csv");
     let p = tmp("header.sh");

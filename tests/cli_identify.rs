@@ -255,6 +255,31 @@ fn an_unreadable_file_names_the_system_error_once() {
 }
 
 #[test]
+fn an_output_naming_an_input_is_refused_and_the_input_kept() {
+    let (data, model) = fitted("clobber");
+    let text = std::fs::read_to_string(&data).unwrap();
+    fails_with(&fit(&data, &data, &[]), "is the --data file");
+    let other = synthetic_csv("clobber-val.csv");
+    fails_with(
+        &fit(&data, &other, &["--validation", s(&other)]),
+        "is the --validation file",
+    );
+    for command in ["simulate", "predict"] {
+        let base = [command, "--model", s(&model), "--data", s(&data), "--out"];
+        fails_with(
+            &run(&[&base[..], &[s(&data)]].concat()),
+            "is the --data file",
+        );
+        fails_with(
+            &run(&[&base[..], &[s(&model)]].concat()),
+            "is the --model file",
+        );
+    }
+    assert_eq!(std::fs::read_to_string(&data).unwrap(), text);
+    assert!(mmnarx::model_file::load(&model).is_ok());
+}
+
+#[test]
 fn no_partial_model_file_on_error() {
     let out_path = tmp("never.json");
     let out = fit(&write("tiny2.csv", "u,y\n1,2\n2,3\n"), &out_path, &[]);

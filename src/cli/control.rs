@@ -15,7 +15,7 @@ use mmnarx::model_file;
 use mmnarx::plants::Plant;
 use mmnarx::plants::protocol::{DEFAULT_TIMEOUT, ProcessPlant};
 
-use super::output::{json_line, parse_list};
+use super::output::{self, json_line, parse_list};
 
 /// How the local models are combined in the loop.
 #[derive(Debug, Clone, Copy, ValueEnum)]
@@ -155,6 +155,15 @@ pub fn report(summary: &Summary, json: bool, nonfinite: usize, label: &str) {
 }
 
 pub fn run_cmd(args: ControlArgs) -> anyhow::Result<()> {
+    if let Some(out) = &args.out {
+        output::ensure_not_an_input(
+            out,
+            &[
+                ("--reference", Some(&args.reference)),
+                ("--model", args.model.as_deref()),
+            ],
+        )?;
+    }
     let bounds = Bounds::new(args.u_min, args.u_max)?;
     let reference = Dataset::load_selected(&args.reference, Some(&["r"]))?;
     let r = reference.column("r")?.to_vec();

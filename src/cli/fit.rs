@@ -17,7 +17,7 @@ use mmnarx::schedule::output_error::{self, OutputError, Start};
 use mmnarx::schedule::select::{RollingOrigin, rolling_origin};
 use mmnarx::schedule::split::SPLIT_CANDIDATES;
 
-use super::output::{LateProgress, json_line, parse_list};
+use super::output::{self, LateProgress, json_line, parse_list};
 
 /// Simulation or prediction errors.
 #[derive(Debug, Clone, Copy, ValueEnum)]
@@ -332,6 +332,13 @@ impl FitArgs {
 }
 
 pub fn run(args: FitArgs) -> anyhow::Result<()> {
+    output::ensure_not_an_input(
+        &args.out,
+        &[
+            ("--data", Some(&args.data)),
+            ("--validation", args.validation.as_deref()),
+        ],
+    )?;
     let spec = args.spec()?;
     let columns = args.columns();
     let data = Dataset::load_with_delayed(&args.data, &columns)?;

@@ -2,6 +2,7 @@
 //! object as the last stdout line.
 
 use std::io::IsTerminal;
+use std::path::Path;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Instant;
 
@@ -66,4 +67,24 @@ pub fn parse_list(text: &str, what: &str) -> anyhow::Result<Vec<f64>> {
             Ok(v)
         })
         .collect()
+}
+
+/// Refuses an output path that names one of the command's input files (`inputs`: the option
+/// and its path), which writing would destroy: `fit --data log.csv --out log.csv`. Paths that
+/// do not exist yet cannot be an input; the others are compared as the files they resolve to.
+pub fn ensure_not_an_input(out: &Path, inputs: &[(&str, Option<&Path>)]) -> anyhow::Result<()> {
+    let Ok(target) = std::fs::canonicalize(out) else {
+        return Ok(());
+    };
+    for (option, path) in inputs {
+        if let Some(path) = path
+            && std::fs::canonicalize(path).is_ok_and(|p| p == target)
+        {
+            anyhow::bail!(
+                "--out {} is the {option} file: writing it would destroy that input (choose another output path)",
+                out.display()
+            );
+        }
+    }
+    Ok(())
 }

@@ -12,7 +12,7 @@ use mmnarx::identify::model::{ErrorKind, LocalModel};
 use mmnarx::model_file;
 use mmnarx::schedule::mixing::{Adapt, Switching};
 
-use super::output::json_line;
+use super::output::{self, json_line};
 
 /// How the local models of a multiple model are combined.
 #[derive(Debug, Clone, Copy, ValueEnum)]
@@ -84,6 +84,12 @@ fn range_warnings(model: &LocalModel, columns: &[&[f64]]) -> Vec<String> {
 }
 
 pub fn run(args: SimArgs, kind: ErrorKind) -> anyhow::Result<()> {
+    if let Some(out) = &args.out {
+        output::ensure_not_an_input(
+            out,
+            &[("--data", Some(&args.data)), ("--model", Some(&args.model))],
+        )?;
+    }
     let multi = model_file::load(&args.model)?.into_multi();
     let adapt = args.adapt.as_deref().map(parse_adapt).transpose()?;
     let switching = match args.switching {
