@@ -213,7 +213,7 @@ fn bad_multiple_inputs_are_one_line_errors() {
     let d = data();
     let m = tmp("bad.json");
     let (d, m) = (d.to_str().unwrap(), m.to_str().unwrap());
-    let cases: [(&[&str], &str); 14] = [
+    let cases: [(&[&str], &str); 15] = [
         (&["--schedule", "u", "--zones", "0.4,-0.4"], "must increase"),
         (&["--schedule", "u", "--zones", "0.4,0.4"], "given twice"),
         (
@@ -226,6 +226,10 @@ fn bad_multiple_inputs_are_one_line_errors() {
             "mode 2",
         ),
         (&["--schedule", "u", "--zones", "auto:x"], "auto:K"),
+        (
+            &["--schedule", "u", "--zones", "auto:100000"],
+            "auto:100000 on 'u': only",
+        ),
         (&["--cv", "3"], "--cv needs --schedule"),
         (&["--shrink", "0.1"], "need --output-error"),
         (&["--output-error", "--shrink", "0.1"], "need --schedule"),

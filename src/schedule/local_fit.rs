@@ -159,6 +159,16 @@ pub enum MultiFitError {
         /// Why.
         reason: String,
     },
+    /// `auto:K` boundaries could not be placed ([`auto_boundaries`]).
+    #[error("auto:{modes} on '{column}': {reason}")]
+    Auto {
+        /// The schedule column.
+        column: String,
+        /// The modes asked for.
+        modes: usize,
+        /// Why.
+        reason: PartitionError,
+    },
     /// No candidate of a mode could be scored.
     #[error("mode {mode} ({description}): {reason}")]
     Mode {
@@ -661,7 +671,11 @@ pub(crate) fn scheduled(
     for (s, x) in multi.schedule.iter().zip(&values) {
         let boundaries = match &s.zones {
             Zones::Given(z) => z.clone(),
-            Zones::Auto(k) => auto_boundaries(x, *k)?,
+            Zones::Auto(k) => auto_boundaries(x, *k).map_err(|reason| MultiFitError::Auto {
+                column: s.column.clone(),
+                modes: *k,
+                reason,
+            })?,
             Zones::Split(modes) => {
                 return Err(MultiFitError::Split {
                     column: s.column.clone(),
