@@ -7,7 +7,7 @@ use std::io::{BufRead, BufReader, Write};
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output, Stdio};
 
-use common::cli::{fails_with_all as fails_with, fit, json_ok as ok, run, tmp};
+use common::cli::{fails_with_all as fails_with, fit, json_ok as ok, run, tmp, write};
 
 /// The true plant: y(k) = 0.5 y(k−1) + 0.8 u(k−1) + 0.2 (nk = 1, steady gain 1.6).
 fn true_step(y: f64, u: f64) -> f64 {
@@ -60,15 +60,19 @@ fn model() -> PathBuf {
     m
 }
 
-/// Reference: 1 for 40 samples, then 2 for 40 (N = 80).
+/// Reference: 1 for 40 samples, then 2 for 40 (N = 80). Written once per test binary run: a
+/// rewrite would truncate it under a test that is reading it.
 fn reference() -> PathBuf {
-    let p = tmp("ref.csv");
-    let mut text = String::from("r\n");
-    for k in 0..80 {
-        text.push_str(if k < 40 { "1\n" } else { "2\n" });
-    }
-    std::fs::write(&p, text).unwrap();
-    p
+    static REFERENCE: std::sync::OnceLock<PathBuf> = std::sync::OnceLock::new();
+    REFERENCE
+        .get_or_init(|| {
+            let mut text = String::from("r\n");
+            for k in 0..80 {
+                text.push_str(if k < 40 { "1\n" } else { "2\n" });
+            }
+            write("ref.csv", &text)
+        })
+        .clone()
 }
 
 /// A `sh` plant script: header `header`, `0` at k = 0, then for the `i`-th control line
