@@ -109,7 +109,8 @@ struct Envelope {
     body: serde_json::Value,
 }
 
-/// Writes `body` to `path` as JSON (atomically: temporary file, then rename).
+/// Writes `body` to `path` as JSON (atomically: temporary file, then rename; a symlink is
+/// written through, a device or pipe such as `/dev/null` written to directly).
 ///
 /// ```
 /// # use mmnarx::identify::{data::Dataset, search::{search, SearchSpec, Validation}};
@@ -139,17 +140,23 @@ pub fn save(path: &Path, body: &ModelBody) -> Result<(), IdentifyError> {
     };
     let text =
         serde_json::to_string_pretty(&envelope).map_err(|e| err(format!("cannot encode: {e}")))?;
-    let file_name = path
+    // through a symlink to its target (the link stays); into a device or a pipe (/dev/null,
+    // /dev/stdout) directly, as a rename would put a regular file in its place
+    let target = std::fs::canonicalize(path).unwrap_or_else(|_| path.to_path_buf());
+    if std::fs::metadata(&target).is_ok_and(|m| !m.is_file() && !m.is_dir()) {
+        return std::fs::write(&target, text + "\n").map_err(|e| err(format!("cannot write: {e}")));
+    }
+    let file_name = target
         .file_name()
         .map(|n| n.to_string_lossy().into_owned())
         .unwrap_or_else(|| "model".into());
-    let tmp = path.with_file_name(format!(".{file_name}.tmp{}", std::process::id()));
+    let tmp = target.with_file_name(format!(".{file_name}.tmp{}", std::process::id()));
     let write = || -> std::io::Result<()> {
         let mut f = std::fs::File::create(&tmp)?;
         f.write_all(text.as_bytes())?;
         f.write_all(b"\n")?;
         f.sync_all()?;
-        std::fs::rename(&tmp, path)
+        std::fs::rename(&tmp, &target)
     };
     write().map_err(|e| {
         std::fs::remove_file(&tmp).ok();

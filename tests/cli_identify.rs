@@ -230,7 +230,11 @@ fn absurd_orders_and_degrees_are_refused_at_once() {
         fails_with(&fit(&data, null, extra), message);
     }
     // with the control alone d_f is u whatever s_max is
-    json_ok(&fit(&data, null, &["--smax", "1000000", "--json"]));
+    json_ok(&fit(
+        &data,
+        &tmp("absurd.json"),
+        &["--smax", "1000000", "--json"],
+    ));
 }
 
 #[test]
@@ -277,6 +281,39 @@ fn an_output_naming_an_input_is_refused_and_the_input_kept() {
     }
     assert_eq!(std::fs::read_to_string(&data).unwrap(), text);
     assert!(mmnarx::model_file::load(&model).is_ok());
+}
+
+#[test]
+fn a_model_written_to_a_device_or_through_a_link_leaves_it_in_place() {
+    // `--out /dev/null` as root: a rename would put a regular file there. A pipe stands in for
+    // the device here, so that a regression cannot break the machine's /dev/null.
+    let data = synthetic_csv("device.csv");
+    let fifo = tmp("model.fifo");
+    std::fs::remove_file(&fifo).ok();
+    let c_path = std::ffi::CString::new(s(&fifo)).unwrap();
+    assert_eq!(unsafe { libc::mkfifo(c_path.as_ptr(), 0o600) }, 0);
+    let reader = {
+        let fifo = fifo.clone();
+        std::thread::spawn(move || std::fs::read_to_string(fifo).unwrap())
+    };
+    json_ok(&fit(&data, &fifo, &["--json"]));
+    // (checked before the join: a reader left waiting on a replaced pipe never returns)
+    use std::os::unix::fs::FileTypeExt;
+    assert!(std::fs::metadata(&fifo).unwrap().file_type().is_fifo());
+    assert!(mmnarx::model_file::parse(&reader.join().unwrap()).is_ok());
+    let target = tmp("linked-target.json");
+    let link = tmp("link.json");
+    std::fs::write(&target, "").unwrap();
+    std::fs::remove_file(&link).ok();
+    std::os::unix::fs::symlink(&target, &link).unwrap();
+    json_ok(&fit(&data, &link, &["--json"]));
+    assert!(
+        std::fs::symlink_metadata(&link)
+            .unwrap()
+            .file_type()
+            .is_symlink()
+    );
+    assert!(mmnarx::model_file::load(&target).is_ok());
 }
 
 #[test]
