@@ -183,17 +183,137 @@ fn too_few_samples_and_collinear_and_unstable() {
 fn bad_settings_are_one_line_errors() {
     let data = synthetic_csv("settings.csv");
     let null = Path::new("/dev/null");
-    let cases: [(&[&str], &str); 5] = [
+    let cases: [(&[&str], &str); 6] = [
         (&["--n", "0..2"], "n must be at least 1"),
         (&["--p", "3..1"], "MIN is above MAX"),
         (&["--error", "sideways"], "sideways"),
         (&["--kappa", "1,2"], "--kappa"),
+        (&["--kappa", "0,0,0"], "not all zero"),
         (&["--validation-fraction", "1.5"], "fraction"),
     ];
     for (extra, message) in cases {
         fails_with(&fit(&data, null, extra), message);
     }
     fails_with(&run(&["fit", "--data", s(&data), "--y", "y"]), "--u");
+}
+
+#[test]
+fn absurd_orders_and_degrees_are_refused_at_once() {
+    // each of these used to overflow the stack, panic or run for hours
+    let data = synthetic_csv("absurd.csv");
+    let null = Path::new("/dev/null");
+    let cases: [(&[&str], &str); 5] = [
+        (
+            &["--inputs", "y", "--smax", "1000000"],
+            "more than 1000 terms",
+        ),
+        (&["--p", "0..100000"], "100004 regressors"),
+        (
+            &["--n", "1..18446744073709551615"],
+            "lags beyond the largest",
+        ),
+        (
+            &[
+                "--nk",
+                "0..333",
+                "--p",
+                "0..333",
+                "--n",
+                "1..333",
+                "--no-order-rule",
+            ],
+            "candidate structures",
+        ),
+        (&["--inputs", "u@18446744073709551615"], "NAME@D"),
+    ];
+    for (extra, message) in cases {
+        fails_with(&fit(&data, null, extra), message);
+    }
+    // with the control alone d_f is u whatever s_max is
+    json_ok(&fit(
+        &data,
+        &tmp("absurd.json"),
+        &["--smax", "1000000", "--json"],
+    ));
+}
+
+#[test]
+fn an_unreadable_file_names_the_system_error_once() {
+    let out = fit(Path::new("/nonexistent/log.csv"), &tmp("unread.json"), &[]);
+    fails_with(&out, "/nonexistent/log.csv: cannot read: No such file");
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(err.matches("os error 2").count(), 1, "{err}");
+    let (data, model) = fitted("unwritable");
+    let out = run(&[
+        "simulate",
+        "--model",
+        s(&model),
+        "--data",
+        s(&data),
+        "--out",
+        "/nonexistent/sim.csv",
+    ]);
+    fails_with(&out, "/nonexistent/sim.csv: cannot write");
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(err.matches("os error 2").count(), 1, "{err}");
+}
+
+#[test]
+fn an_output_naming_an_input_is_refused_and_the_input_kept() {
+    let (data, model) = fitted("clobber");
+    let text = std::fs::read_to_string(&data).unwrap();
+    fails_with(&fit(&data, &data, &[]), "is the --data file");
+    let other = synthetic_csv("clobber-val.csv");
+    fails_with(
+        &fit(&data, &other, &["--validation", s(&other)]),
+        "is the --validation file",
+    );
+    for command in ["simulate", "predict"] {
+        let base = [command, "--model", s(&model), "--data", s(&data), "--out"];
+        fails_with(
+            &run(&[&base[..], &[s(&data)]].concat()),
+            "is the --data file",
+        );
+        fails_with(
+            &run(&[&base[..], &[s(&model)]].concat()),
+            "is the --model file",
+        );
+    }
+    assert_eq!(std::fs::read_to_string(&data).unwrap(), text);
+    assert!(mmnarx::model_file::load(&model).is_ok());
+}
+
+#[test]
+fn a_model_written_to_a_device_or_through_a_link_leaves_it_in_place() {
+    // `--out /dev/null` as root: a rename would put a regular file there. A pipe stands in for
+    // the device here, so that a regression cannot break the machine's /dev/null.
+    let data = synthetic_csv("device.csv");
+    let fifo = tmp("model.fifo");
+    std::fs::remove_file(&fifo).ok();
+    let c_path = std::ffi::CString::new(s(&fifo)).unwrap();
+    assert_eq!(unsafe { libc::mkfifo(c_path.as_ptr(), 0o600) }, 0);
+    let reader = {
+        let fifo = fifo.clone();
+        std::thread::spawn(move || std::fs::read_to_string(fifo).unwrap())
+    };
+    json_ok(&fit(&data, &fifo, &["--json"]));
+    // (checked before the join: a reader left waiting on a replaced pipe never returns)
+    use std::os::unix::fs::FileTypeExt;
+    assert!(std::fs::metadata(&fifo).unwrap().file_type().is_fifo());
+    assert!(mmnarx::model_file::parse(&reader.join().unwrap()).is_ok());
+    let target = tmp("linked-target.json");
+    let link = tmp("link.json");
+    std::fs::write(&target, "").unwrap();
+    std::fs::remove_file(&link).ok();
+    std::os::unix::fs::symlink(&target, &link).unwrap();
+    json_ok(&fit(&data, &link, &["--json"]));
+    assert!(
+        std::fs::symlink_metadata(&link)
+            .unwrap()
+            .file_type()
+            .is_symlink()
+    );
+    assert!(mmnarx::model_file::load(&target).is_ok());
 }
 
 #[test]
@@ -229,6 +349,19 @@ fn missing_corrupt_and_future_model_files() {
     v["model"]["theta"].as_array_mut().unwrap().pop();
     fails_with(
         &simulate(&write("tampered.json", &v.to_string())),
+        "parameters for",
+    );
+    // forged lags: refused before the regressors of such a structure are built
+    let mut v: serde_json::Value = serde_json::from_str(&text).unwrap();
+    v["model"]["structure"]["n"] = 1_000_000_000_000_000_000u64.into();
+    fails_with(
+        &simulate(&write("far.json", &v.to_string())),
+        "lags beyond the largest",
+    );
+    let mut v: serde_json::Value = serde_json::from_str(&text).unwrap();
+    v["model"]["structure"]["p"] = 100_000.into();
+    fails_with(
+        &simulate(&write("long.json", &v.to_string())),
         "parameters for",
     );
     // data that lacks a column the model needs

@@ -17,7 +17,7 @@ use mmnarx::schedule::output_error::{self, OutputError, Start};
 use mmnarx::schedule::select::{RollingOrigin, rolling_origin};
 use mmnarx::schedule::split::SPLIT_CANDIDATES;
 
-use super::output::{LateProgress, json_line, parse_list};
+use super::output::{self, LateProgress, json_line, parse_list};
 
 /// Simulation or prediction errors.
 #[derive(Debug, Clone, Copy, ValueEnum)]
@@ -180,8 +180,8 @@ impl FitArgs {
     pub fn spec(&self) -> anyhow::Result<SearchSpec> {
         let k = parse_list(&self.kappa, "--kappa")?;
         anyhow::ensure!(
-            k.len() == 3 && k.iter().all(|v| *v >= 0.0),
-            "--kappa takes three non-negative weights K1,K2,K3"
+            k.len() == 3 && k.iter().all(|v| *v >= 0.0) && k.iter().any(|v| *v > 0.0),
+            "--kappa takes three non-negative weights K1,K2,K3, not all zero (with κ = 0 for every candidate the winner would be arbitrary)"
         );
         let mut spec = SearchSpec::new(&self.y, &self.u);
         spec.inputs = self
@@ -332,6 +332,13 @@ impl FitArgs {
 }
 
 pub fn run(args: FitArgs) -> anyhow::Result<()> {
+    output::ensure_not_an_input(
+        &args.out,
+        &[
+            ("--data", Some(&args.data)),
+            ("--validation", args.validation.as_deref()),
+        ],
+    )?;
     let spec = args.spec()?;
     let columns = args.columns();
     let data = Dataset::load_with_delayed(&args.data, &columns)?;
