@@ -384,7 +384,7 @@ pub fn fit_multi(
     let multi = &split::place(data, spec, multi, validation, progress)?;
     let polish = match multi.output_error {
         Some(oe) if oe.start == Start::Modes && !multi.schedule.is_empty() => Some(oe),
-        Some(oe) => return output_error::fit(data, spec, multi, &oe, validation, progress),
+        Some(oe) => return output_error::fit(data, spec, multi, (&oe, None), validation, progress),
         None => None,
     };
     let problem = Problem::new(spec)?;

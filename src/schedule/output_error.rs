@@ -86,12 +86,14 @@ impl Default for OutputError {
 /// mode has the global model's structure and delay. Nor does the per-mode sample check of the
 /// least-squares fit: a mode the data hardly visits has little to gain from leaving the global
 /// model, so the prior keeps it there (`μ > 0`). Called by
-/// [`fit_multi`](super::local_fit::fit_multi) when `multi.output_error` is set.
+/// [`fit_multi`](super::local_fit::fit_multi) when `multi.output_error` is set. `global`: the
+/// result of [`global_search`] on the same data, spec and validation if already at hand (the
+/// split search fits many partitions with one global structure), else it is run here.
 pub(crate) fn fit(
     data: &Dataset,
     spec: &SearchSpec,
     multi: &MultiSpec,
-    oe: &OutputError,
+    (oe, global): (&OutputError, Option<&SearchResult>),
     validation: Validation<'_>,
     progress: &(dyn Fn() + Sync),
 ) -> Result<MultiResult, MultiFitError> {
@@ -108,7 +110,14 @@ pub(crate) fn fit(
         (Some(partition), weights)
     };
     // the global structure on the fitting rows only: the whole-record refit comes below
-    let found = global_search(data, spec, multi.search, validation, progress)?;
+    let searched;
+    let found = match global {
+        Some(found) => found,
+        None => {
+            searched = global_search(data, spec, multi.search, validation, progress)?;
+            &searched
+        }
+    };
     let params = found.model.theta.len();
     let Split {
         fit_rows,
@@ -350,7 +359,7 @@ pub fn cross_validate(
 
 /// The global model's structure search (`multi.search`'s kind) with its winner fitted on the
 /// search's fitting rows only (no whole-record refit).
-fn global_search(
+pub(crate) fn global_search(
     data: &Dataset,
     spec: &SearchSpec,
     kind: ModeSearch,

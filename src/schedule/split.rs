@@ -56,6 +56,7 @@ use super::local_fit::{
     MultiFitError, MultiSpec, ScheduleSpec, Zones, fit_multi, schedule_values, signal_indices,
 };
 use super::mixing::Switching;
+use super::output_error::{self, Start};
 use super::partition::PartitionError;
 use crate::identify::data::Dataset;
 use crate::identify::metrics;
@@ -98,10 +99,28 @@ pub(crate) fn place(
         refit: false,
         ..spec.clone()
     };
+    // an output-error fit from the global model has one structure for every partition: search
+    // it once
+    let global = match multi.output_error {
+        Some(oe) if oe.start == Start::Global => Some((
+            oe,
+            output_error::global_search(data, spec, multi.search, validation, &|| {})?,
+        )),
+        _ => None,
+    };
     let score = |trial: &MultiSpec| -> Option<f64> {
-        let model = fit_multi(data, &trial_spec, trial, validation, &|| {})
-            .ok()?
-            .model;
+        let fitted = match &global {
+            Some((oe, found)) => output_error::fit(
+                data,
+                &trial_spec,
+                trial,
+                (oe, Some(found)),
+                validation,
+                &|| {},
+            ),
+            None => fit_multi(data, &trial_spec, trial, validation, &|| {}),
+        };
+        let model = fitted.ok()?.model;
         let out = model
             .simulate(&cols, problem.lag, Switching::Mixing, None)
             .ok()?;
