@@ -74,7 +74,8 @@ pub enum RefineError {
 pub struct Refine {
     /// Largest number of Levenberg–Marquardt iterations (Jacobian evaluations).
     pub iterations: usize,
-    /// Stop when an accepted step lowers `V` by less than this fraction of it.
+    /// Stop when three accepted steps in a row each lower `V` by less than this fraction of it
+    /// (or no step lowers it).
     pub tolerance: f64,
     /// For control: a step is also refused if it puts a zero of some mode's control polynomial
     /// on or outside the unit circle at an operating point of that mode (up to 64 rows where its
@@ -85,11 +86,14 @@ pub struct Refine {
 }
 
 impl Default for Refine {
-    /// 50 iterations, relative tolerance 1e-6, invertibility not required.
+    /// 500 iterations, relative tolerance 1e-8, invertibility not required. Converged this
+    /// tightly, the fit no longer depends on rounding: on Cascaded Tanks the output-error model's
+    /// validation J moved between 1.066 and 1.096 V with the block size of the normal equations
+    /// under the former 50 iterations / 1e-6 (one slow step stopped it), and agrees to 1e-5 now.
     fn default() -> Self {
         Self {
-            iterations: 50,
-            tolerance: 1e-6,
+            iterations: 500,
+            tolerance: 1e-8,
             invertible: false,
         }
     }
@@ -153,6 +157,9 @@ pub struct Refined {
 /// largest lowers `V`.
 const LAMBDA_START: f64 = 1e-3;
 const LAMBDA_MAX: f64 = 1e10;
+/// Accepted steps in a row that must each gain less than [`Refine::tolerance`] before [`refine`]
+/// stops: one slow step in a long narrow valley is not convergence.
+const PATIENCE: usize = 3;
 
 /// Output-error refinement of `model` (module documentation) on the record `columns` (the
 /// model's signal columns, output first), free-run from `start` (rows before are the measured
@@ -276,6 +283,7 @@ pub fn refine(
     let mut theta = theta0;
     let mut lambda = LAMBDA_START;
     let mut iterations = 0;
+    let mut slow = 0;
     let mut information = Vec::new();
     while iterations < settings.iterations && total > 0.0 {
         iterations += 1;
@@ -314,7 +322,12 @@ pub fn refine(
         };
         let gain = (total - tt) / total;
         (theta, sim, v, total) = (trial, s, vt, tt);
-        if gain < settings.tolerance {
+        slow = if gain < settings.tolerance {
+            slow + 1
+        } else {
+            0
+        };
+        if slow >= PATIENCE {
             break;
         }
     }
@@ -479,19 +492,23 @@ fn output_derivative(
 /// Rows per block of [`normal_equations`].
 const GRAM_ROWS: usize = 256;
 
+/// Rows per parallel task of [`normal_equations`]: a fixed split, summed in order afterwards, so
+/// that the sums — and the fitted parameters — are the same on every run and every machine
+/// (rayon's work-stealing `fold`/`reduce` groups the blocks differently from run to run).
+const TASK_ROWS: usize = 16 * GRAM_ROWS;
+
 /// `A = JᵀWJ` and `g = JᵀWr` for the Jacobian columns `jac`, residuals `r` and row weights `w`:
-/// blocks of rows in parallel, each block's `(W^{1/2} J_b)ᵀ (W^{1/2} J_b)` by a matrix product
-/// accumulated per thread (the `O(N P²)` of an iteration, which dominates once the Jacobian is
-/// `O(N P L)`).
+/// tasks of [`TASK_ROWS`] rows in parallel, each summing its blocks'
+/// `(W^{1/2} J_b)ᵀ (W^{1/2} J_b)` by matrix products (the `O(N P²)` of an iteration, which
+/// dominates once the Jacobian is `O(N P L)`), the tasks' sums added in row order.
 fn normal_equations(jac: &[Vec<f64>], r: &[f64], w: &[f64]) -> (Mat<f64>, Vec<f64>) {
     let p = jac.len();
+    let n = r.len();
     let zero = || (Mat::<f64>::zeros(p, p), vec![0.0; p]);
-    (0..r.len())
-        .step_by(GRAM_ROWS)
-        .collect::<Vec<_>>()
-        .into_par_iter()
-        .fold(zero, |(mut a, mut g), k0| {
-            let k1 = (k0 + GRAM_ROWS).min(r.len());
+    let task = |t0: usize| {
+        let (mut a, mut g) = zero();
+        for k0 in (t0..(t0 + TASK_ROWS).min(n)).step_by(GRAM_ROWS) {
+            let k1 = (k0 + GRAM_ROWS).min(n);
             let sw: Vec<f64> = w[k0..k1].iter().map(|v| v.sqrt()).collect();
             let block = Mat::<f64>::from_fn(k1 - k0, p, |i, j| jac[j][k0 + i] * sw[i]);
             matmul(
@@ -510,13 +527,20 @@ fn normal_equations(jac: &[Vec<f64>], r: &[f64], w: &[f64]) -> (Mat<f64>, Vec<f6
                     .map(|((x, r), w)| w * x * r)
                     .sum::<f64>();
             }
-            (a, g)
-        })
-        .reduce(zero, |(mut a, mut g), (b, h)| {
-            a += &b;
-            g.iter_mut().zip(h).for_each(|(x, y)| *x += y);
-            (a, g)
-        })
+        }
+        (a, g)
+    };
+    let parts: Vec<(Mat<f64>, Vec<f64>)> = (0..n)
+        .step_by(TASK_ROWS)
+        .collect::<Vec<_>>()
+        .into_par_iter()
+        .map(task)
+        .collect();
+    parts.into_iter().fold(zero(), |(mut a, mut g), (b, h)| {
+        a += &b;
+        g.iter_mut().zip(h).for_each(|(x, y)| *x += y);
+        (a, g)
+    })
 }
 
 /// The Marquardt step `(A + λ diag A) δ = g`, solved in Jacobi-scaled form; a parameter without
@@ -546,6 +570,45 @@ mod tests {
     use crate::identify::model::{Indices, LocalModel, Range};
     use crate::identify::regressors::{Role, Signal, Structure, dictionary};
     use crate::schedule::partition::{Axis, Partition};
+
+    /// `JᵀWJ` and `JᵀWr` against the plain sums, and bit for bit the same with one thread and
+    /// with four (the old work-stealing reduction grouped the blocks by the thread count).
+    #[test]
+    fn normal_equations_are_the_sums_and_do_not_depend_on_the_threads() {
+        let n = 20_000;
+        let mut seed = 5_u64;
+        let mut draw = || {
+            seed = seed
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            (seed >> 11) as f64 / (1u64 << 53) as f64 - 0.5
+        };
+        let jac: Vec<Vec<f64>> = (0..4).map(|_| (0..n).map(|_| draw()).collect()).collect();
+        let r: Vec<f64> = (0..n).map(|_| draw()).collect();
+        let w: Vec<f64> = (0..n).map(|_| draw() + 0.5).collect();
+        let on = |threads: usize| {
+            rayon::ThreadPoolBuilder::new()
+                .num_threads(threads)
+                .build()
+                .unwrap()
+                .install(|| normal_equations(&jac, &r, &w))
+        };
+        let (a, g) = on(1);
+        let (a4, g4) = on(4);
+        for i in 0..4 {
+            let gi: f64 = (0..n).map(|k| w[k] * jac[i][k] * r[k]).sum();
+            assert!((g[i] - gi).abs() < 1e-10 * gi.abs().max(1.0), "g_{i}");
+            assert_eq!(g[i].to_bits(), g4[i].to_bits());
+            for j in 0..4 {
+                let aij: f64 = (0..n).map(|k| w[k] * jac[i][k] * jac[j][k]).sum();
+                assert!(
+                    (a[(i, j)] - aij).abs() < 1e-10 * aij.abs().max(1.0),
+                    "A_{i}{j}"
+                );
+                assert_eq!(a[(i, j)].to_bits(), a4[(i, j)].to_bits());
+            }
+        }
+    }
 
     /// `y(k) = a y(k−1) + b u(k−1)`.
     fn first_order(a: f64, b: f64) -> MultiModel {

@@ -18,10 +18,11 @@
 //! the partition. Ties go to the lower candidate. Each boundary costs one fit per candidate
 //! (in parallel).
 //!
-//! On Cascaded Tanks (`tests/cascaded_tanks.rs`, output-error fits) `split:3` placed both
-//! boundaries in the upper half of the level range, toward the overflow (e.g. 7.31 and 8.59 V,
-//! where k-means cuts at 4.93 and 7.61 V, where the data are dense), and every one of the 18
-//! settings `split:2..4` × buffer × μ but one tested below the single model.
+//! On Cascaded Tanks (`tests/cascaded_tanks.rs`, output-error fits) the split search puts most
+//! boundaries at 7.3–9.4 V, toward the overflow (k-means cuts at 4.93 and 7.61 V, where the
+//! data are dense), and 15 of the 18 settings `split:2..4` × buffer × μ test below the single
+//! model; on so short a record the candidates' training errors are close, and which one wins
+//! is not a strong signal.
 //!
 //! ```
 //! use mmnarx::identify::data::Dataset;
