@@ -467,10 +467,11 @@ def main():
                         w(f"On {t} the chosen {'multiple' if 'multi' in st else 'single'} output-error model "
                           f"diverged: `{d.get('reason')}`.")
             if name == "cascaded_tanks" and omg:
-                w("(`tests/cascaded_tanks.rs` pins 0.3876 V for the single and 0.3624 V for the multiple output-error "
-                  "model (zones 9, buffer 1, μ 0.001) through the library with its own structure search, nk fixed at "
-                  "its default 1 (it finds n=2, p=3); the bench reuses its single-model winner, searched over nk 0..1, "
-                  "hence another structure and other figures.)")
+                w("(`tests/cascaded_tanks.rs` pins 0.3952 V for the single output-error model and, on the same grid, "
+                  "0.3970 V for the multiple one chosen on the validation tail and 0.3524 V for the one chosen by 4-block "
+                  "cross-validation (zones 9, buffer 0.5, μ 0.001), through the library with its own structure search, "
+                  "nk fixed at its default 1 (it finds n=2, p=3); the bench reuses its single-model winner, searched over "
+                  "nk 0..1, hence another structure and other figures.)")
             w("")
             if omg:
                 w("Output-error multiple-model grid (sorted by validation J; the test set is read only for the chosen row):\n")
