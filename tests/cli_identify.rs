@@ -183,7 +183,9 @@ fn too_few_samples_and_collinear_and_unstable() {
 fn bad_settings_are_one_line_errors() {
     let data = synthetic_csv("settings.csv");
     let null = Path::new("/dev/null");
-    let cases: [(&[&str], &str); 6] = [
+    let cases: [(&[&str], &str); 8] = [
+        (&["--inputs", ","], "empty column name"),
+        (&["--inputs", "x,,x"], "empty column name"),
         (&["--n", "0..2"], "n must be at least 1"),
         (&["--p", "3..1"], "MIN is above MAX"),
         (&["--error", "sideways"], "sideways"),
@@ -370,6 +372,27 @@ fn missing_corrupt_and_future_model_files() {
         &run(&["simulate", "--model", s(&model), "--data", s(&other)]),
         "no column 'u'",
     );
+}
+
+/// Mixing options on a single model would silently do nothing: refused.
+#[test]
+fn multiple_model_options_on_a_single_model_are_refused() {
+    let (data, model) = fitted("single_opts");
+    for (extra, needle) in [
+        (
+            &["--adapt", "10,5"][..],
+            "--adapt applies to a multiple model",
+        ),
+        (
+            &["--switching", "hierarchical"][..],
+            "--switching applies to a multiple model",
+        ),
+    ] {
+        for command in ["simulate", "predict"] {
+            let base = [command, "--model", s(&model), "--data", s(&data)];
+            fails_with(&run(&[&base[..], extra].concat()), needle);
+        }
+    }
 }
 
 #[test]

@@ -123,3 +123,21 @@ fn a_killed_plant_leaves_no_grandchild_behind() {
     }
     assert!(!alive(), "grandchild {pid} survived the plant");
 }
+
+/// A plant command the shell cannot find (exit status 127) or run (126) says so.
+#[cfg(unix)]
+#[test]
+fn a_plant_command_that_cannot_run_says_why() {
+    for (command, why) in [
+        (
+            "mmnarx-no-such-plant-command 2>/dev/null",
+            "did not find the command",
+        ),
+        ("/dev/null/x 2>/dev/null; exit 126", "not executable"),
+    ] {
+        match ProcessPlant::spawn(command) {
+            Err(PlantError::Died { step: 0, status }) => assert!(status.contains(why), "{status}"),
+            other => panic!("{command}: {other:?}"),
+        }
+    }
+}

@@ -183,6 +183,12 @@ impl FitArgs {
             k.len() == 3 && k.iter().all(|v| *v >= 0.0) && k.iter().any(|v| *v > 0.0),
             "--kappa takes three non-negative weights K1,K2,K3, not all zero (with κ = 0 for every candidate the winner would be arbitrary)"
         );
+        // `--inputs ""` means none; an empty name inside a list is a typo (`map,,speed`, `map,`)
+        anyhow::ensure!(
+            self.inputs.len() < 2 || self.inputs.iter().all(|s| !s.is_empty()),
+            "--inputs {}: an empty column name in the list",
+            self.inputs.join(",")
+        );
         let mut spec = SearchSpec::new(&self.y, &self.u);
         spec.inputs = self
             .inputs

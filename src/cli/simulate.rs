@@ -37,9 +37,9 @@ pub struct SimArgs {
     /// Write the measured and model outputs, one row per data row.
     #[arg(long)]
     out: Option<PathBuf>,
-    /// Multiple models: mix the local models, or switch between them.
-    #[arg(long, value_enum, default_value = "mixing")]
-    switching: SwitchingArg,
+    /// Multiple models: mix the local models (the default), or switch between them.
+    #[arg(long, value_enum)]
+    switching: Option<SwitchingArg>,
     /// Online re-weighting (8) ALPHA,M from the measured output's one-step errors.
     #[arg(long)]
     adapt: Option<String>,
@@ -91,10 +91,21 @@ pub fn run(args: SimArgs, kind: ErrorKind) -> anyhow::Result<()> {
         )?;
     }
     let multi = model_file::load(&args.model)?.into_multi();
+    // weights belong to a partition: on a single model the options would do nothing
+    for (given, option) in [
+        (args.adapt.is_some(), "--adapt"),
+        (args.switching.is_some(), "--switching"),
+    ] {
+        anyhow::ensure!(
+            !given || multi.partition().is_some(),
+            "{option} applies to a multiple model, but {} holds a single model",
+            args.model.display()
+        );
+    }
     let adapt = args.adapt.as_deref().map(parse_adapt).transpose()?;
     let switching = match args.switching {
-        SwitchingArg::Mixing => Switching::Mixing,
-        SwitchingArg::Hierarchical => Switching::Hierarchical,
+        Some(SwitchingArg::Hierarchical) => Switching::Hierarchical,
+        Some(SwitchingArg::Mixing) | None => Switching::Mixing,
     };
     let model = &multi.modes()[0];
     let names: Vec<&str> = model.signals.iter().map(|s| s.name.as_str()).collect();

@@ -20,7 +20,7 @@ pub enum IdentifyError {
     #[error("{0}")]
     Spec(String),
     /// Not enough rows for the lags and parameters asked for.
-    #[error("too few samples: {available} usable rows for {what}, which needs at least {needed}")]
+    #[error("too few samples: {available} rows in all for {what}, which needs at least {needed}")]
     TooFewSamples {
         /// What needed them (e.g. "fitting 14 parameters after the largest lag 4").
         what: String,

@@ -287,7 +287,14 @@ impl ProcessPlant {
         let deadline = Instant::now() + STATUS_WAIT;
         loop {
             match self.child.try_wait() {
-                Ok(Some(status)) => return status.to_string(),
+                // the plant runs under `sh -c`: 126/127 are the shell's own codes
+                Ok(Some(status)) => {
+                    return match status.code() {
+                        Some(127) => format!("{status}: the shell did not find the command"),
+                        Some(126) => format!("{status}: the command is not executable"),
+                        _ => status.to_string(),
+                    };
+                }
                 Ok(None) if Instant::now() < deadline => sleep(Duration::from_millis(5)),
                 Ok(None) => return "still running, exit status unknown".to_string(),
                 Err(e) => return format!("exit status unknown: {e}"),
