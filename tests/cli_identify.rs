@@ -366,6 +366,13 @@ fn missing_corrupt_and_future_model_files() {
         &simulate(&write("long.json", &v.to_string())),
         "parameters for",
     );
+    // a training range turned inside out
+    let mut v: serde_json::Value = serde_json::from_str(&text).unwrap();
+    v["model"]["ranges"][1]["min"] = 1e9.into();
+    fails_with(
+        &simulate(&write("inside_out.json", &v.to_string())),
+        "training range of 'u'",
+    );
     // data that lacks a column the model needs
     let other = write("other.csv", "v,y\n1,2\n2,3\n");
     fails_with(

@@ -144,6 +144,18 @@ impl LocalModel {
         if self.ranges.len() != self.signals.len() {
             return bad("one training range per signal is required".into());
         }
+        // the range check of `simulate` would be meaningless
+        if let Some((sig, r)) = self
+            .signals
+            .iter()
+            .zip(&self.ranges)
+            .find(|(_, r)| r.min.is_nan() || r.max.is_nan() || r.min > r.max)
+        {
+            return bad(format!(
+                "the training range of '{}' is [{}, {}]: min must not exceed max",
+                sig.name, r.min, r.max
+            ));
+        }
         Ok(())
     }
 
