@@ -186,7 +186,50 @@ pub fn grams(
 
 /// [`grams`] reading the dictionary terms held in `terms` (evaluated on `data.columns`,
 /// [`TermColumns::new`]) instead of evaluating them at every lag again; the same matrices.
+/// Tasks of [`TASK_ROWS`] rows run in parallel and their sums are added in row order, so the
+/// result does not depend on the number of threads.
 pub fn grams_with(
+    regs: &[Regressor],
+    data: Columns<'_>,
+    terms: &TermColumns,
+    rows: Range<usize>,
+    weights: &[Option<&[f64]>],
+) -> Vec<Gram> {
+    use rayon::prelude::*;
+    let first = rows.start.max(largest_lag(regs));
+    let parts: Vec<Vec<Gram>> = (first..rows.end)
+        .step_by(TASK_ROWS)
+        .collect::<Vec<_>>()
+        .into_par_iter()
+        .map(|t0| {
+            grams_of(
+                regs,
+                data,
+                terms,
+                t0..(t0 + TASK_ROWS).min(rows.end),
+                weights,
+            )
+        })
+        .collect();
+    let mut parts = parts.into_iter();
+    let Some(mut out) = parts.next() else {
+        return grams_of(regs, data, terms, first..first, weights);
+    };
+    for part in parts {
+        for (g, p) in out.iter_mut().zip(part) {
+            g.matrix += &p.matrix;
+            g.rows += p.rows;
+        }
+    }
+    out
+}
+
+/// Rows per parallel task of [`grams_with`].
+const TASK_ROWS: usize = 4 * CHUNK;
+
+/// The sequential pass of [`grams_with`] over `rows` (all at or after the largest lag), in
+/// chunks of [`CHUNK`] rows.
+fn grams_of(
     regs: &[Regressor],
     data: Columns<'_>,
     terms: &TermColumns,
@@ -205,7 +248,7 @@ pub fn grams_with(
     let mut scaled = Mat::<f64>::zeros(CHUNK, d);
     let mut kept = Vec::with_capacity(CHUNK);
     let mut batch = Vec::with_capacity(CHUNK);
-    let mut start = rows.start.max(largest_lag(regs));
+    let mut start = rows.start;
     while start < rows.end {
         let len = CHUNK.min(rows.end - start);
         if len != chunk.nrows() {
@@ -629,6 +672,57 @@ mod tests {
             .wrapping_mul(6364136223846793005)
             .wrapping_add(1442695040888963407);
         ((*seed >> 11) as f64 / (1u64 << 53) as f64) - 0.5
+    }
+
+    /// Weighted Grams over many tasks: the plain sums, and bit for bit the same with one thread
+    /// and with four.
+    #[test]
+    fn grams_are_the_sums_and_do_not_depend_on_the_threads() {
+        let mut s = 3;
+        let n = 30_000;
+        let y: Vec<f64> = (0..n).map(|_| lcg(&mut s)).collect();
+        let u: Vec<f64> = (0..n).map(|_| lcg(&mut s)).collect();
+        let w: Vec<f64> = (0..n)
+            .map(|k| if k % 7 == 0 { 0.0 } else { lcg(&mut s) + 0.5 })
+            .collect();
+        let cols: Vec<&[f64]> = vec![&y, &u];
+        let dict = dictionary(&[1], 1);
+        let regs = [
+            Regressor::Autoregressive { lag: 1 },
+            Regressor::Term { term: 0, lag: 1 },
+        ];
+        let data = Columns {
+            dict: &dict,
+            columns: &cols,
+        };
+        let on = |threads: usize| {
+            rayon::ThreadPoolBuilder::new()
+                .num_threads(threads)
+                .build()
+                .unwrap()
+                .install(|| grams(&regs, data, 0..n, &[None, Some(&w)]))
+        };
+        let (one, four) = (on(1), on(4));
+        // φ(k) = [y(k−1), u(k−1), y(k)]
+        let phi = |k: usize| [y[k - 1], u[k - 1], y[k]];
+        for (g, weight) in one.iter().zip([None, Some(&w)]) {
+            assert_eq!(g.rows, n - 1);
+            for i in 0..3 {
+                for j in 0..3 {
+                    let sum: f64 = (1..n)
+                        .map(|k| weight.map_or(1.0, |w| w[k]) * phi(k)[i] * phi(k)[j])
+                        .sum();
+                    assert!((g.matrix[(i, j)] - sum).abs() < 1e-9 * sum.abs().max(1.0));
+                }
+            }
+        }
+        for (a, b) in one.iter().zip(&four) {
+            for i in 0..3 {
+                for j in 0..3 {
+                    assert_eq!(a.matrix[(i, j)].to_bits(), b.matrix[(i, j)].to_bits());
+                }
+            }
+        }
     }
 
     #[test]
