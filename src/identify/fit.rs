@@ -583,6 +583,7 @@ fn residual_products(
 ) -> (Vec<f64>, f64) {
     let k = regs.len();
     let mut residual = Vec::with_capacity(CHUNK);
+    let mut weighted = Vec::with_capacity(CHUNK);
     let mut gradient = vec![0.0; k];
     let mut rss = 0.0;
     for_each_chunk(regs, data, terms, rows, weights, |batch, chunk| {
@@ -594,10 +595,11 @@ fn residual_products(
             }
         }
         // w · e: the weighted residual the gradient and the rss are built from
-        let weighted: Vec<f64> = match weights {
-            Some(w) => residual.iter().zip(batch).map(|(r, &b)| r * w[b]).collect(),
-            None => residual.clone(),
-        };
+        weighted.clear();
+        match weights {
+            Some(w) => weighted.extend(residual.iter().zip(batch).map(|(r, &b)| r * w[b])),
+            None => weighted.extend_from_slice(&residual),
+        }
         for (j, g) in gradient.iter_mut().enumerate() {
             *g += chunk
                 .col_as_slice(j)

@@ -507,15 +507,31 @@ fn normal_equations(jac: &[Vec<f64>], r: &[f64], w: &[f64]) -> (Mat<f64>, Vec<f6
     let zero = || (Mat::<f64>::zeros(p, p), vec![0.0; p]);
     let task = |t0: usize| {
         let (mut a, mut g) = zero();
+        // scratch of one block, reused by every block of the task
+        let mut sw = vec![0.0; GRAM_ROWS];
+        let mut block = Mat::<f64>::zeros(GRAM_ROWS, p);
         for k0 in (t0..(t0 + TASK_ROWS).min(n)).step_by(GRAM_ROWS) {
             let k1 = (k0 + GRAM_ROWS).min(n);
-            let sw: Vec<f64> = w[k0..k1].iter().map(|v| v.sqrt()).collect();
-            let block = Mat::<f64>::from_fn(k1 - k0, p, |i, j| jac[j][k0 + i] * sw[i]);
+            let len = k1 - k0;
+            for (s, v) in sw.iter_mut().zip(&w[k0..k1]) {
+                *s = v.sqrt();
+            }
+            for (j, c) in jac.iter().enumerate() {
+                for ((b, x), s) in block
+                    .col_as_slice_mut(j)
+                    .iter_mut()
+                    .zip(&c[k0..k1])
+                    .zip(&sw)
+                {
+                    *b = x * s;
+                }
+            }
+            let filled = block.as_ref().subrows(0, len);
             matmul(
                 a.as_mut(),
                 Accum::Add,
-                block.transpose(),
-                block.as_ref(),
+                filled.transpose(),
+                filled,
                 1.0,
                 Par::Seq,
             );
