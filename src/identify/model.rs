@@ -1,6 +1,7 @@
 //! [`LocalModel`]: a fitted NARX model (1)/(3) — one-step prediction, free-run simulation,
 //! characteristic roots and the stability margin η.
 
+use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
 use super::IdentifyError;
@@ -446,13 +447,19 @@ impl TermColumns {
     /// ```
     pub fn new<'m>(columns: &[&[f64]], monomials: impl IntoIterator<Item = &'m Monomial>) -> Self {
         let rows = columns.first().map_or(0, |c| c.len());
-        let mut terms: Vec<(Monomial, Vec<f64>)> = Vec::new();
+        let mut distinct: Vec<&Monomial> = Vec::new();
         for m in monomials {
-            if !m.has_output() && !terms.iter().any(|(t, _)| t == m) {
-                let column = (0..rows).map(|k| m.eval(|s| columns[s][k])).collect();
-                terms.push((m.clone(), column));
+            if !m.has_output() && !distinct.contains(&m) {
+                distinct.push(m);
             }
         }
+        let column = |m: &Monomial| (m.clone(), m.column(columns));
+        // the columns of a long record in parallel; a few rows are not worth a task
+        let terms = if rows * distinct.len() < 1 << 16 {
+            distinct.into_iter().map(column).collect()
+        } else {
+            distinct.into_par_iter().map(column).collect()
+        };
         Self { terms }
     }
 

@@ -40,6 +40,19 @@ pub struct Signal {
     pub role: Role,
 }
 
+/// `x^pw` as `powi` computes it (square and multiply), powers up to 4 multiplied out inline:
+/// `x·x²` and `(x²)²` are `powi`'s bits, without its call.
+#[inline]
+fn power(x: f64, pw: u32) -> f64 {
+    match pw {
+        1 => x,
+        2 => x * x,
+        3 => x * (x * x),
+        4 => (x * x) * (x * x),
+        _ => x.powi(pw as i32),
+    }
+}
+
 /// One monomial of `d_f`: a product of signal powers at one instant, e.g. `u·x²`.
 ///
 /// Factors are `(signal index, power ≥ 1)`, in the dictionary's signal order.
@@ -70,7 +83,27 @@ impl Monomial {
     pub fn eval(&self, value: impl Fn(usize) -> f64) -> f64 {
         self.factors
             .iter()
-            .fold(1.0, |acc, &(s, pw)| acc * value(s).powi(pw as i32))
+            .fold(1.0, |acc, &(s, pw)| acc * power(value(s), pw))
+    }
+
+    /// The monomial at every row of `columns` (signal index order): `∏ columns[s]^pw`, factor by
+    /// factor over whole columns (vectorised), each value the same bits as [`Monomial::eval`].
+    ///
+    /// ```
+    /// use mmnarx::identify::regressors::Monomial;
+    /// let m = Monomial { factors: vec![(1, 2), (2, 1)] }; // u²·x
+    /// let (y, u, x) = ([0.0; 2], [2.0, 3.0], [5.0, -1.0]);
+    /// assert_eq!(m.column(&[&y, &u, &x]), vec![20.0, -9.0]);
+    /// ```
+    pub fn column(&self, columns: &[&[f64]]) -> Vec<f64> {
+        let rows = columns.first().map_or(0, |c| c.len());
+        let mut out = vec![1.0; rows];
+        for &(s, pw) in &self.factors {
+            for (o, x) in out.iter_mut().zip(columns[s]) {
+                *o *= power(*x, pw);
+            }
+        }
+        out
     }
 
     /// Readable name at a lag: `u(k-2)*map(k-2)^2`.
@@ -326,6 +359,26 @@ impl Structure {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The multiplied-out powers are `powi`'s, bit for bit, over many magnitudes and signs.
+    #[test]
+    fn eval_powers_are_powi_to_the_bit() {
+        let mut state = 7u64;
+        for _ in 0..10_000 {
+            state = state
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            let mantissa = (state >> 11) as f64 / (1u64 << 53) as f64 - 0.5;
+            let x = mantissa * 10f64.powi((state % 40) as i32 - 20);
+            for pw in 1..=6u32 {
+                let m = Monomial {
+                    factors: vec![(1, pw)],
+                };
+                let want = x.powi(pw as i32);
+                assert_eq!(m.eval(|_| x).to_bits(), want.to_bits(), "{x}^{pw}");
+            }
+        }
+    }
 
     fn sig(names: &[&str]) -> Vec<Signal> {
         names

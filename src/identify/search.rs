@@ -589,33 +589,91 @@ impl From<Vec<f64>> for ScoredErrors {
 }
 
 impl ScoredErrors {
-    /// `(J, e_m, effective samples)`: the weighted indices above, and `Σ w` (rounded down; the
-    /// row count without weights).
+    /// The weighted indices above and `Σ w` (rounded down; the row count without weights).
     ///
     /// ```
     /// use mmnarx::identify::search::ScoredErrors;
     /// let e = ScoredErrors { errors: vec![1.0, 3.0], weights: Some(vec![1.0, 0.5]) };
-    /// let (j, e_m, n) = e.indices();
-    /// assert!((j - ((1.0 + 0.5 * 9.0) / 1.5f64).sqrt()).abs() < 1e-15);
-    /// assert_eq!((e_m, n), (1.5, 1));
+    /// let i = e.indices();
+    /// assert!((i.j - ((1.0 + 0.5 * 9.0) / 1.5f64).sqrt()).abs() < 1e-15);
+    /// assert_eq!((i.e_m, i.samples, i.rows), (1.5, 1, 2));
     /// ```
-    pub fn indices(&self) -> (f64, f64, usize) {
+    pub fn indices(&self) -> ErrorIndices {
         match &self.weights {
-            None => (
-                metrics::rmse(&self.errors),
-                metrics::max_abs(&self.errors),
-                self.errors.len(),
-            ),
+            None => ErrorIndices {
+                j: metrics::rmse(&self.errors),
+                e_m: metrics::max_abs(&self.errors),
+                samples: self.errors.len(),
+                rows: self.errors.len(),
+            },
             Some(w) => {
-                let total: f64 = w.iter().sum();
-                let sq: f64 = self.errors.iter().zip(w).map(|(e, w)| w * e * e).sum();
-                let e_m = self
-                    .errors
-                    .iter()
-                    .zip(w)
-                    .fold(0.0, |m: f64, (e, w)| m.max(w * e.abs()));
-                ((sq / total).sqrt(), e_m, total as usize)
+                let mut acc = WeightedErrors::default();
+                for (e, w) in self.errors.iter().zip(w) {
+                    acc.push(*e, *w);
+                }
+                acc.indices()
             }
+        }
+    }
+}
+
+/// What [`score`] reads of a candidate's errors.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ErrorIndices {
+    /// `J` of (5), weighted as [`ScoredErrors`] says.
+    pub j: f64,
+    /// `e_m` of (5), weighted likewise.
+    pub e_m: f64,
+    /// Effective samples `Σ w`, rounded down.
+    pub samples: usize,
+    /// Scored rows (0: nothing could be scored).
+    pub rows: usize,
+}
+
+impl From<Vec<f64>> for ErrorIndices {
+    /// The plain indices (5) of unweighted errors.
+    fn from(errors: Vec<f64>) -> Self {
+        ScoredErrors::from(errors).indices()
+    }
+}
+
+/// The weighted indices of [`ScoredErrors`] accumulated one error at a time, in row order (the
+/// same sums, so the same values to the last bit), for scorers that do not keep the errors.
+///
+/// ```
+/// use mmnarx::identify::search::WeightedErrors;
+/// let mut acc = WeightedErrors::default();
+/// acc.push(1.0, 1.0);
+/// acc.push(-3.0, 0.5);
+/// let i = acc.indices();
+/// assert!((i.j - ((1.0 + 0.5 * 9.0) / 1.5f64).sqrt()).abs() < 1e-15);
+/// assert_eq!((i.e_m, i.samples, i.rows), (1.5, 1, 2));
+/// ```
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct WeightedErrors {
+    total: f64,
+    squares: f64,
+    e_m: f64,
+    rows: usize,
+}
+
+impl WeightedErrors {
+    /// Adds error `e` of weight `w ≥ 0`.
+    #[inline]
+    pub fn push(&mut self, e: f64, w: f64) {
+        self.total += w;
+        self.squares += w * e * e;
+        self.e_m = self.e_m.max(w * e.abs());
+        self.rows += 1;
+    }
+
+    /// `J = sqrt(Σ w e² / Σ w)`, `e_m = max w |e|`, `Σ w` and the rows pushed.
+    pub fn indices(&self) -> ErrorIndices {
+        ErrorIndices {
+            j: (self.squares / self.total).sqrt(),
+            e_m: self.e_m,
+            samples: self.total as usize,
+            rows: self.rows,
         }
     }
 }
@@ -626,7 +684,7 @@ pub fn score(
     model: &mut LocalModel,
     kappa_w: KappaWeights,
     kind: ErrorKind,
-    errors: impl Fn(&LocalModel) -> ScoredErrors,
+    errors: impl Fn(&LocalModel) -> ErrorIndices,
 ) -> Status {
     let eta = model.eta();
     model.indices.eta = eta;
@@ -634,12 +692,16 @@ pub fn score(
     if eta == f64::NEG_INFINITY {
         return Status::Unstable;
     }
-    let e = errors(model);
-    let (j, e_m, samples) = e.indices();
+    let ErrorIndices {
+        j,
+        e_m,
+        samples,
+        rows,
+    } = errors(model);
     model.indices.j = j;
     model.indices.e_m = e_m;
     model.indices.samples = samples;
-    if !j.is_finite() || e.errors.is_empty() {
+    if !j.is_finite() || rows == 0 {
         return Status::Diverged;
     }
     model.indices.kappa = metrics::kappa(kappa_w, j, e_m, eta);
@@ -871,7 +933,7 @@ struct Scoring<'a> {
 
 impl Scoring<'_> {
     /// The errors of `model` on the validation rows.
-    fn errors(&self, model: &LocalModel) -> ScoredErrors {
+    fn errors(&self, model: &LocalModel) -> ErrorIndices {
         let kind = self.fit.spec.error;
         model_errors_with(model, self.val_cols, self.val_terms, self.val_from, kind).into()
     }
@@ -1168,7 +1230,7 @@ pub struct Fitting<'a> {
 impl Fitting<'_> {
     /// Fits and scores the paper's candidate `s` (the first `l` terms of `d_f`), its errors
     /// from `errors`.
-    pub fn prefix(&self, s: &Structure, errors: impl Fn(&LocalModel) -> ScoredErrors) -> Scored {
+    pub fn prefix(&self, s: &Structure, errors: impl Fn(&LocalModel) -> ErrorIndices) -> Scored {
         self.evaluate(s, &self.problem.prefix(s), false, errors)
     }
 
@@ -1179,7 +1241,7 @@ impl Fitting<'_> {
         &self,
         s: &Structure,
         greedy: Greedy,
-        errors: impl Fn(&LocalModel) -> ScoredErrors + Sync,
+        errors: impl Fn(&LocalModel) -> ErrorIndices + Sync,
     ) -> Vec<Scored> {
         let size = self.problem.dictionary.len();
         let max = greedy.max_terms.unwrap_or(size).min(size);
@@ -1230,7 +1292,7 @@ impl Fitting<'_> {
         s: &Structure,
         terms: &[usize],
         named: bool,
-        errors: impl Fn(&LocalModel) -> ScoredErrors,
+        errors: impl Fn(&LocalModel) -> ErrorIndices,
     ) -> Scored {
         let names = named.then(|| {
             terms

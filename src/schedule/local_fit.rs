@@ -11,9 +11,10 @@
 //!   ([`ErrorKind::Simulation`]) the local model alone is simulated on each contiguous run of
 //!   validation rows where the mode's weight is positive, re-initialised from the measured outputs
 //!   just before the run; with one-step errors ([`ErrorKind::Prediction`]) it predicts every row.
-//!   `J = sqrt(Σ w e² / Σ w)`, `e_m = max w |e|` ([`ScoredErrors`]). A mode the validation rows
-//!   never visit (the schedule's extremes, when the validation part is short) is scored the same
-//!   way on its fitting rows instead: in-sample, but scored rather than unusable.
+//!   `J = sqrt(Σ w e² / Σ w)`, `e_m = max w |e|` ([`ScoredErrors`](search::ScoredErrors); the
+//!   rows are cut out once per mode, [`mode_rows`](super::mode_rows)). A mode the validation
+//!   rows never visit (the schedule's extremes, when the validation part is short) is scored the
+//!   same way on its fitting rows instead: in-sample, but scored rather than unusable.
 //! * A mode needs at least `2 · P + 10` effective fitting rows (`Σ w` over the fitting rows), `P`
 //!   the largest candidate's parameter count (with the greedy search, the largest its term limit
 //!   allows, [`Greedy::max_params`]): fewer is an error naming the mode.
@@ -28,6 +29,7 @@ use thiserror::Error;
 
 use super::auto::auto_boundaries;
 use super::mixing::{MixingError, MultiModel, Switching};
+use super::mode_rows::ModeRows;
 use super::output_error::{self, OutputError, Start};
 use super::partition::{Axis, Partition, PartitionError, default_buffer};
 use super::refine::RefineError;
@@ -36,11 +38,10 @@ use crate::identify::IdentifyError;
 use crate::identify::data::Dataset;
 use crate::identify::fit::{self, Columns, Gram};
 use crate::identify::metrics;
-use crate::identify::model::{ErrorKind, LocalModel, TermColumns};
-use crate::identify::regressors::{Monomial, Structure};
+use crate::identify::model::{LocalModel, TermColumns};
+use crate::identify::regressors::Structure;
 use crate::identify::search::{
-    self, Entry, Fitting, Greedy, Problem, Scored, ScoredErrors, SearchSpec, Split, Status,
-    Validation,
+    self, Entry, Fitting, Greedy, Problem, Scored, SearchSpec, Split, Status, Validation,
 };
 
 /// Boundaries of one scheduling variable.
@@ -236,112 +237,66 @@ pub(crate) fn schedule_values(cols: &[&[f64]], signals: &[usize]) -> Vec<Vec<f64
 
 /// Per-mode weights (`modes × rows`) of the schedule values `xs` (one vector per axis). A row
 /// whose schedule values equal the row before's (a multi-level input held) copies its weights.
+/// Long records are weighed in parallel blocks of rows; an error is the first row's in order.
 pub(crate) fn mode_weights(
     partition: &Partition,
     xs: &[Vec<f64>],
     local: LocalFit,
 ) -> Result<Vec<Vec<f64>>, PartitionError> {
+    const BLOCK: usize = 8192;
     let rows = xs.first().map_or(0, Vec::len);
-    let modes = partition.modes();
-    let mut w = vec![vec![0.0; rows]; modes];
+    let mut w = vec![vec![0.0; rows]; partition.modes()];
+    // block b of every mode's weights, written by one task
+    let mut blocks: Vec<Vec<&mut [f64]>> = (0..rows.div_ceil(BLOCK)).map(|_| Vec::new()).collect();
+    for wm in &mut w {
+        for (block, chunk) in blocks.iter_mut().zip(wm.chunks_mut(BLOCK)) {
+            block.push(chunk);
+        }
+    }
+    blocks
+        .into_par_iter()
+        .enumerate()
+        .map(|(b, mut out)| block_weights(partition, xs, local, b * BLOCK, &mut out))
+        .collect::<Vec<_>>()
+        .into_iter()
+        .collect::<Result<(), _>>()?;
+    Ok(w)
+}
+
+/// [`mode_weights`] of the rows `start..start + out[0].len()`, into `out` (one slice per mode).
+fn block_weights(
+    partition: &Partition,
+    xs: &[Vec<f64>],
+    local: LocalFit,
+    start: usize,
+    out: &mut [&mut [f64]],
+) -> Result<(), PartitionError> {
+    let rows = out.first().map_or(0, |o| o.len());
     let mut x = vec![0.0; xs.len()];
     let mut previous = vec![f64::NAN; xs.len()];
-    let mut s = vec![0.0; modes];
-    for k in 0..rows {
+    let mut s = vec![0.0; partition.modes()];
+    for i in 0..rows {
         for (xi, axis) in x.iter_mut().zip(xs) {
-            *xi = axis[k];
+            *xi = axis[start + i];
         }
-        if k > 0 && x == previous {
-            for wm in &mut w {
-                wm[k] = wm[k - 1];
+        if i > 0 && x == previous {
+            for wm in out.iter_mut() {
+                wm[i] = wm[i - 1];
             }
             continue;
         }
         previous.copy_from_slice(&x);
         match local {
-            LocalFit::Hard => w[partition.mode_of(&x)?][k] = 1.0,
+            LocalFit::Hard => out[partition.mode_of(&x)?][i] = 1.0,
             LocalFit::Weighted => {
                 partition.salience(&x, &mut s)?;
-                for (wm, sm) in w.iter_mut().zip(&s) {
-                    wm[k] = *sm;
+                for (wm, sm) in out.iter_mut().zip(&s) {
+                    wm[i] = *sm;
                 }
             }
         }
     }
-    Ok(w)
-}
-
-/// The rows of a validation record one mode is scored on, cut out once per mode so that every
-/// candidate simulates only them: each run of rows of positive weight (from `from` on), preceded
-/// by the `lag` measured rows it starts from (weight 0). Runs closer than `lag` rows share the rows
-/// between them. Scoring a local model of lag ≤ `lag` on the cut-out gives the same errors as on
-/// the whole record, with work proportional to the mode's share of it. The columns of the
-/// dictionary terms on the kept rows are evaluated once here, for every candidate.
-struct ModeRows {
-    /// The kept rows of every signal column.
-    columns: Vec<Vec<f64>>,
-    /// The mode's weight on each kept row (0 on the initial-condition rows).
-    weights: Vec<f64>,
-    /// The output-free terms of `d_f` on the kept rows.
-    terms: TermColumns,
-}
-
-impl ModeRows {
-    fn new(cols: &[&[f64]], from: usize, lag: usize, w: &[f64], dict: &[Monomial]) -> Self {
-        let mut keep: Vec<usize> = Vec::new();
-        for (k, wk) in w.iter().enumerate().skip(from.max(lag)) {
-            if *wk > 0.0 {
-                let first = keep.last().map_or(0, |&last| last + 1).max(k - lag);
-                keep.extend(first..=k);
-            }
-        }
-        let columns: Vec<Vec<f64>> = cols
-            .iter()
-            .map(|c| keep.iter().map(|&k| c[k]).collect())
-            .collect();
-        let refs: Vec<&[f64]> = columns.iter().map(Vec::as_slice).collect();
-        Self {
-            terms: TermColumns::new(&refs, dict),
-            columns,
-            weights: keep
-                .iter()
-                .map(|&k| if k >= from { w[k] } else { 0.0 })
-                .collect(),
-        }
-    }
-}
-
-/// Weighted errors of a local model alone on the rows `from..` of `cols` where `w > 0`: free-run
-/// on each contiguous run (initial condition: the measured rows before it), or one-step. `terms`
-/// holds the term columns of `cols`.
-fn mode_errors(
-    model: &LocalModel,
-    cols: &[&[f64]],
-    terms: &TermColumns,
-    from: usize,
-    w: &[f64],
-    kind: ErrorKind,
-) -> ScoredErrors {
-    let y = cols[0];
-    let mut errors = Vec::new();
-    let mut weights = Vec::new();
-    let mut push = |k: usize, v: f64| {
-        errors.push(y[k] - v);
-        weights.push(w[k]);
-    };
-    let out = match kind {
-        ErrorKind::Prediction => model.predict(cols),
-        ErrorKind::Simulation => model.simulate_runs_with(cols, terms, from, |k| w[k] > 0.0),
-    };
-    for k in from.max(model.max_lag())..y.len() {
-        if w[k] > 0.0 {
-            push(k, out[k]);
-        }
-    }
-    ScoredErrors {
-        errors,
-        weights: Some(weights),
-    }
+    Ok(())
 }
 
 /// Fits a multiple model: the partition of `multi`, one structure search per mode (exhaustive or
@@ -452,15 +407,22 @@ pub fn fit_multi(
     );
     let fit_cols: Vec<&[f64]> = cols.iter().map(|c| &c[..fit_rows.end]).collect();
     let mode_rows: Vec<ModeRows> = val_weights
-        .iter()
+        .par_iter()
         .zip(&weights)
         .map(|(w_val, w_fit)| {
-            let dict = &problem.dictionary;
-            let rows = ModeRows::new(&val_cols, val_from, lag, w_val, dict);
-            if rows.weights.iter().any(|w| *w > 0.0) {
-                rows
+            let (dict, full) = (&problem.dictionary, &problem.full);
+            let rows = ModeRows::new(&val_cols, val_from, lag, w_val, dict, full);
+            if rows.is_empty() {
+                ModeRows::new(
+                    &fit_cols,
+                    fit_rows.start,
+                    lag,
+                    &w_fit[..fit_rows.end],
+                    dict,
+                    full,
+                )
             } else {
-                ModeRows::new(&fit_cols, fit_rows.start, lag, &w_fit[..fit_rows.end], dict)
+                rows
             }
         })
         .collect();
@@ -480,11 +442,7 @@ pub fn fit_multi(
                 ranges: &ranges,
                 spec,
             };
-            let rows = &mode_rows[m];
-            let cols: Vec<&[f64]> = rows.columns.iter().map(Vec::as_slice).collect();
-            let errors = |model: &LocalModel| {
-                mode_errors(model, &cols, &rows.terms, lag, &rows.weights, spec.error)
-            };
+            let errors = |model: &LocalModel| mode_rows[m].errors(model, spec.error);
             let out = match multi.search {
                 ModeSearch::Exhaustive => vec![fitting.prefix(s, errors)],
                 ModeSearch::Greedy(greedy) => fitting.greedy(s, greedy, errors),
@@ -523,35 +481,23 @@ pub fn fit_multi(
     if let Some(oe) = &polish {
         fitted = output_error::polish(&fitted, spec, &fit_cols, fit_rows.start, oe)?;
     }
-    let e = validation_errors(&fitted, &val_cols, val_from)?;
     let whole = matches!(validation, Validation::Fraction(_)) && spec.refit;
-    // the Grams of the refit rows: the fitting rows' plus the validation tail's
-    let summed: Vec<Gram>;
-    let refit_grams: &[Gram] = if whole {
-        let tail = fit::grams_with(
-            &problem.full,
-            columns,
-            &terms,
-            fit_rows.end..n,
-            &weight_refs,
-        );
-        summed = grams.iter().zip(&tail).map(|(a, b)| a.add(b)).collect();
-        &summed
-    } else {
-        &grams
-    };
-    let refit_rows: Rows<usize> = if whole { lag..n } else { fit_rows };
-    let mut refitted = whole;
-    refitted &= winners
-        .par_iter_mut()
-        .zip(weights.par_iter().zip(refit_grams))
-        .map(|(model, (w, gram))| {
-            let rows = refit_rows.clone();
-            search::refit_from_gram(model, &problem, gram, columns, &terms, rows, Some(w))
-        })
-        .collect::<Vec<bool>>()
-        .into_iter()
-        .all(|ok| ok);
+    let refit_rows = if whole { lag..n } else { fit_rows.clone() };
+    let tail = whole.then_some(fit_rows.end..n);
+    // the mixed validation run is one serial recursion: the refits run beside it
+    let (e, refitted) = rayon::join(
+        || validation_errors(&fitted, &val_cols, val_from),
+        || {
+            let refit = Refit {
+                problem: &problem,
+                columns,
+                terms: &terms,
+                weights: &weight_refs,
+            };
+            whole & refit.modes(&mut winners, &grams, refit_rows, tail)
+        },
+    );
+    let e = e?;
     let modes = per_mode
         .into_iter()
         .zip(samples)
@@ -585,6 +531,53 @@ pub fn fit_multi(
         samples: e.len(),
         refitted,
     })
+}
+
+/// What the winners of the modes are refitted from ([`search::refit_from_gram`]).
+struct Refit<'a> {
+    problem: &'a Problem,
+    columns: Columns<'a>,
+    terms: &'a TermColumns,
+    /// Every mode's row weights.
+    weights: &'a [Option<&'a [f64]>],
+}
+
+impl Refit<'_> {
+    /// Refits each mode's winner on `rows` from its Gram matrix `grams[m]` of the fitting rows,
+    /// plus that of the `tail` rows when they were held out for validation (so, on the whole
+    /// record); whether every refit was kept.
+    fn modes(
+        &self,
+        winners: &mut [LocalModel],
+        grams: &[Gram],
+        rows: Rows<usize>,
+        tail: Option<Rows<usize>>,
+    ) -> bool {
+        let Self {
+            problem,
+            columns,
+            terms,
+            weights,
+        } = *self;
+        let summed: Vec<Gram>;
+        let grams = match tail {
+            Some(tail) => {
+                let tail = fit::grams_with(&problem.full, columns, terms, tail, weights);
+                summed = grams.iter().zip(&tail).map(|(a, b)| a.add(b)).collect();
+                &summed
+            }
+            None => grams,
+        };
+        winners
+            .par_iter_mut()
+            .zip(weights.par_iter().zip(grams))
+            .map(|(model, (w, gram))| {
+                search::refit_from_gram(model, problem, gram, columns, terms, rows.clone(), *w)
+            })
+            .collect::<Vec<bool>>()
+            .into_iter()
+            .all(|ok| ok)
+    }
 }
 
 /// The free-run errors of the mixed output (9) on the validation columns `val_cols` from row

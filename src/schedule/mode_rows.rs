@@ -1,0 +1,327 @@
+//! The rows one mode's candidates are scored on ([`local_fit`](super::local_fit), module
+//! documentation): each run of rows where the mode's weight is positive, simulated by the local
+//! model alone from the measured outputs just before it.
+//!
+//! A mode's rows come in many short runs when the schedule moves fast (a few rows each, every one
+//! preceded by `lag` measured rows), and every candidate of the mode is simulated on them. So the
+//! part of `θᵀφ(k)` that holds no output is computed from the columns of the output-free
+//! regressors on the scored rows alone, cut out once for all candidates, and the errors are
+//! accumulated as they are simulated ([`WeightedErrors`]): the same sums, in the same order, as
+//! [`LocalModel::simulate_runs_with`] on the whole record followed by [`ScoredErrors`], to the
+//! last bit.
+
+use std::borrow::Cow;
+use std::ops::Range;
+
+use crate::identify::model::{ErrorKind, LocalModel, TermColumns};
+use crate::identify::regressors::{Monomial, Regressor};
+use crate::identify::search::{ErrorIndices, ScoredErrors, WeightedErrors};
+
+/// Rows of a block small enough to stay in L1 while every term is added to it.
+const BLOCK: usize = 256;
+
+/// The kept rows of one mode on a record, and the output-free regressors on its scored rows.
+pub(crate) struct ModeRows {
+    /// Every signal column on the kept rows: each scored run and the `lag` rows before it.
+    columns: Vec<Vec<f64>>,
+    /// The mode's weight on each kept row (0 on the initial-condition rows).
+    weights: Vec<f64>,
+    /// The scored runs, as ranges of kept rows.
+    runs: Vec<Range<usize>>,
+    /// The weight of each scored row, the runs one after another.
+    scored_weights: Vec<f64>,
+    /// Each output-free regressor `m(k − lag)` of the problem on the scored rows.
+    free: Vec<(Monomial, usize, Vec<f64>)>,
+}
+
+impl ModeRows {
+    /// The rows `from..` of `cols` where the weight `w` is positive, each run with the `lag` rows
+    /// before it (runs closer than `lag` share the rows between them), and the columns of the
+    /// output-free regressors among `full` (terms of `dict`) on the scored rows.
+    pub(crate) fn new(
+        cols: &[&[f64]],
+        from: usize,
+        lag: usize,
+        w: &[f64],
+        dict: &[Monomial],
+        full: &[Regressor],
+    ) -> Self {
+        let mut keep: Vec<usize> = Vec::new();
+        for (k, wk) in w.iter().enumerate().skip(from.max(lag)) {
+            if *wk > 0.0 {
+                let first = keep.last().map_or(0, |&last| last + 1).max(k - lag);
+                keep.extend(first..=k);
+            }
+        }
+        let columns: Vec<Vec<f64>> = cols
+            .iter()
+            .map(|c| keep.iter().map(|&k| c[k]).collect())
+            .collect();
+        let weights: Vec<f64> = keep
+            .iter()
+            .map(|&k| if k >= from { w[k] } else { 0.0 })
+            .collect();
+        let mut runs: Vec<Range<usize>> = Vec::new();
+        for (i, wi) in weights.iter().enumerate().skip(lag) {
+            if *wi > 0.0 {
+                match runs.last_mut() {
+                    Some(run) if run.end == i => run.end = i + 1,
+                    _ => runs.push(i..i + 1),
+                }
+            }
+        }
+        let scored = |column: &[f64], lag: usize| {
+            let mut out = Vec::with_capacity(column.len());
+            for run in &runs {
+                out.extend_from_slice(&column[run.start - lag..run.end - lag]);
+            }
+            out
+        };
+        let refs: Vec<&[f64]> = columns.iter().map(Vec::as_slice).collect();
+        let terms = TermColumns::new(&refs, dict);
+        let free = full
+            .iter()
+            .filter_map(|r| match *r {
+                Regressor::Term { term, lag } => dict
+                    .get(term)
+                    .and_then(|m| Some((m.clone(), lag, scored(terms.get(m)?, lag)))),
+                _ => None,
+            })
+            .collect();
+        Self {
+            scored_weights: scored(&weights, 0),
+            columns,
+            weights,
+            runs,
+            free,
+        }
+    }
+
+    /// Whether any row is scored.
+    pub(crate) fn is_empty(&self) -> bool {
+        self.runs.is_empty()
+    }
+
+    /// The weighted errors of `model` alone ([`ScoredErrors`]): free-run on each run from the
+    /// measured rows before it ([`LocalModel::simulate_runs`]), or one-step. The model's lag is
+    /// at most the `lag` these rows were cut with.
+    pub(crate) fn errors(&self, model: &LocalModel, kind: ErrorKind) -> ErrorIndices {
+        let cols: Vec<&[f64]> = self.columns.iter().map(Vec::as_slice).collect();
+        match kind {
+            ErrorKind::Simulation => self.simulate(model, &cols),
+            ErrorKind::Prediction => {
+                let y = cols[0];
+                let out = model.predict(&cols);
+                let (errors, weights) = self
+                    .runs
+                    .iter()
+                    .flat_map(Clone::clone)
+                    .map(|k| (y[k] - out[k], self.weights[k]))
+                    .unzip();
+                ScoredErrors {
+                    errors,
+                    weights: Some(weights),
+                }
+                .indices()
+            }
+        }
+    }
+
+    /// The free run of [`ModeRows::errors`]: the output-free part of `θᵀφ` on the scored rows
+    /// (the intercept, then each term in θ's order, as [`LocalModel::output_free`] adds them),
+    /// then the recursion over each run, the errors accumulated as it goes.
+    fn simulate(&self, model: &LocalModel, cols: &[&[f64]]) -> ErrorIndices {
+        let mut part = vec![0.0; self.scored_weights.len()];
+        let mut intercept = 0.0;
+        let mut free: Vec<(Cow<'_, [f64]>, f64)> = Vec::new();
+        // the output-holding regressors: the autoregressive ones (first in θ's order) as
+        // `(lag, a)`, the rest evaluated in general
+        let mut ar: Vec<(usize, f64)> = Vec::new();
+        let mut recursive: Vec<(Regressor, f64)> = Vec::new();
+        for (r, &t) in model.regressors().iter().zip(&model.theta) {
+            match *r {
+                Regressor::Intercept => intercept += t,
+                Regressor::Term { term, lag } if !model.dictionary[term].has_output() => {
+                    let m = &model.dictionary[term];
+                    let column = match self.free.iter().find(|(fm, fl, _)| fm == m && *fl == lag) {
+                        Some((_, _, column)) => Cow::Borrowed(column.as_slice()),
+                        // a regressor the problem does not hold: evaluated here
+                        None => Cow::Owned(self.column_of(m, lag, cols)),
+                    };
+                    free.push((column, t));
+                }
+                Regressor::Autoregressive { lag } if recursive.is_empty() => ar.push((lag, t)),
+                _ => recursive.push((*r, t)),
+            }
+        }
+        for k0 in (0..part.len()).step_by(BLOCK) {
+            let k1 = (k0 + BLOCK).min(part.len());
+            let block = &mut part[k0..k1];
+            if intercept != 0.0 {
+                block.iter_mut().for_each(|o| *o += intercept);
+            }
+            for (column, t) in &free {
+                for (o, v) in block.iter_mut().zip(&column[k0..k1]) {
+                    *o += t * v;
+                }
+            }
+        }
+        let y = cols[0];
+        let lag = model.max_lag();
+        let mut fed = y.to_vec();
+        let mut acc = WeightedErrors::default();
+        let mut i = 0;
+        for run in &self.runs {
+            for k in run.clone() {
+                let mut v = part[i];
+                for &(l, a) in &ar {
+                    v += a * fed[k - l];
+                }
+                for (r, t) in &recursive {
+                    v += t * r.value(&model.dictionary, &fed, cols, k);
+                }
+                fed[k] = v;
+                acc.push(y[k] - v, self.scored_weights[i]);
+                i += 1;
+            }
+            // the next run starts from measured outputs
+            let tail = run.end.saturating_sub(lag)..run.end;
+            fed[tail.clone()].copy_from_slice(&y[tail]);
+        }
+        acc.indices()
+    }
+
+    /// The column of `m(k − lag)` on the scored rows, evaluated from the kept rows.
+    fn column_of(&self, m: &Monomial, lag: usize, cols: &[&[f64]]) -> Vec<f64> {
+        self.runs
+            .iter()
+            .flat_map(Clone::clone)
+            .map(|k| m.eval(|s| cols[s][k - lag]))
+            .collect()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::identify::model::{Indices, Range as SignalRange};
+    use crate::identify::regressors::{Role, Signal, Structure, dictionary};
+
+    fn lcg(state: &mut u64) -> f64 {
+        *state = state
+            .wrapping_mul(6364136223846793005)
+            .wrapping_add(1442695040888963407);
+        (*state >> 11) as f64 / (1u64 << 53) as f64
+    }
+
+    /// A model with autoregressive, output-holding (y², y·u, …), input and constant terms.
+    fn model(state: &mut u64) -> LocalModel {
+        let structure = Structure {
+            n: 2,
+            p: 1,
+            nk: 1,
+            l: 9,
+            intercept: true,
+        };
+        let dictionary = dictionary(&[0, 1, 2], 2);
+        let params = structure.regressors(&dictionary).len();
+        let mut theta: Vec<f64> = (0..params).map(|_| 0.1 * (lcg(state) - 0.5)).collect();
+        theta[0] = 0.6;
+        LocalModel {
+            signals: ["y", "u", "x"]
+                .iter()
+                .zip([Role::Output, Role::Control, Role::Input])
+                .map(|(name, role)| Signal {
+                    name: (*name).into(),
+                    role,
+                })
+                .collect(),
+            dictionary,
+            structure,
+            theta,
+            indices: Indices {
+                j: 0.0,
+                e_m: 0.0,
+                eta: 0.0,
+                kappa: 0.0,
+                error: ErrorKind::Simulation,
+                samples: 0,
+            },
+            ranges: vec![
+                SignalRange {
+                    min: -1.0,
+                    max: 1.0
+                };
+                3
+            ],
+        }
+    }
+
+    /// The cut-out rows give the errors of simulating (or predicting) the whole record with the
+    /// mode's runs active, bit for bit, including a regressor the cut-out does not hold.
+    #[test]
+    fn errors_are_those_of_the_whole_record_to_the_bit() {
+        let mut state = 11;
+        let rows = 3000;
+        let model = model(&mut state);
+        let cols: Vec<Vec<f64>> = (0..3)
+            .map(|_| (0..rows).map(|_| lcg(&mut state) - 0.5).collect())
+            .collect();
+        let cols: Vec<&[f64]> = cols.iter().map(Vec::as_slice).collect();
+        // runs of random length, weight 0 between them, some gaps shorter than the lag
+        let mut w = vec![0.0; rows];
+        let mut k = 0;
+        while k < rows {
+            let run = 1 + (lcg(&mut state) * 12.0) as usize;
+            for wk in w.iter_mut().skip(k).take(run) {
+                *wk = 0.05 + lcg(&mut state);
+            }
+            k += run + 1 + (lcg(&mut state) * 5.0) as usize;
+        }
+        let (from, lag) = (40, 3);
+        let regs = model.regressors();
+        // the cut-out holds every input regressor but x² at lag 2
+        let x2 = model.dictionary.iter().position(|m| m.factors == [(2, 2)]);
+        let full: Vec<Regressor> = regs
+            .iter()
+            .copied()
+            .filter(|r| {
+                *r != Regressor::Term {
+                    term: x2.unwrap_or(0),
+                    lag: 2,
+                }
+            })
+            .collect();
+        assert!(full.len() < regs.len());
+        let cut = ModeRows::new(&cols, from, lag, &w, &model.dictionary, &full);
+        for kind in [ErrorKind::Simulation, ErrorKind::Prediction] {
+            let out = match kind {
+                ErrorKind::Simulation => model.simulate_runs(&cols, from, |k| w[k] > 0.0),
+                ErrorKind::Prediction => model.predict(&cols),
+            };
+            let scored: Vec<usize> = (from..rows).filter(|&k| w[k] > 0.0).collect();
+            let want = ScoredErrors {
+                errors: scored.iter().map(|&k| cols[0][k] - out[k]).collect(),
+                weights: Some(scored.iter().map(|&k| w[k]).collect()),
+            }
+            .indices();
+            let got = cut.errors(&model, kind);
+            assert_eq!(got.rows, scored.len());
+            assert_eq!(got.samples, want.samples);
+            assert_eq!(
+                got.j.to_bits(),
+                want.j.to_bits(),
+                "{kind:?}: {got:?} vs {want:?}"
+            );
+            assert_eq!(got.e_m.to_bits(), want.e_m.to_bits(), "{kind:?}");
+        }
+    }
+
+    /// A mode its record never visits has no scored rows.
+    #[test]
+    fn a_mode_never_visited_is_empty() {
+        let y = [1.0; 20];
+        let cut = ModeRows::new(&[&y], 2, 2, &[0.0; 20], &[], &[]);
+        assert!(cut.is_empty());
+    }
+}
