@@ -386,11 +386,20 @@ pub fn fit_multi(
         }
         samples.push(eff);
     }
-    let val_weights = mode_weights(
-        &partition,
-        &schedule_values(&val_cols, &schedule_signals),
-        multi.local,
-    )?;
+    // a validation tail cut from the record has the record's weights (its first row, whose
+    // output schedule would read y(0) of the tail, is an initial condition, never scored)
+    let separate: Vec<Vec<f64>>;
+    let val_weights: Vec<&[f64]> = match validation {
+        Validation::Fraction(_) => {
+            let from = fit_rows.end - val_from;
+            weights.iter().map(|w| &w[from..]).collect()
+        }
+        _ => {
+            let xs = schedule_values(&val_cols, &schedule_signals);
+            separate = mode_weights(&partition, &xs, multi.local)?;
+            separate.iter().map(Vec::as_slice).collect()
+        }
+    };
     let columns = Columns {
         dict: &problem.dictionary,
         columns: &cols,
