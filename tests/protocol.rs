@@ -124,6 +124,53 @@ fn a_killed_plant_leaves_no_grandchild_behind() {
     assert!(!alive(), "grandchild {pid} survived the plant");
 }
 
+/// A plant script that exits leaving a program of its own running: when the plant's end is
+/// noticed (its output closes; or it falls silent and is dropped), that program is killed too
+/// (Linux: it is killed before the exited shell is reaped).
+#[cfg(target_os = "linux")]
+#[test]
+fn a_plant_that_exits_leaves_no_grandchild_behind() {
+    use mmnarx::plants::Plant;
+    use std::time::{Duration, Instant};
+    // output closed by the exit (the grandchild writes elsewhere), or held open by it
+    for (name, redirect, died) in [("eof", ">/dev/null", true), ("silent", "", false)] {
+        let pidfile = temp(&format!("orphan-{name}.pid"));
+        let _ = std::fs::remove_file(&pidfile);
+        let script = format!(
+            "echo y; echo 0; sh -c 'echo $$ > {}; exec sleep 60 {redirect}' & \
+             while [ ! -s {} ]; do sleep 0.01; done; exit 0",
+            pidfile.display(),
+            pidfile.display()
+        );
+        let mut plant =
+            ProcessPlant::spawn_with_timeout(&script, Duration::from_millis(500)).unwrap();
+        let mut out = [0.0];
+        let err = plant.step(1.0, &mut out).unwrap_err();
+        match (&err, died) {
+            (PlantError::Died { step: 1, .. }, true)
+            | (PlantError::Timeout { step: 1, .. }, false) => {}
+            _ => panic!("{name}: {err:?}"),
+        }
+        let pid = std::fs::read_to_string(&pidfile)
+            .unwrap()
+            .trim()
+            .to_string();
+        drop(plant);
+        let alive = || {
+            std::process::Command::new("kill")
+                .args(["-0", &pid])
+                .stderr(std::process::Stdio::null())
+                .status()
+                .is_ok_and(|s| s.success())
+        };
+        let deadline = Instant::now() + Duration::from_secs(5);
+        while alive() && Instant::now() < deadline {
+            std::thread::sleep(Duration::from_millis(20));
+        }
+        assert!(!alive(), "{name}: grandchild {pid} outlived its plant");
+    }
+}
+
 /// A plant command the shell cannot find (exit status 127) or run (126) says so.
 #[cfg(unix)]
 #[test]

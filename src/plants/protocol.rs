@@ -14,7 +14,7 @@
 
 use std::collections::HashSet;
 use std::io::{self, BufRead, BufReader, BufWriter, Write};
-use std::process::{Child, ChildStdin, ChildStdout, Command, Stdio};
+use std::process::{Child, ChildStdin, ChildStdout, Command, ExitStatus, Stdio};
 use std::sync::mpsc::{self, Receiver, RecvTimeoutError};
 use std::thread::sleep;
 use std::time::{Duration, Instant};
@@ -115,7 +115,9 @@ fn write_values(out: &mut impl Write, values: &[f64]) -> io::Result<()> {
 /// [`finish`](ProcessPlant::finish)ed kills the process. On Unix the plant runs in a process
 /// group of its own and a kill reaches the whole group, so a plant script that starts
 /// programs of its own (`sh rig.sh` running `sleep`, a simulator) leaves none of them behind;
-/// a terminal's Ctrl-C reaches mmnarx only, and the plant sees its input close (end-of-file).
+/// on Linux, neither does a plant that exits (or dies) before them: they are killed when its
+/// shell is reaped. A terminal's Ctrl-C reaches mmnarx only, and the plant sees its input close
+/// (end-of-file).
 ///
 /// ```
 /// use mmnarx::plants::{protocol::ProcessPlant, Plant};
@@ -141,6 +143,8 @@ pub struct ProcessPlant {
     line: String,
     k: usize,
     finished: bool,
+    /// The shell's exit status, once collected ([`ProcessPlant::try_wait`]).
+    exited: Option<ExitStatus>,
 }
 
 impl ProcessPlant {
@@ -198,6 +202,7 @@ impl ProcessPlant {
             line: String::new(),
             k: 0,
             finished: false,
+            exited: None,
         };
         plant.read_line(0)?;
         plant.names = parse_header(&plant.line)?;
@@ -255,7 +260,7 @@ impl ProcessPlant {
         self.finished = true;
         let deadline = Instant::now() + EXIT_WAIT;
         loop {
-            match self.child.try_wait() {
+            match self.try_wait() {
                 Ok(Some(status)) if status.success() => return Ok(()),
                 Ok(Some(status)) => {
                     return Err(PlantError::ExitStatus {
@@ -286,7 +291,7 @@ impl ProcessPlant {
     fn status(&mut self) -> String {
         let deadline = Instant::now() + STATUS_WAIT;
         loop {
-            match self.child.try_wait() {
+            match self.try_wait() {
                 // the plant runs under `sh -c`: 126/127 are the shell's own codes
                 Ok(Some(status)) => {
                     return match status.code() {
@@ -388,11 +393,41 @@ impl Drop for ProcessPlant {
     fn drop(&mut self) {
         if !self.finished {
             drop(self.stdin.take());
-            if let Ok(None) = self.child.try_wait() {
+            // running or exited, the shell's process group still exists until it is reaped
+            if self.exited.is_none() {
                 kill(&mut self.child);
             }
             let _ = self.child.wait();
         }
+    }
+}
+
+impl ProcessPlant {
+    /// The shell's exit status if it has exited. Before the shell is reaped, what is left of its
+    /// process group (a program the plant script started and left running) is killed (Linux):
+    /// until then the exited shell holds the group's id, so the kill reaches no one else.
+    fn try_wait(&mut self) -> io::Result<Option<ExitStatus>> {
+        if self.exited.is_none() {
+            #[cfg(target_os = "linux")]
+            if shell_exited(&self.child) {
+                kill(&mut self.child);
+            }
+            self.exited = self.child.try_wait()?;
+        }
+        Ok(self.exited)
+    }
+}
+
+/// Whether the plant's shell has exited, without reaping it (`waitid` with `WNOWAIT`).
+#[cfg(target_os = "linux")]
+fn shell_exited(child: &Child) -> bool {
+    let pid: libc::id_t = child.id();
+    // SAFETY: an all-zero siginfo_t is a valid value (plain integers); waitid writes into the
+    // one it is given and reads nothing else of ours.
+    unsafe {
+        let mut info: libc::siginfo_t = std::mem::zeroed();
+        let options = libc::WEXITED | libc::WNOHANG | libc::WNOWAIT;
+        libc::waitid(libc::P_PID, pid, &mut info, options) == 0 && info.si_pid() != 0
     }
 }
 
