@@ -186,7 +186,7 @@ pub fn grams(
 
 /// [`grams`] reading the dictionary terms held in `terms` (evaluated on `data.columns`,
 /// [`TermColumns::new`]) instead of evaluating them at every lag again; the same matrices.
-/// Tasks of [`TASK_ROWS`] rows run in parallel and their sums are added in row order, so the
+/// Tasks of a fixed number of rows run in parallel and their sums are added in row order, so the
 /// result does not depend on the number of threads.
 pub fn grams_with(
     regs: &[Regressor],

@@ -8,13 +8,14 @@
 //!   `weighted`: on the Cascaded Tanks validation tail it gave the lower mixed free-run error
 //!   (see `tests/cascaded_tanks.rs`).
 //! * Per-mode κ (5) is scored on the validation rows with the same weights: with free-run errors
-//!   ([`ErrorKind::Simulation`]) the local model alone is simulated on each contiguous run of
-//!   validation rows where the mode's weight is positive, re-initialised from the measured outputs
-//!   just before the run; with one-step errors ([`ErrorKind::Prediction`]) it predicts every row.
-//!   `J = sqrt(Σ w e² / Σ w)`, `e_m = max w |e|` ([`ScoredErrors`](search::ScoredErrors); the
-//!   rows are cut out once per mode, [`mode_rows`](super::mode_rows)). A mode the validation
-//!   rows never visit (the schedule's extremes, when the validation part is short) is scored the
-//!   same way on its fitting rows instead: in-sample, but scored rather than unusable.
+//!   ([`ErrorKind::Simulation`](crate::identify::model::ErrorKind::Simulation)) the local model
+//!   alone is simulated on each contiguous run of validation rows where the mode's weight is
+//!   positive, re-initialised from the measured outputs just before the run; with one-step
+//!   errors ([`ErrorKind::Prediction`](crate::identify::model::ErrorKind::Prediction)) it
+//!   predicts every row. `J = sqrt(Σ w e² / Σ w)`, `e_m = max w |e|`
+//!   ([`ScoredErrors`](search::ScoredErrors); the rows are cut out once per mode). A mode the
+//!   validation rows never visit (the schedule's extremes, when the validation part is short) is
+//!   scored the same way on its fitting rows instead: in-sample, but scored rather than unusable.
 //! * A mode needs at least `2 · P + 10` effective fitting rows (`Σ w` over the fitting rows), `P`
 //!   the largest candidate's parameter count (with the greedy search, the largest its term limit
 //!   allows, [`Greedy::max_params`]): fewer is an error naming the mode.
@@ -52,7 +53,7 @@ pub enum Zones {
     /// `k` zones placed by [`auto_boundaries`] on the training record's schedule values.
     Auto(usize),
     /// `k` zones, each boundary placed where it lowers the fitted model's training free-run
-    /// error most ([`split`](super::split)).
+    /// error most ([`split`]).
     Split(usize),
 }
 
@@ -150,7 +151,7 @@ pub enum MultiFitError {
         /// `2 · params + 10`.
         needed: usize,
     },
-    /// `split:K` boundaries could not be placed ([`split`](super::split)).
+    /// `split:K` boundaries could not be placed ([`split`]).
     #[error("split:{modes} on '{column}': {reason}")]
     Split {
         /// The schedule column.
