@@ -320,8 +320,10 @@ fn output_error_models_chosen_on_the_validation_tail() {
 /// The same grid with zones, buffer and μ chosen by blocked cross-validation of the free run
 /// (`output_error::cross_validate`, 4 blocks of the training record, each held out once): it
 /// prefers the multiple models to the single one and chooses an overflow mode y ≥ 9 V, which
-/// tests well below the single model. Other block counts choose other settings (see the issue
-/// note: 3, 5 blocks also beat the single model, 6, 8, 10 do not).
+/// tests well below the single model. Other block counts choose other settings: 5 blocks
+/// {5, 8}, buffer 1, μ 0.001 (0.3766 V) also beats the single model; 3, 6, 8 and 10 blocks
+/// choose settings that test 0.4039–0.4052 V, and the tail one that tests 0.3970 V (measured with
+/// the converged output-error fits; see the issue-3 notes).
 #[test]
 fn output_error_multiple_model_chosen_by_blocked_cross_validation() {
     use mmnarx::schedule::output_error::cross_validate;
