@@ -724,3 +724,61 @@ fn joint_nk(per_mode: &[Vec<Scored>], spec: &SearchSpec) -> usize {
         })
         .0
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The weights of a long record, weighed in parallel blocks, are each row's own saliences
+    /// (or 0/1 of its cell), across the block boundaries and for held schedule values alike.
+    #[test]
+    fn mode_weights_are_each_rows_saliences_across_blocks() {
+        let partition = Partition::new(vec![
+            Axis::new("x", vec![-0.2, 0.3], 0.1).unwrap(),
+            Axis::new("z", vec![0.0], 0.25).unwrap(),
+        ])
+        .unwrap();
+        let rows = 20_000;
+        let mut state = 3u64;
+        let mut next = || {
+            state = state
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            (state >> 11) as f64 / (1u64 << 53) as f64 - 0.5
+        };
+        // held for 1 to 6 rows at a time
+        let (mut x, mut z) = (Vec::new(), Vec::new());
+        while x.len() < rows {
+            let (a, b, hold) = (next(), next(), 1 + ((next() + 0.5) * 6.0) as usize);
+            for _ in 0..hold {
+                x.push(a);
+                z.push(b);
+            }
+        }
+        x.truncate(rows);
+        z.truncate(rows);
+        let xs = vec![x, z];
+        for local in [LocalFit::Weighted, LocalFit::Hard] {
+            let w = mode_weights(&partition, &xs, local).unwrap();
+            assert_eq!(w.len(), partition.modes());
+            let mut s = vec![0.0; partition.modes()];
+            for k in 0..rows {
+                let at = [xs[0][k], xs[1][k]];
+                match local {
+                    LocalFit::Weighted => partition.salience(&at, &mut s).unwrap(),
+                    LocalFit::Hard => {
+                        s.fill(0.0);
+                        s[partition.mode_of(&at).unwrap()] = 1.0;
+                    }
+                }
+                for (m, sm) in s.iter().enumerate() {
+                    assert_eq!(
+                        w[m][k].to_bits(),
+                        sm.to_bits(),
+                        "{local:?} row {k} mode {m}"
+                    );
+                }
+            }
+        }
+    }
+}
