@@ -520,6 +520,38 @@ pub fn characteristic_root_moduli(a: &[f64]) -> Vec<f64> {
 mod tests {
     use super::*;
 
+    /// Term columns of a long record (evaluated in parallel, factor by factor) are each row's
+    /// [`Monomial::eval`], bit for bit.
+    #[test]
+    fn term_columns_of_a_long_record_are_each_rows_value() {
+        use crate::identify::regressors::dictionary;
+        let rows = 30_000;
+        let cols: Vec<Vec<f64>> = (0..3)
+            .map(|s| {
+                (0..rows)
+                    .map(|k| ((k * (7 + s) % 101) as f64 - 50.0) / 7.0)
+                    .collect()
+            })
+            .collect();
+        let cols: Vec<&[f64]> = cols.iter().map(Vec::as_slice).collect();
+        let dict = dictionary(&[0, 1, 2], 5);
+        let terms = TermColumns::new(&cols, &dict);
+        let mut held = 0;
+        for m in &dict {
+            match terms.get(m) {
+                Some(column) => {
+                    held += 1;
+                    for (k, v) in column.iter().enumerate() {
+                        let want = m.eval(|s| cols[s][k]);
+                        assert_eq!(v.to_bits(), want.to_bits(), "{m:?} row {k}");
+                    }
+                }
+                None => assert!(m.has_output(), "{m:?} not held"),
+            }
+        }
+        assert_eq!(held, dict.iter().filter(|m| !m.has_output()).count());
+    }
+
     #[test]
     fn complex_roots_moduli() {
         // z² − 2 r cos(w) z + r²: roots r e^{±iw}
