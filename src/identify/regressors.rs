@@ -363,13 +363,11 @@ mod tests {
     /// The multiplied-out powers are `powi`'s, bit for bit, over many magnitudes and signs.
     #[test]
     fn eval_powers_are_powi_to_the_bit() {
-        let mut state = 7u64;
+        use rand::{RngExt, SeedableRng};
+        let mut rng = rand_xoshiro::Xoshiro256PlusPlus::seed_from_u64(7);
         for _ in 0..10_000 {
-            state = state
-                .wrapping_mul(6364136223846793005)
-                .wrapping_add(1442695040888963407);
-            let mantissa = (state >> 11) as f64 / (1u64 << 53) as f64 - 0.5;
-            let x = mantissa * 10f64.powi((state % 40) as i32 - 20);
+            let mantissa = rng.random_range(-0.5..0.5);
+            let x: f64 = mantissa * 10f64.powi(rng.random_range(-20..20));
             for pw in 1..=6u32 {
                 let m = Monomial {
                     factors: vec![(1, pw)],

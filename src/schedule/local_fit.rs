@@ -728,6 +728,8 @@ fn joint_nk(per_mode: &[Vec<Scored>], spec: &SearchSpec) -> usize {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use rand::{RngExt, SeedableRng};
+    use rand_xoshiro::Xoshiro256PlusPlus;
 
     /// The weights of a long record, weighed in parallel blocks, are each row's own saliences
     /// (or 0/1 of its cell), across the block boundaries and for held schedule values alike.
@@ -739,17 +741,12 @@ mod tests {
         ])
         .unwrap();
         let rows = 20_000;
-        let mut state = 3u64;
-        let mut next = || {
-            state = state
-                .wrapping_mul(6364136223846793005)
-                .wrapping_add(1442695040888963407);
-            (state >> 11) as f64 / (1u64 << 53) as f64 - 0.5
-        };
+        let mut rng = Xoshiro256PlusPlus::seed_from_u64(3);
         // held for 1 to 6 rows at a time
         let (mut x, mut z) = (Vec::new(), Vec::new());
         while x.len() < rows {
-            let (a, b, hold) = (next(), next(), 1 + ((next() + 0.5) * 6.0) as usize);
+            let (a, b) = (rng.random_range(-0.5..0.5), rng.random_range(-0.5..0.5));
+            let hold = rng.random_range(1..7);
             for _ in 0..hold {
                 x.push(a);
                 z.push(b);

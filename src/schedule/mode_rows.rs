@@ -206,16 +206,11 @@ mod tests {
     use super::*;
     use crate::identify::model::{Indices, Range as SignalRange};
     use crate::identify::regressors::{Role, Signal, Structure, dictionary};
-
-    fn lcg(state: &mut u64) -> f64 {
-        *state = state
-            .wrapping_mul(6364136223846793005)
-            .wrapping_add(1442695040888963407);
-        (*state >> 11) as f64 / (1u64 << 53) as f64
-    }
+    use rand::{RngExt, SeedableRng};
+    use rand_xoshiro::Xoshiro256PlusPlus;
 
     /// A model with autoregressive, output-holding (y², y·u, …), input and constant terms.
-    fn model(state: &mut u64) -> LocalModel {
+    fn model(rng: &mut Xoshiro256PlusPlus) -> LocalModel {
         let structure = Structure {
             n: 2,
             p: 1,
@@ -225,7 +220,7 @@ mod tests {
         };
         let dictionary = dictionary(&[0, 1, 2], 2);
         let params = structure.regressors(&dictionary).len();
-        let mut theta: Vec<f64> = (0..params).map(|_| 0.1 * (lcg(state) - 0.5)).collect();
+        let mut theta: Vec<f64> = (0..params).map(|_| rng.random_range(-0.05..0.05)).collect();
         theta[0] = 0.6;
         LocalModel {
             signals: ["y", "u", "x"]
@@ -261,22 +256,22 @@ mod tests {
     /// mode's runs active, bit for bit, including a regressor the cut-out does not hold.
     #[test]
     fn errors_are_those_of_the_whole_record_to_the_bit() {
-        let mut state = 11;
+        let mut rng = Xoshiro256PlusPlus::seed_from_u64(11);
         let rows = 3000;
-        let model = model(&mut state);
+        let model = model(&mut rng);
         let cols: Vec<Vec<f64>> = (0..3)
-            .map(|_| (0..rows).map(|_| lcg(&mut state) - 0.5).collect())
+            .map(|_| (0..rows).map(|_| rng.random_range(-0.5..0.5)).collect())
             .collect();
         let cols: Vec<&[f64]> = cols.iter().map(Vec::as_slice).collect();
         // runs of random length, weight 0 between them, some gaps shorter than the lag
         let mut w = vec![0.0; rows];
         let mut k = 0;
         while k < rows {
-            let run = 1 + (lcg(&mut state) * 12.0) as usize;
+            let run = rng.random_range(1..13);
             for wk in w.iter_mut().skip(k).take(run) {
-                *wk = 0.05 + lcg(&mut state);
+                *wk = rng.random_range(0.05..1.05);
             }
-            k += run + 1 + (lcg(&mut state) * 5.0) as usize;
+            k += run + rng.random_range(1..6);
         }
         let (from, lag) = (40, 3);
         let regs = model.regressors();

@@ -592,16 +592,10 @@ mod tests {
     #[test]
     fn normal_equations_are_the_sums_and_do_not_depend_on_the_threads() {
         let n = 20_000;
-        let mut seed = 5_u64;
-        let mut draw = || {
-            seed = seed
-                .wrapping_mul(6364136223846793005)
-                .wrapping_add(1442695040888963407);
-            (seed >> 11) as f64 / (1u64 << 53) as f64 - 0.5
-        };
-        let jac: Vec<Vec<f64>> = (0..4).map(|_| (0..n).map(|_| draw()).collect()).collect();
-        let r: Vec<f64> = (0..n).map(|_| draw()).collect();
-        let w: Vec<f64> = (0..n).map(|_| draw() + 0.5).collect();
+        // uniform in [−1, 1): the Jacobian columns, the residuals, and weights in [0, 1)
+        let jac: Vec<Vec<f64>> = (0..4).map(|i| noise(n, 5 + i)).collect();
+        let r = noise(n, 9);
+        let w: Vec<f64> = noise(n, 10).iter().map(|v| 0.5 * (v + 1.0)).collect();
         let on = |threads: usize| {
             rayon::ThreadPoolBuilder::new()
                 .num_threads(threads)

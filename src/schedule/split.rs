@@ -227,15 +227,10 @@ mod tests {
     /// `y(k) = 0.5 y(k−1) + g u(k−1)`, the gain `g = gains[i]` with `i` the number of
     /// `switches` at or below `x(k)`; `x` and `u` uniform pseudo-random.
     fn switched(n: usize, switches: &[f64], gains: &[f64]) -> Dataset {
-        let mut seed = 11_u64;
-        let mut draw = || {
-            seed = seed
-                .wrapping_mul(6364136223846793005)
-                .wrapping_add(1442695040888963407);
-            (seed >> 11) as f64 / (1u64 << 53) as f64
-        };
-        let u: Vec<f64> = (0..n).map(|_| draw() - 0.5).collect();
-        let x: Vec<f64> = (0..n).map(|_| draw()).collect();
+        use rand::{RngExt, SeedableRng};
+        let mut rng = rand_xoshiro::Xoshiro256PlusPlus::seed_from_u64(11);
+        let u: Vec<f64> = (0..n).map(|_| rng.random_range(-0.5..0.5)).collect();
+        let x: Vec<f64> = (0..n).map(|_| rng.random::<f64>()).collect();
         let mut y = vec![0.0; n];
         for k in 1..n {
             let g = gains[switches.iter().filter(|&&s| s <= x[k]).count()];
