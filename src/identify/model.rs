@@ -20,8 +20,9 @@ pub enum ErrorKind {
     Prediction,
 }
 
-/// The accuracy and stability indices of a model, with what they were measured on.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+/// The accuracy and stability indices of a model, with what they were measured on (all 0, free
+/// run, by default: a model not scored yet).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, Default)]
 pub struct Indices {
     /// `J`, RMSE (5).
     #[serde(rename = "J")]
@@ -202,7 +203,7 @@ impl LocalModel {
     /// the recursion itself touches only the output terms and allocates nothing.
     ///
     /// ```
-    /// use mmnarx::identify::model::{Indices, LocalModel, Range};
+    /// use mmnarx::identify::model::{LocalModel, Range};
     /// use mmnarx::identify::regressors::{dictionary, Role, Signal, Structure};
     /// let signals = vec![
     ///     Signal { name: "y".into(), role: Role::Output },
@@ -213,8 +214,7 @@ impl LocalModel {
     ///     signals, dictionary: dictionary(&[1], 1),
     ///     structure: Structure { n: 1, p: 0, nk: 1, l: 1, intercept: false },
     ///     theta: vec![0.5, 1.0],
-    ///     indices: Indices { j: 0.0, e_m: 0.0, eta: 0.0, kappa: 0.0,
-    ///                        error: Default::default(), samples: 0 },
+    ///     indices: Default::default(),
     ///     ranges: vec![Range { min: 0.0, max: 1.0 }; 2],
     /// };
     /// let (y, u) = ([4.0, 8.0, 2.0, 6.0], [0.0; 4]);
@@ -280,7 +280,7 @@ impl LocalModel {
     /// and then added at every lag it appears with, so the pass is a few vectorised loops.
     ///
     /// ```
-    /// use mmnarx::identify::model::{Indices, LocalModel, Range};
+    /// use mmnarx::identify::model::{LocalModel, Range};
     /// use mmnarx::identify::regressors::{dictionary, Role, Signal, Structure};
     /// let signals = vec![
     ///     Signal { name: "y".into(), role: Role::Output },
@@ -290,8 +290,7 @@ impl LocalModel {
     /// let structure = Structure { n: 1, p: 0, nk: 1, l: 1, intercept: true };
     /// let model = LocalModel {
     ///     signals, dictionary: dictionary(&[1], 1), structure, theta: vec![0.5, 2.0, 3.0],
-    ///     indices: Indices { j: 0.0, e_m: 0.0, eta: 0.0, kappa: 0.0,
-    ///                        error: Default::default(), samples: 0 },
+    ///     indices: Default::default(),
     ///     ranges: vec![Range { min: 0.0, max: 1.0 }; 2],
     /// };
     /// let (y, u) = ([0.0; 3], [1.0, 2.0, 0.0]);
@@ -587,14 +586,7 @@ mod tests {
                 intercept: false,
             },
             theta: vec![0.5, 1.0, 0.0, 0.0, 0.3, 0.0, 0.2],
-            indices: Indices {
-                j: 0.0,
-                e_m: 0.0,
-                eta: 0.0,
-                kappa: 0.0,
-                error: ErrorKind::Simulation,
-                samples: 0,
-            },
+            indices: Indices::default(),
             ranges: vec![r; 3],
         };
         let y = [0.0; 4];

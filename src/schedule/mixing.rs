@@ -165,7 +165,7 @@ impl Mixed {
 /// [`MultiModel::new`].
 ///
 /// ```
-/// use mmnarx::identify::model::{Indices, LocalModel, Range};
+/// use mmnarx::identify::model::{LocalModel, Range};
 /// use mmnarx::identify::regressors::{dictionary, Role, Signal, Structure};
 /// use mmnarx::schedule::mixing::{MultiModel, Switching};
 /// use mmnarx::schedule::partition::{Axis, Partition};
@@ -177,8 +177,7 @@ impl Mixed {
 ///     dictionary: dictionary(&[1], 1),
 ///     structure: Structure { n: 1, p: 0, nk: 1, l: 1, intercept: false },
 ///     theta: vec![a, b], // y(k) = a y(k-1) + b u(k-1)
-///     indices: Indices { j: 0.0, e_m: 0.0, eta: 0.0, kappa: 0.0,
-///                        error: Default::default(), samples: 0 },
+///     indices: Default::default(),
 ///     ranges: vec![Range { min: -1.0, max: 1.0 }; 2],
 /// };
 /// // scheduled on u: mode 0 for u ≤ 0, mode 1 for u ≥ 0, buffer 0.5
@@ -254,7 +253,7 @@ impl MultiModel {
     /// output is exactly [`LocalModel::simulate`] / [`LocalModel::predict`].
     ///
     /// ```
-    /// # use mmnarx::identify::model::{Indices, LocalModel, Range};
+    /// # use mmnarx::identify::model::{LocalModel, Range};
     /// # use mmnarx::identify::regressors::{dictionary, Role, Signal, Structure};
     /// use mmnarx::schedule::mixing::{MultiModel, Switching};
     /// # let model = LocalModel {
@@ -263,8 +262,7 @@ impl MultiModel {
     /// #     dictionary: dictionary(&[1], 1),
     /// #     structure: Structure { n: 1, p: 0, nk: 1, l: 1, intercept: false },
     /// #     theta: vec![0.5, 1.0],
-    /// #     indices: Indices { j: 0.0, e_m: 0.0, eta: 0.0, kappa: 0.0,
-    /// #                        error: Default::default(), samples: 0 },
+    /// #     indices: Default::default(),
     /// #     ranges: vec![Range { min: -1.0, max: 1.0 }; 2] };
     /// let (y, u) = ([1.0, 0.0, 0.0], [1.0, 2.0, 0.0]);
     /// let mm = MultiModel::single(model.clone());
@@ -289,7 +287,7 @@ impl MultiModel {
     /// All modes' parameters `θ_1, …, θ_Nz` of (9), concatenated in mode order.
     ///
     /// ```
-    /// # use mmnarx::identify::model::{Indices, LocalModel, Range};
+    /// # use mmnarx::identify::model::{LocalModel, Range};
     /// # use mmnarx::identify::regressors::{dictionary, Role, Signal, Structure};
     /// use mmnarx::schedule::mixing::MultiModel;
     /// # let model = LocalModel {
@@ -298,8 +296,7 @@ impl MultiModel {
     /// #     dictionary: dictionary(&[1], 1),
     /// #     structure: Structure { n: 1, p: 0, nk: 1, l: 1, intercept: false },
     /// #     theta: vec![0.5, 1.0],
-    /// #     indices: Indices { j: 0.0, e_m: 0.0, eta: 0.0, kappa: 0.0,
-    /// #                        error: Default::default(), samples: 0 },
+    /// #     indices: Default::default(),
     /// #     ranges: vec![Range { min: -1.0, max: 1.0 }; 2] };
     /// let mm = MultiModel::single(model);
     /// assert_eq!(mm.parameters(), [0.5, 1.0]);
@@ -367,7 +364,7 @@ impl MultiModel {
     ///
     /// ```
     /// use mmnarx::schedule::mixing::MultiModel;
-    /// # use mmnarx::identify::model::{Indices, LocalModel, Range};
+    /// # use mmnarx::identify::model::{LocalModel, Range};
     /// # use mmnarx::identify::regressors::{dictionary, Role, Signal, Structure};
     /// # use mmnarx::schedule::partition::{Axis, Partition};
     /// # let m = LocalModel {
@@ -376,8 +373,7 @@ impl MultiModel {
     /// #     dictionary: dictionary(&[1], 1),
     /// #     structure: Structure { n: 1, p: 0, nk: 1, l: 1, intercept: false },
     /// #     theta: vec![0.5, 1.0],
-    /// #     indices: Indices { j: 0.0, e_m: 0.0, eta: 0.0, kappa: 0.0,
-    /// #                        error: Default::default(), samples: 0 },
+    /// #     indices: Default::default(),
     /// #     ranges: vec![Range { min: -1.0, max: 1.0 }; 2] };
     /// let p = Partition::new(vec![Axis::new("y", vec![0.0], 1.0)?])?;
     /// let mm = MultiModel::new(p, vec![m.clone(), m])?;
@@ -484,7 +480,7 @@ impl MultiModel {
     ///
     /// ```
     /// use mmnarx::schedule::mixing::{MultiModel, Switching};
-    /// # use mmnarx::identify::model::{Indices, LocalModel, Range};
+    /// # use mmnarx::identify::model::{LocalModel, Range};
     /// # use mmnarx::identify::regressors::{dictionary, Role, Signal, Structure};
     /// # let model = LocalModel {
     /// #     signals: vec![Signal { name: "y".into(), role: Role::Output },
@@ -492,8 +488,7 @@ impl MultiModel {
     /// #     dictionary: dictionary(&[1], 1),
     /// #     structure: Structure { n: 1, p: 0, nk: 1, l: 1, intercept: false },
     /// #     theta: vec![0.5, 1.0],
-    /// #     indices: Indices { j: 0.0, e_m: 0.0, eta: 0.0, kappa: 0.0,
-    /// #                        error: Default::default(), samples: 0 },
+    /// #     indices: Default::default(),
     /// #     ranges: vec![Range { min: -1.0, max: 1.0 }; 2] };
     /// let (y, u) = ([1.0, 7.0, 0.0], [1.0, 2.0, 0.0]);
     /// let out = MultiModel::single(model).predict(&[&y, &u], Switching::Mixing, None)?;

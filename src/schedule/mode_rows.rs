@@ -234,14 +234,7 @@ mod tests {
             dictionary,
             structure,
             theta,
-            indices: Indices {
-                j: 0.0,
-                e_m: 0.0,
-                eta: 0.0,
-                kappa: 0.0,
-                error: ErrorKind::Simulation,
-                samples: 0,
-            },
+            indices: Indices::default(),
             ranges: vec![
                 SignalRange {
                     min: -1.0,

@@ -169,7 +169,7 @@ const PATIENCE: usize = 3;
 /// through but not fitted (a held-out block of a cross-validation).
 ///
 /// ```
-/// use mmnarx::identify::model::{Indices, LocalModel, Range};
+/// use mmnarx::identify::model::{LocalModel, Range};
 /// use mmnarx::identify::regressors::{dictionary, Role, Signal, Structure};
 /// use mmnarx::schedule::mixing::MultiModel;
 /// use mmnarx::schedule::refine::{refine, Refine};
@@ -183,8 +183,7 @@ const PATIENCE: usize = 3;
 ///     dictionary: dictionary(&[1], 1),
 ///     structure: Structure { n: 1, p: 0, nk: 1, l: 1, intercept: false },
 ///     theta: vec![0.7, 0.4],
-///     indices: Indices { j: 0.0, e_m: 0.0, eta: 0.0, kappa: 0.0,
-///                        error: Default::default(), samples: 0 },
+///     indices: Default::default(),
 ///     ranges: vec![Range { min: -1.0, max: 1.0 }; 2] };
 /// let out = refine(&MultiModel::single(model), &[&y, &u], 1, Refine::default(), None, None)?;
 /// let theta = &out.model.modes()[0].theta;
@@ -648,14 +647,7 @@ mod tests {
                 intercept: false,
             },
             theta,
-            indices: Indices {
-                j: 0.0,
-                e_m: 0.0,
-                eta: 0.0,
-                kappa: 0.0,
-                error: Default::default(),
-                samples: 0,
-            },
+            indices: Indices::default(),
             ranges: vec![
                 Range {
                     min: -1.0,

@@ -3,7 +3,7 @@
 
 pub mod cli;
 
-use mmnarx::identify::model::{ErrorKind, Indices, LocalModel, Range};
+use mmnarx::identify::model::{Indices, LocalModel, Range};
 use mmnarx::identify::regressors::{Monomial, Role, Signal, Structure, dictionary};
 
 /// A local model over signals y, u, x with the dictionary u, x, u·x, x² (s_max 2).
@@ -58,12 +58,8 @@ pub fn local_model(
         structure,
         theta,
         indices: Indices {
-            j: 0.0,
-            e_m: 0.0,
             eta: 1.0,
-            kappa: 0.0,
-            error: ErrorKind::Simulation,
-            samples: 0,
+            ..Indices::default()
         },
         ranges,
     };
