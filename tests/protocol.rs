@@ -88,7 +88,7 @@ fn garbage_mid_run_stops_the_loop_with_the_line() {
 #[test]
 fn a_killed_plant_leaves_no_grandchild_behind() {
     use mmnarx::plants::Plant;
-    use std::time::{Duration, Instant};
+    use std::time::Duration;
     let pidfile = temp("grandchild.pid");
     let _ = std::fs::remove_file(&pidfile);
     let script = format!(
@@ -105,23 +105,33 @@ fn a_killed_plant_leaves_no_grandchild_behind() {
         .unwrap()
         .trim()
         .to_string();
-    let alive = || {
-        std::process::Command::new("kill")
-            .args(["-0", &pid])
-            .stderr(std::process::Stdio::null())
-            .status()
-            .is_ok_and(|s| s.success())
-    };
     assert!(
-        alive(),
+        alive(&pid),
         "the grandchild {pid} should run until the plant is dropped"
     );
     drop(plant);
+    assert!(gone_within_5_s(&pid), "grandchild {pid} survived the plant");
+}
+
+/// Whether process `pid` exists (`kill -0`).
+#[cfg(unix)]
+fn alive(pid: &str) -> bool {
+    std::process::Command::new("kill")
+        .args(["-0", pid])
+        .stderr(std::process::Stdio::null())
+        .status()
+        .is_ok_and(|s| s.success())
+}
+
+/// Whether process `pid` is gone within 5 s (a killed process takes a moment to be reaped).
+#[cfg(unix)]
+fn gone_within_5_s(pid: &str) -> bool {
+    use std::time::{Duration, Instant};
     let deadline = Instant::now() + Duration::from_secs(5);
-    while alive() && Instant::now() < deadline {
+    while alive(pid) && Instant::now() < deadline {
         std::thread::sleep(Duration::from_millis(20));
     }
-    assert!(!alive(), "grandchild {pid} survived the plant");
+    !alive(pid)
 }
 
 /// A plant script that exits leaving a program of its own running: when the plant's end is
@@ -131,7 +141,7 @@ fn a_killed_plant_leaves_no_grandchild_behind() {
 #[test]
 fn a_plant_that_exits_leaves_no_grandchild_behind() {
     use mmnarx::plants::Plant;
-    use std::time::{Duration, Instant};
+    use std::time::Duration;
     // output closed by the exit (the grandchild writes elsewhere), or held open by it
     for (name, redirect, died) in [("eof", ">/dev/null", true), ("silent", "", false)] {
         let pidfile = temp(&format!("orphan-{name}.pid"));
@@ -156,18 +166,10 @@ fn a_plant_that_exits_leaves_no_grandchild_behind() {
             .trim()
             .to_string();
         drop(plant);
-        let alive = || {
-            std::process::Command::new("kill")
-                .args(["-0", &pid])
-                .stderr(std::process::Stdio::null())
-                .status()
-                .is_ok_and(|s| s.success())
-        };
-        let deadline = Instant::now() + Duration::from_secs(5);
-        while alive() && Instant::now() < deadline {
-            std::thread::sleep(Duration::from_millis(20));
-        }
-        assert!(!alive(), "{name}: grandchild {pid} outlived its plant");
+        assert!(
+            gone_within_5_s(&pid),
+            "{name}: grandchild {pid} outlived its plant"
+        );
     }
 }
 
