@@ -309,14 +309,17 @@ impl Problem {
                 spec.smax
             ))
         })?;
-        // every candidate's regressors are a subset of y(k-1..n) and d_f at lags nk.min..nk.max+p
-        let n_top = if spec.order_rule {
-            n.max.min(p.max + 1)
-        } else {
-            n.max
+        // the largest n tried with input lags p (the order rule n ≤ p + 1)
+        let n_top = |p: usize| {
+            if spec.order_rule {
+                n.max.min(p + 1)
+            } else {
+                n.max
+            }
         };
+        // every candidate's regressors are a subset of y(k-1..n) and d_f at lags nk.min..nk.max+p
         let lags = nk.max.saturating_sub(nk.min) + p.max + 1;
-        let regressors = n_top + dict.len() * lags + usize::from(spec.intercept);
+        let regressors = n_top(p.max) + dict.len() * lags + usize::from(spec.intercept);
         if regressors > MAX_REGRESSORS {
             return Err(too_large(format!(
                 "the candidates span up to {regressors} regressors, more than the {MAX_REGRESSORS} a search fits"
@@ -325,12 +328,7 @@ impl Problem {
         let mut structures = Vec::new();
         for nk in nk.iter() {
             for p in p.iter() {
-                let n_top = if spec.order_rule {
-                    n.max.min(p + 1)
-                } else {
-                    n.max
-                };
-                for n in n.min..=n_top {
+                for n in n.min..=n_top(p) {
                     if structures.len() >= MAX_CANDIDATES {
                         return Err(too_large(format!(
                             "more than {MAX_CANDIDATES} candidate structures"
