@@ -7,15 +7,15 @@
 //! part of `θᵀφ(k)` that holds no output is computed from the columns of the output-free
 //! regressors on the scored rows alone, cut out once for all candidates, and the errors are
 //! accumulated as they are simulated ([`WeightedErrors`]): the same sums, in the same order, as
-//! [`LocalModel::simulate_runs_with`] on the whole record followed by [`ScoredErrors`], to the
-//! last bit.
+//! [`LocalModel::simulate_runs_with`] on the whole record followed by
+//! [`ScoredErrors`](crate::identify::search::ScoredErrors), to the last bit.
 
 use std::borrow::Cow;
 use std::ops::Range;
 
 use crate::identify::model::{ErrorKind, LocalModel, TermColumns};
 use crate::identify::regressors::{Monomial, Regressor};
-use crate::identify::search::{ErrorIndices, ScoredErrors, WeightedErrors};
+use crate::identify::search::{ErrorIndices, WeightedErrors};
 
 /// Rows of a block small enough to stay in L1 while every term is added to it.
 const BLOCK: usize = 256;
@@ -24,8 +24,6 @@ const BLOCK: usize = 256;
 pub(crate) struct ModeRows {
     /// Every signal column on the kept rows: each scored run and the `lag` rows before it.
     columns: Vec<Vec<f64>>,
-    /// The mode's weight on each kept row (0 on the initial-condition rows).
-    weights: Vec<f64>,
     /// The scored runs, as ranges of kept rows.
     runs: Vec<Range<usize>>,
     /// The weight of each scored row, the runs one after another.
@@ -91,7 +89,6 @@ impl ModeRows {
         Self {
             scored_weights: scored(&weights, 0),
             columns,
-            weights,
             runs,
             free,
         }
@@ -102,7 +99,8 @@ impl ModeRows {
         self.runs.is_empty()
     }
 
-    /// The weighted errors of `model` alone ([`ScoredErrors`]): free-run on each run from the
+    /// The weighted errors of `model` alone
+    /// ([`ScoredErrors`](crate::identify::search::ScoredErrors)): free-run on each run from the
     /// measured rows before it ([`LocalModel::simulate_runs`]), or one-step. The model's lag is
     /// at most the `lag` these rows were cut with.
     pub(crate) fn errors(&self, model: &LocalModel, kind: ErrorKind) -> ErrorIndices {
@@ -112,17 +110,12 @@ impl ModeRows {
             ErrorKind::Prediction => {
                 let y = cols[0];
                 let out = model.predict(&cols);
-                let (errors, weights) = self
-                    .runs
-                    .iter()
-                    .flat_map(Clone::clone)
-                    .map(|k| (y[k] - out[k], self.weights[k]))
-                    .unzip();
-                ScoredErrors {
-                    errors,
-                    weights: Some(weights),
+                let mut acc = WeightedErrors::default();
+                let scored = self.runs.iter().flat_map(Clone::clone);
+                for (k, w) in scored.zip(&self.scored_weights) {
+                    acc.push(y[k] - out[k], *w);
                 }
-                .indices()
+                acc.indices()
             }
         }
     }
@@ -206,6 +199,7 @@ mod tests {
     use super::*;
     use crate::identify::model::{Indices, Range as SignalRange};
     use crate::identify::regressors::{Role, Signal, Structure, dictionary};
+    use crate::identify::search::ScoredErrors;
     use rand::{RngExt, SeedableRng};
     use rand_xoshiro::Xoshiro256PlusPlus;
 
