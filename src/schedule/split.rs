@@ -55,8 +55,8 @@ use rayon::prelude::*;
 
 use super::local_fit::{
     MultiFitError, MultiSpec, ScheduleSpec, Zones, fit_multi, schedule_values, signal_indices,
+    validation_errors,
 };
-use super::mixing::Switching;
 use super::output_error::{self, Start};
 use super::partition::PartitionError;
 use crate::identify::data::Dataset;
@@ -94,6 +94,8 @@ pub(crate) fn place(
     let problem = Problem::new(spec)?;
     let cols = problem.columns(data)?;
     let fit_rows = Split::new(&problem, &cols, validation, 0)?.fit_rows;
+    // a trial is simulated over the fitting rows only (from the measured rows before them)
+    let fit_cols: Vec<&[f64]> = cols.iter().map(|c| &c[..fit_rows.end]).collect();
     let values = schedule_values(&cols, &signal_indices(&problem, multi)?);
     // without the whole-record refit: every trial is scored on the rows it was fitted on
     let trial_spec = SearchSpec {
@@ -121,11 +123,7 @@ pub(crate) fn place(
             ),
             None => fit_multi(data, &trial_spec, trial, validation, &|| {}),
         };
-        let model = fitted.ok()?.model;
-        let out = model
-            .simulate(&cols, problem.lag, Switching::Mixing, None)
-            .ok()?;
-        let e: Vec<f64> = fit_rows.clone().map(|k| cols[0][k] - out.y[k]).collect();
+        let e = validation_errors(&fitted.ok()?.model, &fit_cols, fit_rows.start).ok()?;
         Some(metrics::rmse(&e)).filter(|j| j.is_finite())
     };
     let mut placed: Vec<Vec<f64>> = vec![Vec::new(); multi.schedule.len()];
