@@ -6,6 +6,7 @@ pub mod fit;
 pub mod metrics;
 pub mod model;
 pub mod regressors;
+pub(crate) mod scored_rows;
 pub mod search;
 
 use thiserror::Error;

@@ -228,27 +228,12 @@ impl LocalModel {
         start: usize,
         active: impl Fn(usize) -> bool,
     ) -> Vec<f64> {
-        self.simulate_runs_with(columns, &TermColumns::default(), start, active)
-    }
-
-    /// [`LocalModel::simulate_runs`] reading the term columns held in `terms` (computed on
-    /// `columns`, [`TermColumns::new`]) instead of evaluating them again; terms it does not hold
-    /// are evaluated here. Many models simulated on the same columns (the candidates of a search
-    /// on its validation rows, or of a mode's search) then evaluate each dictionary term once
-    /// between them; the output is the same.
-    pub fn simulate_runs_with(
-        &self,
-        columns: &[&[f64]],
-        terms: &TermColumns,
-        start: usize,
-        active: impl Fn(usize) -> bool,
-    ) -> Vec<f64> {
         let y_meas = columns[0];
         let n = y_meas.len();
         let lag = self.max_lag();
         let start = start.max(lag).min(n);
         let mut out = vec![0.0; n];
-        let recursive = self.output_free_with(columns, start, &mut out, terms);
+        let recursive = self.output_free(columns, start, &mut out);
         out[..start].copy_from_slice(&y_meas[..start]);
         // the outputs fed back: measured outside the runs, simulated inside
         let mut fed = y_meas.to_vec();
@@ -425,7 +410,7 @@ impl LocalModel {
 
 /// The columns `m(k)` of dictionary terms that hold no output (products of signal powers, (2)),
 /// at every row of some signal columns: evaluated once and read by every model run on those
-/// columns ([`LocalModel::simulate_runs_with`]).
+/// columns (the Gram pass and refits of a search, the modes of a multiple model).
 #[derive(Debug, Clone, Default)]
 pub struct TermColumns {
     terms: Vec<(Monomial, Vec<f64>)>,

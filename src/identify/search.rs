@@ -19,6 +19,7 @@ use super::fit::{self, Columns, FitError, Gram};
 use super::metrics::{self, KappaWeights};
 use super::model::{ErrorKind, Indices, LocalModel, Range, TermColumns};
 use super::regressors::{MAX_LAG, Monomial, Regressor, Role, Signal, Structure, dictionary_within};
+use super::scored_rows::ScoredRows;
 
 /// The most regressors the candidates of one search may span together: the Gram matrix of
 /// them all (8 MB at this size, one per mode) is built in one pass over the data.
@@ -529,22 +530,8 @@ pub fn model_errors(
     from: usize,
     kind: ErrorKind,
 ) -> Vec<f64> {
-    model_errors_with(model, columns, &TermColumns::default(), from, kind)
-}
-
-/// [`model_errors`] reading the term columns held in `terms` (evaluated on `columns`,
-/// [`TermColumns::new`]) in a free-run simulation instead of evaluating them again: the
-/// candidates of a search, all scored on the same validation rows, then evaluate each
-/// dictionary term once between them. The same errors.
-pub fn model_errors_with(
-    model: &LocalModel,
-    columns: &[&[f64]],
-    terms: &TermColumns,
-    from: usize,
-    kind: ErrorKind,
-) -> Vec<f64> {
     let out = match kind {
-        ErrorKind::Simulation => model.simulate_runs_with(columns, terms, from, |_| true),
+        ErrorKind::Simulation => model.simulate_runs(columns, from, |_| true),
         ErrorKind::Prediction => model.predict(columns),
     };
     let from = from.max(model.max_lag()).min(out.len());
@@ -920,28 +907,26 @@ pub fn greedy_search(
 /// A leaderboard row and its model (when it could be fitted).
 pub type Scored = (Entry, Option<LocalModel>);
 
-/// A candidate scorer: the fit plus the validation rows and their term columns, shared by
-/// [`search`] and [`greedy_search`].
+/// A candidate scorer: the fit plus the validation rows, shared by [`search`] and
+/// [`greedy_search`].
 struct Scoring<'a> {
     fit: Fitting<'a>,
-    val_cols: &'a [&'a [f64]],
-    val_terms: &'a TermColumns,
-    val_from: usize,
+    rows: &'a ScoredRows,
 }
 
 impl Scoring<'_> {
     /// The errors of `model` on the validation rows.
     fn errors(&self, model: &LocalModel) -> ErrorIndices {
-        let kind = self.fit.spec.error;
-        model_errors_with(model, self.val_cols, self.val_terms, self.val_from, kind).into()
+        self.rows.errors(model, self.fit.spec.error)
     }
 }
 
 /// The frame of both searches: the problem, the split, the one Gram matrix; `candidates`
 /// scores whatever it tries; then the leaderboard, the winner (best κ, fewest parameters) and
 /// its final refit from the Gram matrix of the refit rows ([`refit_from_gram`]). The terms of
-/// `d_f` are evaluated once on the record (read by the Gram passes and the refit) and once on the
-/// validation rows (read by every candidate's simulation).
+/// `d_f` are evaluated once on the record (read by the Gram passes and the refit), and the
+/// output-free regressors once on the validation rows ([`ScoredRows`], read by every
+/// candidate's simulation).
 fn run_search(
     data: &Dataset,
     spec: &SearchSpec,
@@ -963,7 +948,14 @@ fn run_search(
     };
     let terms = TermColumns::new(&cols, &problem.dictionary);
     let gram = fit::grams_with(&problem.full, columns, &terms, fit_rows.clone(), &[None]).remove(0);
-    let val_terms = TermColumns::new(&val_cols, &problem.dictionary);
+    let val_rows = ScoredRows::new(
+        &val_cols,
+        val_from,
+        lag,
+        None,
+        &problem.dictionary,
+        &problem.full,
+    );
     let ranges = ranges(&cols);
     let scoring = Scoring {
         fit: Fitting {
@@ -975,9 +967,7 @@ fn run_search(
             ranges: &ranges,
             spec,
         },
-        val_cols: &val_cols,
-        val_terms: &val_terms,
-        val_from,
+        rows: &val_rows,
     };
     let mut entries = candidates(&scoring);
     entries.sort_by(|a, b| leaderboard_order(&a.0, &b.0));

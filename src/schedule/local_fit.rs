@@ -30,7 +30,6 @@ use thiserror::Error;
 
 use super::auto::auto_boundaries;
 use super::mixing::{MixingError, MultiModel, Switching};
-use super::mode_rows::ModeRows;
 use super::output_error::{self, OutputError, Start};
 use super::partition::{Axis, Partition, PartitionError, default_buffer};
 use super::refine::RefineError;
@@ -41,6 +40,7 @@ use crate::identify::fit::{self, Columns, Gram};
 use crate::identify::metrics;
 use crate::identify::model::{LocalModel, TermColumns};
 use crate::identify::regressors::Structure;
+use crate::identify::scored_rows::ScoredRows;
 use crate::identify::search::{
     self, Entry, Fitting, Greedy, Problem, Scored, SearchSpec, Split, Status, Validation,
 };
@@ -416,18 +416,18 @@ pub fn fit_multi(
         &weight_refs,
     );
     let fit_cols: Vec<&[f64]> = cols.iter().map(|c| &c[..fit_rows.end]).collect();
-    let mode_rows: Vec<ModeRows> = val_weights
+    let scored_rows: Vec<ScoredRows> = val_weights
         .par_iter()
         .zip(&weights)
         .map(|(w_val, w_fit)| {
             let (dict, full) = (&problem.dictionary, &problem.full);
-            let rows = ModeRows::new(&val_cols, val_from, lag, w_val, dict, full);
+            let rows = ScoredRows::new(&val_cols, val_from, lag, Some(w_val), dict, full);
             if rows.is_empty() {
-                ModeRows::new(
+                ScoredRows::new(
                     &fit_cols,
                     fit_rows.start,
                     lag,
-                    &w_fit[..fit_rows.end],
+                    Some(&w_fit[..fit_rows.end]),
                     dict,
                     full,
                 )
@@ -452,7 +452,7 @@ pub fn fit_multi(
                 ranges: &ranges,
                 spec,
             };
-            let errors = |model: &LocalModel| mode_rows[m].errors(model, spec.error);
+            let errors = |model: &LocalModel| scored_rows[m].errors(model, spec.error);
             let out = match multi.search {
                 ModeSearch::Exhaustive => vec![fitting.prefix(s, errors)],
                 ModeSearch::Greedy(greedy) => fitting.greedy(s, greedy, errors),

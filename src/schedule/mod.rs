@@ -24,7 +24,6 @@ pub mod auto;
 pub mod hysteresis;
 pub mod local_fit;
 pub mod mixing;
-mod mode_rows;
 pub mod output_error;
 pub mod partition;
 pub mod refine;

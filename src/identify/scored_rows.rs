@@ -1,13 +1,14 @@
-//! The rows one mode's candidates are scored on ([`local_fit`](super::local_fit), module
-//! documentation): each run of rows where the mode's weight is positive, simulated by the local
-//! model alone from the measured outputs just before it.
+//! The rows a search's candidates are scored on: the validation rows of a single-model search
+//! ([`search`](super::search::search)), or each run of rows where a mode's weight is positive
+//! ([`fit_multi`](crate::schedule::local_fit::fit_multi), module documentation), simulated by the
+//! candidate alone from the measured outputs just before it.
 //!
-//! A mode's rows come in many short runs when the schedule moves fast (a few rows each, every one
-//! preceded by `lag` measured rows), and every candidate of the mode is simulated on them. So the
+//! Every candidate is simulated on the same rows, and a mode's rows come in many short runs when
+//! the schedule moves fast (a few rows each, every one preceded by `lag` measured rows). So the
 //! part of `θᵀφ(k)` that holds no output is computed from the columns of the output-free
 //! regressors on the scored rows alone, cut out once for all candidates, and the errors are
 //! accumulated as they are simulated ([`WeightedErrors`]): the same sums, in the same order, as
-//! [`LocalModel::simulate_runs_with`] on the whole record followed by
+//! [`LocalModel::simulate_runs`] on the whole record followed by
 //! [`ScoredErrors`](crate::identify::search::ScoredErrors), to the last bit.
 
 use std::borrow::Cow;
@@ -20,8 +21,9 @@ use crate::identify::search::{ErrorIndices, WeightedErrors};
 /// Rows of a block small enough to stay in L1 while every term is added to it.
 const BLOCK: usize = 256;
 
-/// The kept rows of one mode on a record, and the output-free regressors on its scored rows.
-pub(crate) struct ModeRows {
+/// The kept rows of a record (one mode's, or all), and the output-free regressors on its scored
+/// rows.
+pub(crate) struct ScoredRows {
     /// Every signal column on the kept rows: each scored run and the `lag` rows before it.
     columns: Vec<Vec<f64>>,
     /// The scored runs, as ranges of kept rows.
@@ -32,18 +34,27 @@ pub(crate) struct ModeRows {
     free: Vec<(Monomial, usize, Vec<f64>)>,
 }
 
-impl ModeRows {
-    /// The rows `from..` of `cols` where the weight `w` is positive, each run with the `lag` rows
-    /// before it (runs closer than `lag` share the rows between them), and the columns of the
-    /// output-free regressors among `full` (terms of `dict`) on the scored rows.
+impl ScoredRows {
+    /// The rows `from..` of `cols` where the weight `w` is positive (every row, of weight 1,
+    /// without weights), each run with the `lag` rows before it (runs closer than `lag` share the
+    /// rows between them), and the columns of the output-free regressors among `full` (terms of
+    /// `dict`) on the scored rows.
     pub(crate) fn new(
         cols: &[&[f64]],
         from: usize,
         lag: usize,
-        w: &[f64],
+        w: Option<&[f64]>,
         dict: &[Monomial],
         full: &[Regressor],
     ) -> Self {
+        let ones: Vec<f64>;
+        let w = match w {
+            Some(w) => w,
+            None => {
+                ones = vec![1.0; cols.first().map_or(0, |c| c.len())];
+                &ones
+            }
+        };
         let mut keep: Vec<usize> = Vec::new();
         for (k, wk) in w.iter().enumerate().skip(from.max(lag)) {
             if *wk > 0.0 {
@@ -120,7 +131,7 @@ impl ModeRows {
         }
     }
 
-    /// The free run of [`ModeRows::errors`]: the output-free part of `θᵀφ` on the scored rows
+    /// The free run of [`ScoredRows::errors`]: the output-free part of `θᵀφ` on the scored rows
     /// (the intercept, then each term in θ's order, as [`LocalModel::output_free`] adds them),
     /// then the recursion over each run, the errors accumulated as it goes.
     fn simulate(&self, model: &LocalModel, cols: &[&[f64]]) -> ErrorIndices {
@@ -159,27 +170,56 @@ impl ModeRows {
                 }
             }
         }
+        // without other output-holding terms the step holds no call, so that its sum and
+        // the error sums stay in registers
+        if recursive.is_empty() {
+            self.recurse(model.max_lag(), cols, &part, &ar, |v, _, _, _| v)
+        } else {
+            self.recurse(model.max_lag(), cols, &part, &ar, |mut v, fed, cols, k| {
+                for (r, t) in &recursive {
+                    v += t * r.value(&model.dictionary, fed, cols, k);
+                }
+                v
+            })
+        }
+    }
+
+    /// The recursion of [`ScoredRows::simulate`] over each run from the measured outputs `y`
+    /// (`lag` rows before it): at scored row `i` (kept row `k`) the output is `part[i]`, plus
+    /// `a ŷ(k − l)` for each autoregressive `(l, a)`, then `rest(·, ŷ, k)`, the other
+    /// output-holding terms, reading the outputs fed back `ŷ` of the run (from its first row
+    /// `o = start − lag`, so at `k − o`) and the kept columns from `o` on.
+    fn recurse(
+        &self,
+        lag: usize,
+        cols: &[&[f64]],
+        part: &[f64],
+        ar: &[(usize, f64)],
+        rest: impl Fn(f64, &[f64], &[&[f64]], usize) -> f64,
+    ) -> ErrorIndices {
         let y = cols[0];
-        let lag = model.max_lag();
-        let mut fed = y.to_vec();
+        let longest = self.runs.iter().map(|r| r.len()).max().unwrap_or(0);
+        let mut fed = Vec::with_capacity(lag + longest);
+        let mut shifted: Vec<&[f64]> = Vec::with_capacity(cols.len());
         let mut acc = WeightedErrors::default();
         let mut i = 0;
         for run in &self.runs {
-            for k in run.clone() {
+            // the run starts from measured outputs
+            let o = run.start - lag;
+            fed.clear();
+            fed.extend_from_slice(&y[o..run.start]);
+            shifted.clear();
+            shifted.extend(cols.iter().map(|c| &c[o..]));
+            for k in run.start - o..run.end - o {
                 let mut v = part[i];
-                for &(l, a) in &ar {
+                for &(l, a) in ar {
                     v += a * fed[k - l];
                 }
-                for (r, t) in &recursive {
-                    v += t * r.value(&model.dictionary, &fed, cols, k);
-                }
-                fed[k] = v;
-                acc.push(y[k] - v, self.scored_weights[i]);
+                v = rest(v, &fed, &shifted, k);
+                fed.push(v);
+                acc.push(shifted[0][k] - v, self.scored_weights[i]);
                 i += 1;
             }
-            // the next run starts from measured outputs
-            let tail = run.end.saturating_sub(lag)..run.end;
-            fed[tail.clone()].copy_from_slice(&y[tail]);
         }
         acc.indices()
     }
@@ -203,16 +243,17 @@ mod tests {
     use rand::{RngExt, SeedableRng};
     use rand_xoshiro::Xoshiro256PlusPlus;
 
-    /// A model with autoregressive, output-holding (y², y·u, …), input and constant terms.
-    fn model(rng: &mut Xoshiro256PlusPlus) -> LocalModel {
+    /// A model with autoregressive, input and constant terms, and output-holding ones (y², y·u,
+    /// …) when the dictionary's `signals` include the output 0.
+    fn model(rng: &mut Xoshiro256PlusPlus, signals: &[usize]) -> LocalModel {
+        let dictionary = dictionary(signals, 2);
         let structure = Structure {
             n: 2,
             p: 1,
             nk: 1,
-            l: 9,
+            l: dictionary.len(),
             intercept: true,
         };
-        let dictionary = dictionary(&[0, 1, 2], 2);
         let params = structure.regressors(&dictionary).len();
         let mut theta: Vec<f64> = (0..params).map(|_| rng.random_range(-0.05..0.05)).collect();
         theta[0] = 0.6;
@@ -243,9 +284,16 @@ mod tests {
     /// mode's runs active, bit for bit, including a regressor the cut-out does not hold.
     #[test]
     fn errors_are_those_of_the_whole_record_to_the_bit() {
+        // with and without output-holding terms other than the autoregressive ones
+        for signals in [&[0, 1, 2][..], &[1, 2]] {
+            errors_match_the_whole_record(signals);
+        }
+    }
+
+    fn errors_match_the_whole_record(signals: &[usize]) {
         let mut rng = Xoshiro256PlusPlus::seed_from_u64(11);
         let rows = 3000;
-        let model = model(&mut rng);
+        let model = model(&mut rng, signals);
         let cols: Vec<Vec<f64>> = (0..3)
             .map(|_| (0..rows).map(|_| rng.random_range(-0.5..0.5)).collect())
             .collect();
@@ -275,7 +323,7 @@ mod tests {
             })
             .collect();
         assert!(full.len() < regs.len());
-        let cut = ModeRows::new(&cols, from, lag, &w, &model.dictionary, &full);
+        let cut = ScoredRows::new(&cols, from, lag, Some(&w), &model.dictionary, &full);
         for kind in [ErrorKind::Simulation, ErrorKind::Prediction] {
             let out = match kind {
                 ErrorKind::Simulation => model.simulate_runs(&cols, from, |k| w[k] > 0.0),
@@ -303,7 +351,7 @@ mod tests {
     #[test]
     fn a_mode_never_visited_is_empty() {
         let y = [1.0; 20];
-        let cut = ModeRows::new(&[&y], 2, 2, &[0.0; 20], &[], &[]);
+        let cut = ScoredRows::new(&[&y], 2, 2, Some(&[0.0; 20]), &[], &[]);
         assert!(cut.is_empty());
     }
 }
