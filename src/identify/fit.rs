@@ -96,19 +96,21 @@ pub struct Columns<'a> {
 
 impl Columns<'_> {
     /// Fills `out[(r, c)]` with regressor `c` (and, in the last column, the output) at row
-    /// `rows[r]` (`out` has `rows.len()` rows). A term held in `terms` (evaluated on these
-    /// columns) is read from there at `k − lag`; the others are evaluated.
+    /// `rows[r]` (`out` has `rows.len()` rows). An autoregressive regressor is read from the
+    /// output column and a term held in `terms` (evaluated on these columns) from there, at
+    /// `k − lag`; the others are evaluated.
     fn fill(&self, regs: &[Regressor], rows: &[usize], terms: &TermColumns, out: &mut Mat<f64>) {
         let y = self.columns[0];
         for (c, reg) in regs.iter().enumerate() {
             let col = out.col_as_slice_mut(c);
             let held = match *reg {
+                Regressor::Autoregressive { lag } => Some((y, lag)),
                 Regressor::Term { term, lag } => self
                     .dict
                     .get(term)
                     .and_then(|m| terms.get(m))
                     .map(|t| (t, lag)),
-                _ => None,
+                Regressor::Intercept => None,
             };
             match held {
                 Some((t, lag)) => {
