@@ -261,11 +261,24 @@ impl Regressor {
     /// columns. The caller guarantees `k ≥ lag`.
     #[inline]
     pub fn value(&self, dict: &[Monomial], y: &[f64], signals: &[&[f64]], k: usize) -> f64 {
+        self.value_at(dict, (y, k), signals, k)
+    }
+
+    /// [`Regressor::value`] with the output at its own row: `y.0` holds the output of row `k`
+    /// at `y.1` (a run's outputs, say, in a buffer of their own).
+    #[inline]
+    pub(crate) fn value_at(
+        &self,
+        dict: &[Monomial],
+        (y, ky): (&[f64], usize),
+        signals: &[&[f64]],
+        k: usize,
+    ) -> f64 {
         match *self {
-            Regressor::Autoregressive { lag } => y[k - lag],
+            Regressor::Autoregressive { lag } => y[ky - lag],
             Regressor::Term { term, lag } => dict[term].eval(|s| {
                 if s == 0 {
-                    y[k - lag]
+                    y[ky - lag]
                 } else {
                     signals[s][k - lag]
                 }

@@ -38,9 +38,11 @@ impl ScoredRows {
     /// The rows `from..` of `cols` where the weight `w` is positive (every row, of weight 1,
     /// without weights), each run with the `lag` rows before it (runs closer than `lag` share the
     /// rows between them), and the columns of the output-free regressors among `full` (terms of
-    /// `dict`) on the scored rows.
+    /// `dict`) on the scored rows, read from `terms` (evaluated on `cols`; a term it does not
+    /// hold is evaluated for each candidate that has it).
     pub(crate) fn new(
         cols: &[&[f64]],
+        terms: &TermColumns,
         from: usize,
         lag: usize,
         w: Option<&[f64]>,
@@ -86,14 +88,18 @@ impl ScoredRows {
             }
             out
         };
-        let refs: Vec<&[f64]> = columns.iter().map(Vec::as_slice).collect();
-        let terms = TermColumns::new(&refs, dict);
+        // a term column of `cols` at `k − lag` for each scored row `k` (whose `lag` rows before
+        // it are kept rows too: `keep[i − lag] = keep[i] − lag`)
+        let cut = |column: &[f64], lag: usize| -> Vec<f64> {
+            let scored = runs.iter().flat_map(Clone::clone);
+            scored.map(|i| column[keep[i] - lag]).collect()
+        };
         let free = full
             .iter()
             .filter_map(|r| match *r {
                 Regressor::Term { term, lag } => dict
                     .get(term)
-                    .and_then(|m| Some((m.clone(), lag, scored(terms.get(m)?, lag)))),
+                    .and_then(|m| Some((m.clone(), lag, cut(terms.get(m)?, lag)))),
                 _ => None,
             })
             .collect();
@@ -175,51 +181,48 @@ impl ScoredRows {
         if recursive.is_empty() {
             self.recurse(model.max_lag(), cols, &part, &ar, |v, _, _, _| v)
         } else {
-            self.recurse(model.max_lag(), cols, &part, &ar, |mut v, fed, cols, k| {
+            self.recurse(model.max_lag(), cols, &part, &ar, |mut v, fed, j, k| {
                 for (r, t) in &recursive {
-                    v += t * r.value(&model.dictionary, fed, cols, k);
+                    v += t * r.value_at(&model.dictionary, (fed, j), cols, k);
                 }
                 v
             })
         }
     }
 
-    /// The recursion of [`ScoredRows::simulate`] over each run from the measured outputs `y`
+    /// The recursion of [`ScoredRows::simulate`] over each run from the measured outputs
     /// (`lag` rows before it): at scored row `i` (kept row `k`) the output is `part[i]`, plus
-    /// `a ŷ(k − l)` for each autoregressive `(l, a)`, then `rest(·, ŷ, k)`, the other
-    /// output-holding terms, reading the outputs fed back `ŷ` of the run (from its first row
-    /// `o = start − lag`, so at `k − o`) and the kept columns from `o` on.
+    /// `a ŷ(k − l)` for each autoregressive `(l, a)`, then `rest(·, ŷ, j, k)`, the other
+    /// output-holding terms. The outputs fed back `ŷ` are those of the run, `ŷ(k)` at
+    /// `j = k − start + lag`; the kept columns are read at `k`.
     fn recurse(
         &self,
         lag: usize,
         cols: &[&[f64]],
         part: &[f64],
         ar: &[(usize, f64)],
-        rest: impl Fn(f64, &[f64], &[&[f64]], usize) -> f64,
+        rest: impl Fn(f64, &[f64], usize, usize) -> f64,
     ) -> ErrorIndices {
         let y = cols[0];
         let longest = self.runs.iter().map(|r| r.len()).max().unwrap_or(0);
-        let mut fed = Vec::with_capacity(lag + longest);
-        let mut shifted: Vec<&[f64]> = Vec::with_capacity(cols.len());
+        let mut fed = vec![0.0; lag + longest];
         let mut acc = WeightedErrors::default();
         let mut i = 0;
         for run in &self.runs {
             // the run starts from measured outputs
-            let o = run.start - lag;
-            fed.clear();
-            fed.extend_from_slice(&y[o..run.start]);
-            shifted.clear();
-            shifted.extend(cols.iter().map(|c| &c[o..]));
-            for k in run.start - o..run.end - o {
-                let mut v = part[i];
+            fed[..lag].copy_from_slice(&y[run.start - lag..run.start]);
+            let len = run.len();
+            let (part, weights) = (&part[i..i + len], &self.scored_weights[i..i + len]);
+            for (j, (k, (p, w))) in run.clone().zip(part.iter().zip(weights)).enumerate() {
+                let mut v = *p;
                 for &(l, a) in ar {
-                    v += a * fed[k - l];
+                    v += a * fed[lag + j - l];
                 }
-                v = rest(v, &fed, &shifted, k);
-                fed.push(v);
-                acc.push(shifted[0][k] - v, self.scored_weights[i]);
-                i += 1;
+                v = rest(v, &fed, lag + j, k);
+                fed[lag + j] = v;
+                acc.push(y[k] - v, *w);
             }
+            i += len;
         }
         acc.indices()
     }
@@ -323,7 +326,8 @@ mod tests {
             })
             .collect();
         assert!(full.len() < regs.len());
-        let cut = ScoredRows::new(&cols, from, lag, Some(&w), &model.dictionary, &full);
+        let terms = TermColumns::new(&cols, &model.dictionary);
+        let cut = ScoredRows::new(&cols, &terms, from, lag, Some(&w), &model.dictionary, &full);
         for kind in [ErrorKind::Simulation, ErrorKind::Prediction] {
             let out = match kind {
                 ErrorKind::Simulation => model.simulate_runs(&cols, from, |k| w[k] > 0.0),
@@ -351,7 +355,8 @@ mod tests {
     #[test]
     fn a_mode_never_visited_is_empty() {
         let y = [1.0; 20];
-        let cut = ScoredRows::new(&[&y], 2, 2, Some(&[0.0; 20]), &[], &[]);
+        let terms = TermColumns::default();
+        let cut = ScoredRows::new(&[&y], &terms, 2, 2, Some(&[0.0; 20]), &[], &[]);
         assert!(cut.is_empty());
     }
 }

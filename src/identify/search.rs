@@ -948,8 +948,10 @@ fn run_search(
     };
     let terms = TermColumns::new(&cols, &problem.dictionary);
     let gram = fit::grams_with(&problem.full, columns, &terms, fit_rows.clone(), &[None]).remove(0);
+    let val_terms = TermColumns::new(&val_cols, &problem.dictionary);
     let val_rows = ScoredRows::new(
         &val_cols,
+        &val_terms,
         val_from,
         lag,
         None,

@@ -416,15 +416,25 @@ pub fn fit_multi(
         &weight_refs,
     );
     let fit_cols: Vec<&[f64]> = cols.iter().map(|c| &c[..fit_rows.end]).collect();
+    let val_terms = TermColumns::new(&val_cols, &problem.dictionary);
     let scored_rows: Vec<ScoredRows> = val_weights
         .par_iter()
         .zip(&weights)
         .map(|(w_val, w_fit)| {
             let (dict, full) = (&problem.dictionary, &problem.full);
-            let rows = ScoredRows::new(&val_cols, val_from, lag, Some(w_val), dict, full);
+            let rows = ScoredRows::new(
+                &val_cols,
+                &val_terms,
+                val_from,
+                lag,
+                Some(w_val),
+                dict,
+                full,
+            );
             if rows.is_empty() {
                 ScoredRows::new(
                     &fit_cols,
+                    &terms,
                     fit_rows.start,
                     lag,
                     Some(&w_fit[..fit_rows.end]),
