@@ -246,7 +246,9 @@ pub(crate) fn mode_weights(
 ) -> Result<Vec<Vec<f64>>, PartitionError> {
     const BLOCK: usize = 8192;
     let rows = xs.first().map_or(0, Vec::len);
-    let mut w = vec![vec![0.0; rows]; partition.modes()];
+    // zeroed by the allocator, not cloned from one zeroed vector: the pages are first touched
+    // by the parallel tasks below
+    let mut w: Vec<Vec<f64>> = (0..partition.modes()).map(|_| vec![0.0; rows]).collect();
     // block b of every mode's weights, written by one task
     let mut blocks: Vec<Vec<&mut [f64]>> = (0..rows.div_ceil(BLOCK)).map(|_| Vec::new()).collect();
     for wm in &mut w {
