@@ -197,33 +197,52 @@ pub fn grams_with(
     rows: Range<usize>,
     weights: &[Option<&[f64]>],
 ) -> Vec<Gram> {
+    grams_over(regs, data, terms, &[rows], weights)
+        .pop()
+        .unwrap_or_default()
+}
+
+/// [`grams_with`] over each of several row ranges, in one parallel pass: element `i` holds the
+/// matrices of `ranges[i]`, the same as [`grams_with`] over that range alone (the fitting rows
+/// and the validation tail of a search, say, whose sum is the Gram matrix of the whole record).
+pub fn grams_over(
+    regs: &[Regressor],
+    data: Columns<'_>,
+    terms: &TermColumns,
+    ranges: &[Range<usize>],
+    weights: &[Option<&[f64]>],
+) -> Vec<Vec<Gram>> {
     use rayon::prelude::*;
-    let first = rows.start.max(largest_lag(regs));
-    let parts: Vec<Vec<Gram>> = (first..rows.end)
-        .step_by(TASK_ROWS)
-        .collect::<Vec<_>>()
-        .into_par_iter()
-        .map(|t0| {
-            grams_of(
-                regs,
-                data,
-                terms,
-                t0..(t0 + TASK_ROWS).min(rows.end),
-                weights,
-            )
+    let lag = largest_lag(regs);
+    let tasks: Vec<(usize, Range<usize>)> = ranges
+        .iter()
+        .enumerate()
+        .flat_map(|(i, rows)| {
+            let first = rows.start.max(lag);
+            (first..rows.end)
+                .step_by(TASK_ROWS)
+                .map(move |t0| (i, t0..(t0 + TASK_ROWS).min(rows.end)))
         })
         .collect();
-    let mut parts = parts.into_iter();
-    let Some(mut out) = parts.next() else {
-        return grams_of(regs, data, terms, first..first, weights);
-    };
-    for part in parts {
-        for (g, p) in out.iter_mut().zip(part) {
-            g.matrix += &p.matrix;
-            g.rows += p.rows;
+    let parts: Vec<(usize, Vec<Gram>)> = tasks
+        .into_par_iter()
+        .map(|(i, rows)| (i, grams_of(regs, data, terms, rows, weights)))
+        .collect();
+    let mut out: Vec<Option<Vec<Gram>>> = vec![None; ranges.len()];
+    for (i, part) in parts {
+        match &mut out[i] {
+            None => out[i] = Some(part),
+            Some(sum) => {
+                for (g, p) in sum.iter_mut().zip(part) {
+                    g.matrix += &p.matrix;
+                    g.rows += p.rows;
+                }
+            }
         }
     }
-    out
+    out.into_iter()
+        .map(|g| g.unwrap_or_else(|| grams_of(regs, data, terms, 0..0, weights)))
+        .collect()
 }
 
 /// Rows per parallel task of [`grams_with`].
@@ -950,5 +969,48 @@ mod tests {
                 assert!((sum.matrix[(i, j)] - all.matrix[(i, j)]).abs() < 1e-9);
             }
         }
+    }
+
+    /// One pass over several ranges (neither starting at a task boundary of the other, one
+    /// before the largest lag, one empty) gives each range's matrices of a pass of its own, bit
+    /// for bit, weighted and not.
+    #[test]
+    fn grams_over_ranges_are_those_of_each_range_alone() {
+        let mut s = 5;
+        let n = 5 * TASK_ROWS + 77;
+        let u: Vec<f64> = (0..n).map(|_| lcg(&mut s)).collect();
+        let x: Vec<f64> = (0..n).map(|_| lcg(&mut s)).collect();
+        let y: Vec<f64> = (0..n).map(|_| lcg(&mut s)).collect();
+        let w: Vec<f64> = (0..n).map(|k| if k % 5 == 0 { 0.0 } else { 0.5 }).collect();
+        let cols: Vec<&[f64]> = vec![&y, &u, &x];
+        let dict = dictionary(&[1, 2], 2);
+        let last = dict.len() - 1;
+        let regs = [
+            Regressor::Autoregressive { lag: 2 },
+            Regressor::Term { term: 0, lag: 1 },
+            Regressor::Term { term: last, lag: 0 },
+        ];
+        let data = Columns {
+            dict: &dict,
+            columns: &cols,
+        };
+        let terms = TermColumns::new(&cols, &dict);
+        let weights = [None, Some(w.as_slice())];
+        let ranges = [0..TASK_ROWS + 300, TASK_ROWS + 300..n, n..n];
+        let together = grams_over(&regs, data, &terms, &ranges, &weights);
+        assert_eq!(together.len(), ranges.len());
+        for (range, got) in ranges.iter().zip(&together) {
+            let alone = grams_with(&regs, data, &terms, range.clone(), &weights);
+            for (a, b) in got.iter().zip(&alone) {
+                assert_eq!(a.rows, b.rows);
+                for i in 0..4 {
+                    for j in 0..4 {
+                        assert_eq!(a.matrix[(i, j)].to_bits(), b.matrix[(i, j)].to_bits());
+                    }
+                }
+            }
+        }
+        assert_eq!(together[0][0].rows, TASK_ROWS + 298);
+        assert_eq!(together[2][1].rows, 0);
     }
 }

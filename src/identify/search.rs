@@ -947,7 +947,19 @@ fn run_search(
         columns: &cols,
     };
     let terms = TermColumns::new(&cols, &problem.dictionary);
-    let gram = fit::grams_with(&problem.full, columns, &terms, fit_rows.clone(), &[None]).remove(0);
+    // the Gram matrices of the fitting rows and (for the final refit on the whole record, when
+    // a validation tail is held out and refit is on) of the tail, in one pass
+    let whole = matches!(validation, Validation::Fraction(_)) && spec.refit;
+    let mut parts = vec![fit_rows.clone()];
+    if whole {
+        parts.push(fit_rows.end..n);
+    }
+    let mut grams = fit::grams_over(&problem.full, columns, &terms, &parts, &[None])
+        .into_iter()
+        .flatten();
+    let (Some(gram), tail) = (grams.next(), grams.next()) else {
+        unreachable!("one Gram matrix per range")
+    };
     let val_terms = TermColumns::new(&val_cols, &problem.dictionary);
     let val_rows = ScoredRows::new(
         &val_cols,
@@ -983,12 +995,9 @@ fn run_search(
     // Final parameters to the accuracy of QR (Gram solution refined against the data, or QR for
     // ill-conditioned regressors), on the whole record when a validation tail was held out and
     // refit is on: the Gram of the fitting rows plus that of the tail.
-    let whole = matches!(validation, Validation::Fraction(_)) && spec.refit;
-    let (refit_rows, refit_gram) = if whole {
-        let tail = fit::grams_with(&problem.full, columns, &terms, fit_rows.end..n, &[None]);
-        (lag..n, gram.add(&tail[0]))
-    } else {
-        (fit_rows, gram)
+    let (refit_rows, refit_gram) = match tail {
+        Some(tail) => (lag..n, gram.add(&tail)),
+        None => (fit_rows, gram),
     };
     let refitted = refit_from_gram(
         &mut best,

@@ -410,13 +410,17 @@ pub fn fit_multi(
     // every term of d_f on the whole record, read by the Gram pass and every mode's refit
     let terms = TermColumns::new(&cols, &problem.dictionary);
     let weight_refs: Vec<Option<&[f64]>> = weights.iter().map(|w| Some(w.as_slice())).collect();
-    let grams = fit::grams_with(
-        &problem.full,
-        columns,
-        &terms,
-        fit_rows.clone(),
-        &weight_refs,
-    );
+    // the modes' Gram matrices of the fitting rows and (for the refits on the whole record, when
+    // a validation tail is held out and refit is on) of the tail, in one pass
+    let whole = matches!(validation, Validation::Fraction(_)) && spec.refit;
+    let mut parts = vec![fit_rows.clone()];
+    if whole {
+        parts.push(fit_rows.end..n);
+    }
+    let mut per_range =
+        fit::grams_over(&problem.full, columns, &terms, &parts, &weight_refs).into_iter();
+    let grams = per_range.next().unwrap_or_default();
+    let tail_grams = per_range.next();
     let fit_cols: Vec<&[f64]> = cols.iter().map(|c| &c[..fit_rows.end]).collect();
     let val_terms = TermColumns::new(&val_cols, &problem.dictionary);
     let scored_rows: Vec<ScoredRows> = val_weights
@@ -503,9 +507,7 @@ pub fn fit_multi(
     if let Some(oe) = &polish {
         fitted = output_error::polish(&fitted, spec, &fit_cols, fit_rows.start, oe)?;
     }
-    let whole = matches!(validation, Validation::Fraction(_)) && spec.refit;
     let refit_rows = if whole { lag..n } else { fit_rows.clone() };
-    let tail = whole.then_some(fit_rows.end..n);
     // the mixed validation run is one serial recursion: the refits run beside it
     let (e, refitted) = rayon::join(
         || validation_errors(&fitted, &val_cols, val_from),
@@ -516,7 +518,7 @@ pub fn fit_multi(
                 terms: &terms,
                 weights: &weight_refs,
             };
-            whole & refit.modes(&mut winners, &grams, refit_rows, tail)
+            whole & refit.modes(&mut winners, &grams, refit_rows, tail_grams.as_deref())
         },
     );
     let e = e?;
@@ -566,14 +568,14 @@ struct Refit<'a> {
 
 impl Refit<'_> {
     /// Refits each mode's winner on `rows` from its Gram matrix `grams[m]` of the fitting rows,
-    /// plus that of the `tail` rows when they were held out for validation (so, on the whole
-    /// record); whether every refit was kept.
+    /// plus `tail[m]`, that of the rows held out for validation, when they were (so, on the
+    /// whole record); whether every refit was kept.
     fn modes(
         &self,
         winners: &mut [LocalModel],
         grams: &[Gram],
         rows: Rows<usize>,
-        tail: Option<Rows<usize>>,
+        tail: Option<&[Gram]>,
     ) -> bool {
         let Self {
             problem,
@@ -584,8 +586,7 @@ impl Refit<'_> {
         let summed: Vec<Gram>;
         let grams = match tail {
             Some(tail) => {
-                let tail = fit::grams_with(&problem.full, columns, terms, tail, weights);
-                summed = grams.iter().zip(&tail).map(|(a, b)| a.add(b)).collect();
+                summed = grams.iter().zip(tail).map(|(a, b)| a.add(b)).collect();
                 &summed
             }
             None => grams,
