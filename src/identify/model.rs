@@ -374,37 +374,92 @@ impl LocalModel {
     /// control, so it is stable only where every zero lies inside the unit circle (a
     /// minimum-phase model). `b_0 = 0` gives `[∞]`. The caller guarantees `k ≥ max_lag`.
     pub fn control_zero_moduli(&self, columns: &[&[f64]], k: usize) -> Vec<f64> {
+        self.control_zeros_with(&self.control_terms(), columns, k)
+    }
+
+    /// The largest control-zero modulus ([`LocalModel::control_zero_moduli`]) over `rows` (each
+    /// at least `max_lag`); below 1 the model's inverse is stable at all those operating points.
+    pub fn max_control_zero(&self, columns: &[&[f64]], rows: impl Iterator<Item = usize>) -> f64 {
+        let terms = self.control_terms();
+        rows.map(|k| {
+            self.control_zeros_with(&terms, columns, k)
+                .into_iter()
+                .fold(0.0, f64::max)
+        })
+        .fold(0.0, f64::max)
+    }
+
+    /// The first row of `rows` (each at least `max_lag`) where some control zero
+    /// ([`LocalModel::control_zero_moduli`]) lies on or outside the unit circle, by the
+    /// Schur–Cohn test ([`roots_inside_unit_circle`], no eigenvalues); `None` if the model's
+    /// inverse is stable at all of them.
+    pub fn first_row_not_invertible(
+        &self,
+        columns: &[&[f64]],
+        mut rows: impl Iterator<Item = usize>,
+    ) -> Option<usize> {
+        let terms = self.control_terms();
         let mut b = vec![0.0; self.structure.p + 1];
-        for (r, t) in self.regressors().iter().zip(&self.theta) {
-            if let Regressor::Term { term, lag } = *r {
-                let m = &self.dictionary[term];
-                if m.power_of(1) == 1 && lag >= self.structure.nk {
-                    let j = lag - self.structure.nk;
-                    let at = k - lag;
-                    let others = m.eval(|s| if s == 1 { 1.0 } else { columns[s][at] });
-                    if let Some(bj) = b.get_mut(j) {
-                        *bj += t * others;
-                    }
-                }
+        rows.find(|&k| {
+            self.control_polynomial(&terms, columns, k, &mut b);
+            !(b[0] != 0.0 && b[0].is_finite() && {
+                let a: Vec<f64> = b[1..].iter().map(|bj| -bj / b[0]).collect();
+                roots_inside_unit_circle(&a)
+            })
+        })
+    }
+
+    /// The coefficients `b_0 … b_p` of the control polynomial at row `k` into `b`, from the
+    /// model's [`LocalModel::control_terms`].
+    fn control_polynomial(
+        &self,
+        terms: &[(usize, &Monomial, usize, f64)],
+        columns: &[&[f64]],
+        k: usize,
+        b: &mut [f64],
+    ) {
+        b.fill(0.0);
+        for &(j, m, lag, t) in terms {
+            let at = k - lag;
+            let others = m.eval(|s| if s == 1 { 1.0 } else { columns[s][at] });
+            if let Some(bj) = b.get_mut(j) {
+                *bj += t * others;
             }
         }
+    }
+
+    /// The terms of θ holding the control to the first power at a lag of at least `nk`, in θ's
+    /// order: `(j, term, lag, θ_i)` for the term's share of `b_j`, `j = lag − nk`.
+    fn control_terms(&self) -> Vec<(usize, &Monomial, usize, f64)> {
+        let nk = self.structure.nk;
+        self.regressors()
+            .iter()
+            .zip(&self.theta)
+            .filter_map(|(r, &t)| match *r {
+                Regressor::Term { term, lag } => {
+                    let m = self.dictionary.get(term)?;
+                    (m.power_of(1) == 1 && lag >= nk).then_some((lag - nk, m, lag, t))
+                }
+                _ => None,
+            })
+            .collect()
+    }
+
+    /// [`LocalModel::control_zero_moduli`] from the model's [`LocalModel::control_terms`].
+    fn control_zeros_with(
+        &self,
+        terms: &[(usize, &Monomial, usize, f64)],
+        columns: &[&[f64]],
+        k: usize,
+    ) -> Vec<f64> {
+        let mut b = vec![0.0; self.structure.p + 1];
+        self.control_polynomial(terms, columns, k, &mut b);
         if b[0] == 0.0 || !b[0].is_finite() {
             return vec![f64::INFINITY];
         }
         // zeros of B(z)/b_0 = z^p − a_1 z^{p−1} − … with a_j = −b_j/b_0
         let a: Vec<f64> = b[1..].iter().map(|bj| -bj / b[0]).collect();
         characteristic_root_moduli(&a)
-    }
-
-    /// The largest control-zero modulus ([`LocalModel::control_zero_moduli`]) over `rows` (each
-    /// at least `max_lag`); below 1 the model's inverse is stable at all those operating points.
-    pub fn max_control_zero(&self, columns: &[&[f64]], rows: impl Iterator<Item = usize>) -> f64 {
-        rows.map(|k| {
-            self.control_zero_moduli(columns, k)
-                .into_iter()
-                .fold(0.0, f64::max)
-        })
-        .fold(0.0, f64::max)
     }
 }
 
@@ -465,6 +520,40 @@ pub fn signal_delay(signals: &[Signal]) -> usize {
         .map(|(_, d)| d)
         .max()
         .unwrap_or(0)
+}
+
+/// Whether every root of `zⁿ − a_1 zⁿ⁻¹ − … − a_n` lies strictly inside the unit circle, by the
+/// Schur–Cohn test: with the coefficients `c_0 = 1, c_i = −a_i` (highest power first), the
+/// reflection coefficient `k = c_n / c_0` must satisfy `|k| < 1`, and the polynomial of degree
+/// `n − 1` with coefficients `c_i − k c_{n−i}` must pass in turn. `n²` operations and no
+/// eigenvalues: the answer of `max(`[`characteristic_root_moduli`]`) < 1` but at roots within
+/// rounding of the circle. Non-finite coefficients fail.
+///
+/// ```
+/// use mmnarx::identify::model::roots_inside_unit_circle;
+/// // (z − 0.5)(z − 0.2): inside; (z − 0.5)(z + 1.1) = z² + 0.6 z − 0.55: a root at −1.1
+/// assert!(roots_inside_unit_circle(&[0.7, -0.1]));
+/// assert!(!roots_inside_unit_circle(&[-0.6, 0.55]));
+/// // z² + 0.81: roots ±0.9i
+/// assert!(roots_inside_unit_circle(&[0.0, -0.81]));
+/// assert!(roots_inside_unit_circle(&[]));
+/// ```
+pub fn roots_inside_unit_circle(a: &[f64]) -> bool {
+    let mut c: Vec<f64> = std::iter::once(1.0).chain(a.iter().map(|x| -x)).collect();
+    for n in (1..c.len()).rev() {
+        let k = c[n] / c[0];
+        // NaN fails too
+        if k.abs() >= 1.0 || k.is_nan() {
+            return false;
+        }
+        for i in 0..=n / 2 {
+            let (lo, hi) = (c[i], c[n - i]);
+            c[i] = lo - k * hi;
+            c[n - i] = hi - k * lo;
+        }
+        c.truncate(n);
+    }
+    true
 }
 
 /// Moduli of the roots of `zⁿ − a_1 zⁿ⁻¹ − … − a_n`, as the eigenvalues of its companion matrix.
@@ -583,9 +672,79 @@ mod tests {
         assert!((z[0] - 0.7).abs() < 1e-12, "{z:?}");
         let z = model.control_zero_moduli(&cols, 3); // lag-2 terms read row 1: x = 2 still
         assert!((z[0] - 0.7).abs() < 1e-12);
+        assert_eq!(model.first_row_not_invertible(&cols, 2..4), None);
         let x = [5.0; 4];
         let cols: Vec<&[f64]> = vec![&y, &u, &x];
         assert!((model.max_control_zero(&cols, 2..4) - 1.3).abs() < 1e-12);
+        assert_eq!(model.first_row_not_invertible(&cols, 2..4), Some(2));
+        // the zero −(0.3 + 0.2 x(k − 2)) leaves the circle at the first row reading x = 5
+        let x = [2.0, 2.0, 2.0, 2.0, 5.0, 5.0, 5.0];
+        let (y, u) = ([0.0; 7], [0.0; 7]);
+        let cols: Vec<&[f64]> = vec![&y, &u, &x];
+        assert_eq!(model.first_row_not_invertible(&cols, 2..7), Some(6));
+    }
+
+    /// The Schur–Cohn test agrees with the eigenvalue moduli on random polynomials of degree 0
+    /// to 6 (real and complex roots, moduli up to 1.5, none within 1e-6 of the circle).
+    #[test]
+    fn schur_cohn_agrees_with_the_root_moduli() {
+        use rand::{RngExt, SeedableRng};
+        let mut rng = rand_xoshiro::Xoshiro256PlusPlus::seed_from_u64(21);
+        let (mut inside, mut outside) = (0, 0);
+        for _ in 0..4000 {
+            let degree = rng.random_range(0..=6);
+            // monic polynomial from its roots: pairs r e^{±iφ} and real roots
+            let mut poly = vec![1.0]; // highest power first
+            let mut left = degree;
+            let radius = |rng: &mut rand_xoshiro::Xoshiro256PlusPlus| loop {
+                let r: f64 = rng.random_range(0.0..1.5);
+                if (r - 1.0).abs() > 1e-6 {
+                    break r;
+                }
+            };
+            while left > 0 {
+                let r = radius(&mut rng);
+                let factor: Vec<f64> = if left >= 2 && rng.random_range(0.0..1.0) < 0.5 {
+                    let phi: f64 = rng.random_range(0.0..std::f64::consts::PI);
+                    left -= 2;
+                    vec![1.0, -2.0 * r * phi.cos(), r * r]
+                } else {
+                    left -= 1;
+                    vec![
+                        1.0,
+                        if rng.random_range(0.0..1.0) < 0.5 {
+                            -r
+                        } else {
+                            r
+                        },
+                    ]
+                };
+                let mut next = vec![0.0; poly.len() + factor.len() - 1];
+                for (i, p) in poly.iter().enumerate() {
+                    for (j, f) in factor.iter().enumerate() {
+                        next[i + j] += p * f;
+                    }
+                }
+                poly = next;
+            }
+            let a: Vec<f64> = poly[1..].iter().map(|c| -c).collect();
+            let by_eig = characteristic_root_moduli(&a)
+                .into_iter()
+                .fold(0.0, f64::max)
+                < 1.0;
+            assert_eq!(roots_inside_unit_circle(&a), by_eig, "{a:?}");
+            if by_eig {
+                inside += 1;
+            } else {
+                outside += 1;
+            }
+        }
+        assert!(
+            inside > 500 && outside > 500,
+            "{inside} inside, {outside} outside"
+        );
+        assert!(!roots_inside_unit_circle(&[f64::NAN]));
+        assert!(!roots_inside_unit_circle(&[0.5, f64::INFINITY]));
     }
 
     #[test]

@@ -164,7 +164,8 @@ pub enum Status {
     /// The simulation produced a non-finite value.
     Diverged,
     /// The model's inverse is unstable: a zero of its control polynomial of this modulus (≥ 1)
-    /// at some training operating point (only with [`SearchSpec::invertible`]).
+    /// at some training operating point, the first of [`control_rows`] where there is one (only
+    /// with [`SearchSpec::invertible`]).
     NotInvertible(f64),
 }
 
@@ -971,6 +972,7 @@ fn run_search(
         &problem.full,
     );
     let ranges = ranges(&cols);
+    let control_rows = control_rows(spec.invertible, fit_rows.clone(), None);
     let scoring = Scoring {
         fit: Fitting {
             problem: &problem,
@@ -980,6 +982,7 @@ fn run_search(
             weights: None,
             ranges: &ranges,
             spec,
+            control_rows: &control_rows,
         },
         rows: &val_rows,
     };
@@ -1194,8 +1197,10 @@ fn keep_if_stable(model: &mut LocalModel, sol: Result<fit::Solution, FitError>) 
 /// let rows = problem.lag..300;
 /// let gram = fit::grams(&problem.full, columns, rows.clone(), &[None]).remove(0);
 /// let ranges = search::ranges(&cols);
+/// let control_rows = search::control_rows(spec.invertible, rows.clone(), None);
 /// let fitting = Fitting {
 ///     problem: &problem, gram: &gram, columns, rows, weights: None, ranges: &ranges, spec: &spec,
+///     control_rows: &control_rows,
 /// };
 /// let errors = |m: &_| search::model_errors(m, &cols, 1, spec.error).into();
 /// let orders = problem.orders()[0];
@@ -1224,6 +1229,9 @@ pub struct Fitting<'a> {
     pub ranges: &'a [Range],
     /// κ weights, error kind and the invertibility check.
     pub spec: &'a SearchSpec,
+    /// The rows whose operating points the invertibility check reads ([`control_rows`]; at or
+    /// after every candidate's largest lag), empty when [`SearchSpec::invertible`] is off.
+    pub control_rows: &'a [usize],
 }
 
 impl Fitting<'_> {
@@ -1308,6 +1316,7 @@ impl Fitting<'_> {
             weights,
             ranges,
             spec,
+            control_rows,
         } = *self;
         let params = s.regressors_with(&problem.dictionary, terms).len();
         let mut entry = Entry {
@@ -1331,8 +1340,11 @@ impl Fitting<'_> {
             Ok(theta) => {
                 let mut model = problem.model_with(*s, terms, theta, ranges.to_vec());
                 if spec.invertible {
-                    let zero = max_control_zero_on(&model, columns.columns, rows.clone(), weights);
-                    if zero >= 1.0 || zero.is_nan() {
+                    let lag = model.max_lag();
+                    let at = control_rows.iter().copied().filter(|&k| k >= lag);
+                    if let Some(k) = model.first_row_not_invertible(columns.columns, at) {
+                        let zeros = model.control_zero_moduli(columns.columns, k);
+                        let zero = zeros.into_iter().fold(0.0, f64::max);
                         entry.status = Status::NotInvertible(zero);
                         return (entry, None);
                     }
@@ -1348,20 +1360,28 @@ impl Fitting<'_> {
     }
 }
 
-/// The largest control zero of `model` over 64 rows spread evenly over `rows` (where `weights`,
-/// if given, is at least one half: the operating points the model is fitted for).
-fn max_control_zero_on(
-    model: &LocalModel,
-    columns: &[&[f64]],
-    rows: Rows<usize>,
-    weights: Option<&[f64]>,
-) -> f64 {
-    let start = rows.start.max(model.max_lag());
-    let inside: Vec<usize> = (start..rows.end)
+/// The rows the invertibility check of a search ([`SearchSpec::invertible`]) reads: 64 rows
+/// spread evenly over `rows` where `weights`, if given, is at least one half (the operating
+/// points the model is fitted for); none if `invertible` is off. The same for every candidate,
+/// so found once per search (or mode).
+///
+/// ```
+/// use mmnarx::identify::search::control_rows;
+/// assert_eq!(control_rows(true, 10..14, None), [10, 11, 12, 13]);
+/// let w = [0.0, 1.0, 0.4, 0.5, 1.0];
+/// assert_eq!(control_rows(true, 0..5, Some(&w)), [1, 3, 4]);
+/// assert_eq!(control_rows(true, 0..6400, None).len(), 64);
+/// assert!(control_rows(false, 0..5, None).is_empty());
+/// ```
+pub fn control_rows(invertible: bool, rows: Rows<usize>, weights: Option<&[f64]>) -> Vec<usize> {
+    if !invertible {
+        return Vec::new();
+    }
+    let inside: Vec<usize> = rows
         .filter(|&k| weights.is_none_or(|w| w.get(k).is_some_and(|v| *v >= 0.5)))
         .collect();
     let step = (inside.len() / 64).max(1);
-    model.max_control_zero(columns, inside.iter().step_by(step).copied())
+    inside.into_iter().step_by(step).collect()
 }
 
 #[cfg(test)]

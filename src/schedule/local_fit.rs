@@ -453,6 +453,10 @@ pub fn fit_multi(
         })
         .collect();
     let ranges = search::ranges(&cols);
+    let control_rows: Vec<Vec<usize>> = weights
+        .iter()
+        .map(|w| search::control_rows(spec.invertible, fit_rows.clone(), Some(w)))
+        .collect();
     let jobs: Vec<(usize, &Structure)> = (0..weights.len())
         .flat_map(|m| candidates.iter().map(move |s| (m, s)))
         .collect();
@@ -467,6 +471,7 @@ pub fn fit_multi(
                 weights: Some(&weights[m]),
                 ranges: &ranges,
                 spec,
+                control_rows: &control_rows[m],
             };
             let errors = |model: &LocalModel| scored_rows[m].errors(model, spec.error);
             let out = match multi.search {
