@@ -43,7 +43,7 @@ pub struct Signal {
 /// `x^pw` as `powi` computes it (square and multiply), powers up to 4 multiplied out inline:
 /// `x·x²` and `(x²)²` are `powi`'s bits, without its call.
 #[inline]
-fn power(x: f64, pw: u32) -> f64 {
+pub(crate) fn power(x: f64, pw: u32) -> f64 {
     match pw {
         1 => x,
         2 => x * x,

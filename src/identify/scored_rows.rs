@@ -15,7 +15,7 @@ use std::borrow::Cow;
 use std::ops::Range;
 
 use crate::identify::model::{ErrorKind, LocalModel, TermColumns};
-use crate::identify::regressors::{Monomial, Regressor};
+use crate::identify::regressors::{Monomial, Regressor, power};
 use crate::identify::search::{ErrorIndices, WeightedErrors};
 
 /// Rows of a block small enough to stay in L1 while every term is added to it.
@@ -32,6 +32,32 @@ pub(crate) struct ScoredRows {
     scored_weights: Vec<f64>,
     /// Each output-free regressor `m(k − lag)` of the problem on the scored rows.
     free: Vec<(Monomial, usize, Vec<f64>)>,
+    /// Each output-holding regressor of the problem but the autoregressive ones.
+    held: Vec<Held>,
+}
+
+/// An output-holding regressor `m(k − lag)` (`lag ≥ 1`) split at its output factor `y^q`: the
+/// product of `m`'s factors before it, then `y^q`, then each factor after it, in `m`'s order, as
+/// [`Monomial::eval`] multiplies them; the factors other than the output as columns on the
+/// scored rows.
+struct Held {
+    term: Monomial,
+    lag: usize,
+    q: u32,
+    before: Vec<f64>,
+    after: Vec<Vec<f64>>,
+}
+
+impl Held {
+    /// The regressor at scored row `i`, the output `lag` rows before it being `y`.
+    #[inline]
+    fn value(&self, y: f64, i: usize) -> f64 {
+        let mut v = self.before[i] * power(y, self.q);
+        for a in &self.after {
+            v *= a[i];
+        }
+        v
+    }
 }
 
 impl ScoredRows {
@@ -103,11 +129,42 @@ impl ScoredRows {
                 _ => None,
             })
             .collect();
+        // the factors `(s, pw)` of an output-holding term, multiplied in order, at `k − lag`
+        let product = |factors: &[(usize, u32)], lag: usize| -> Vec<f64> {
+            let scored = runs.iter().flat_map(Clone::clone);
+            scored
+                .map(|i| {
+                    let at = keep[i] - lag;
+                    factors
+                        .iter()
+                        .fold(1.0, |acc, &(s, pw)| acc * power(cols[s][at], pw))
+                })
+                .collect()
+        };
+        let held = full
+            .iter()
+            .filter_map(|r| match *r {
+                Regressor::Term { term, lag } if lag >= 1 => {
+                    let m = dict.get(term)?;
+                    let at = m.factors.iter().position(|&(s, _)| s == 0)?;
+                    let after = m.factors[at + 1..].iter();
+                    Some(Held {
+                        term: m.clone(),
+                        lag,
+                        q: m.factors[at].1,
+                        before: product(&m.factors[..at], lag),
+                        after: after.map(|f| product(&[*f], lag)).collect(),
+                    })
+                }
+                _ => None,
+            })
+            .collect();
         Self {
             scored_weights: scored(&weights, 0),
             columns,
             runs,
             free,
+            held,
         }
     }
 
@@ -179,20 +236,36 @@ impl ScoredRows {
         // without other output-holding terms the step holds no call, so that its sum and
         // the error sums stay in registers
         if recursive.is_empty() {
-            self.recurse(model.max_lag(), cols, &part, &ar, |v, _, _, _| v)
-        } else {
-            self.recurse(model.max_lag(), cols, &part, &ar, |mut v, fed, j, k| {
-                for (r, t) in &recursive {
-                    v += t * r.value_at(&model.dictionary, (fed, j), cols, k);
-                }
-                v
-            })
+            return self.recurse(model.max_lag(), cols, &part, &ar, |v, _, _, _, _| v);
         }
+        // the problem's output-holding terms from their cut-out factors, others in general
+        let steps: Vec<(Result<&Held, Regressor>, f64)> = recursive
+            .iter()
+            .map(|&(r, t)| {
+                let held = match r {
+                    Regressor::Term { term, lag } => self
+                        .held
+                        .iter()
+                        .find(|h| h.lag == lag && model.dictionary.get(term) == Some(&h.term)),
+                    _ => None,
+                };
+                (held.ok_or(r), t)
+            })
+            .collect();
+        self.recurse(model.max_lag(), cols, &part, &ar, |mut v, fed, j, k, i| {
+            for (step, t) in &steps {
+                v += t * match step {
+                    Ok(held) => held.value(fed[j - held.lag], i),
+                    Err(r) => r.value_at(&model.dictionary, (fed, j), cols, k),
+                };
+            }
+            v
+        })
     }
 
     /// The recursion of [`ScoredRows::simulate`] over each run from the measured outputs
     /// (`lag` rows before it): at scored row `i` (kept row `k`) the output is `part[i]`, plus
-    /// `a ŷ(k − l)` for each autoregressive `(l, a)`, then `rest(·, ŷ, j, k)`, the other
+    /// `a ŷ(k − l)` for each autoregressive `(l, a)`, then `rest(·, ŷ, j, k, i)`, the other
     /// output-holding terms. The outputs fed back `ŷ` are those of the run, `ŷ(k)` at
     /// `j = k − start + lag`; the kept columns are read at `k`.
     fn recurse(
@@ -201,7 +274,7 @@ impl ScoredRows {
         cols: &[&[f64]],
         part: &[f64],
         ar: &[(usize, f64)],
-        rest: impl Fn(f64, &[f64], usize, usize) -> f64,
+        rest: impl Fn(f64, &[f64], usize, usize, usize) -> f64,
     ) -> ErrorIndices {
         let y = cols[0];
         let longest = self.runs.iter().map(|r| r.len()).max().unwrap_or(0);
@@ -218,7 +291,7 @@ impl ScoredRows {
                 for &(l, a) in ar {
                     v += a * fed[lag + j - l];
                 }
-                v = rest(v, &fed, lag + j, k);
+                v = rest(v, &fed, lag + j, k, i + j);
                 fed[lag + j] = v;
                 acc.push(y[k] - v, *w);
             }
@@ -313,19 +386,22 @@ mod tests {
         }
         let (from, lag) = (40, 3);
         let regs = model.regressors();
-        // the cut-out holds every input regressor but x² at lag 2
-        let x2 = model.dictionary.iter().position(|m| m.factors == [(2, 2)]);
+        // the cut-out holds every regressor but x² at lag 2 and y·x at lag 1 (evaluated in
+        // general; with the output, the others are read from their cut-out factors)
+        let term =
+            |factors: &[(usize, u32)]| model.dictionary.iter().position(|m| m.factors == factors);
+        let left_out = [(term(&[(2, 2)]), 2), (term(&[(0, 1), (2, 1)]), 1)];
         let full: Vec<Regressor> = regs
             .iter()
             .copied()
             .filter(|r| {
-                *r != Regressor::Term {
-                    term: x2.unwrap_or(0),
-                    lag: 2,
-                }
+                !left_out
+                    .iter()
+                    .any(|&(t, lag)| t.is_some_and(|term| *r == Regressor::Term { term, lag }))
             })
             .collect();
-        assert!(full.len() < regs.len());
+        let missing = if signals.contains(&0) { 2 } else { 1 };
+        assert_eq!(full.len() + missing, regs.len());
         let terms = TermColumns::new(&cols, &model.dictionary);
         let cut = ScoredRows::new(&cols, &terms, from, lag, Some(&w), &model.dictionary, &full);
         for kind in [ErrorKind::Simulation, ErrorKind::Prediction] {
