@@ -22,37 +22,41 @@ use crate::identify::search::{ErrorIndices, WeightedErrors};
 const BLOCK: usize = 256;
 
 /// The kept rows of a record (one mode's, or all), and the output-free regressors on its scored
-/// rows.
-pub(crate) struct ScoredRows {
+/// rows. Where the kept rows are consecutive rows of the record (a single-model search's
+/// validation rows) every column is a slice of the record's, not a copy.
+pub(crate) struct ScoredRows<'a> {
     /// Every signal column on the kept rows: each scored run and the `lag` rows before it.
-    columns: Vec<Vec<f64>>,
+    columns: Vec<Cow<'a, [f64]>>,
     /// The scored runs, as ranges of kept rows.
     runs: Vec<Range<usize>>,
     /// The weight of each scored row, the runs one after another.
     scored_weights: Vec<f64>,
     /// Each output-free regressor `m(k − lag)` of the problem on the scored rows.
-    free: Vec<(Monomial, usize, Vec<f64>)>,
+    free: Vec<(Monomial, usize, Cow<'a, [f64]>)>,
     /// Each output-holding regressor of the problem but the autoregressive ones.
-    held: Vec<Held>,
+    held: Vec<Held<'a>>,
 }
 
 /// An output-holding regressor `m(k − lag)` (`lag ≥ 1`) split at its output factor `y^q`: the
 /// product of `m`'s factors before it, then `y^q`, then each factor after it, in `m`'s order, as
 /// [`Monomial::eval`] multiplies them; the factors other than the output as columns on the
-/// scored rows.
-struct Held {
+/// scored rows (`None`: no factor before the output, a product of 1).
+struct Held<'a> {
     term: Monomial,
     lag: usize,
     q: u32,
-    before: Vec<f64>,
-    after: Vec<Vec<f64>>,
+    before: Option<Cow<'a, [f64]>>,
+    after: Vec<Cow<'a, [f64]>>,
 }
 
-impl Held {
+impl Held<'_> {
     /// The regressor at scored row `i`, the output `lag` rows before it being `y`.
     #[inline]
     fn value(&self, y: f64, i: usize) -> f64 {
-        let mut v = self.before[i] * power(y, self.q);
+        let mut v = match &self.before {
+            Some(before) => before[i] * power(y, self.q),
+            None => power(y, self.q),
+        };
         for a in &self.after {
             v *= a[i];
         }
@@ -60,15 +64,15 @@ impl Held {
     }
 }
 
-impl ScoredRows {
+impl<'a> ScoredRows<'a> {
     /// The rows `from..` of `cols` where the weight `w` is positive (every row, of weight 1,
     /// without weights), each run with the `lag` rows before it (runs closer than `lag` share the
     /// rows between them), and the columns of the output-free regressors among `full` (terms of
     /// `dict`) on the scored rows, read from `terms` (evaluated on `cols`; a term it does not
     /// hold is evaluated for each candidate that has it).
     pub(crate) fn new(
-        cols: &[&[f64]],
-        terms: &TermColumns,
+        cols: &[&'a [f64]],
+        terms: &'a TermColumns,
         from: usize,
         lag: usize,
         w: Option<&[f64]>,
@@ -90,9 +94,14 @@ impl ScoredRows {
                 keep.extend(first..=k);
             }
         }
-        let columns: Vec<Vec<f64>> = cols
+        // consecutive record rows `keep[a..b]`
+        let consecutive = |a: usize, b: usize| b <= a || keep[b - 1] - keep[a] == b - 1 - a;
+        let columns: Vec<Cow<'a, [f64]>> = cols
             .iter()
-            .map(|c| keep.iter().map(|&k| c[k]).collect())
+            .map(|c| match keep.first() {
+                Some(&k0) if consecutive(0, keep.len()) => Cow::Borrowed(&c[k0..k0 + keep.len()]),
+                _ => Cow::Owned(keep.iter().map(|&k| c[k]).collect()),
+            })
             .collect();
         let weights: Vec<f64> = keep
             .iter()
@@ -115,10 +124,19 @@ impl ScoredRows {
             out
         };
         // a term column of `cols` at `k − lag` for each scored row `k` (whose `lag` rows before
-        // it are kept rows too: `keep[i − lag] = keep[i] − lag`)
-        let cut = |column: &[f64], lag: usize| -> Vec<f64> {
-            let scored = runs.iter().flat_map(Clone::clone);
-            scored.map(|i| column[keep[i] - lag]).collect()
+        // it are kept rows too: `keep[i − lag] = keep[i] − lag`); a slice of it when the scored
+        // rows are one run of consecutive rows
+        let cut = |column: &'a [f64], lag: usize| -> Cow<'a, [f64]> {
+            match runs.as_slice() {
+                [run] if consecutive(run.start, run.end) => {
+                    let k0 = keep[run.start] - lag;
+                    Cow::Borrowed(&column[k0..k0 + run.len()])
+                }
+                _ => {
+                    let scored = runs.iter().flat_map(Clone::clone);
+                    Cow::Owned(scored.map(|i| column[keep[i] - lag]).collect())
+                }
+            }
         };
         let free = full
             .iter()
@@ -130,16 +148,26 @@ impl ScoredRows {
             })
             .collect();
         // the factors `(s, pw)` of an output-holding term, multiplied in order, at `k − lag`
-        let product = |factors: &[(usize, u32)], lag: usize| -> Vec<f64> {
+        // the product of some factors `(s, pw)` of an output-holding term, in order, at `k − lag`:
+        // a term column when `terms` holds that product, else evaluated here
+        let product = |factors: &[(usize, u32)], lag: usize| -> Cow<'a, [f64]> {
+            let m = Monomial {
+                factors: factors.to_vec(),
+            };
+            if let Some(column) = terms.get(&m) {
+                return cut(column, lag);
+            }
             let scored = runs.iter().flat_map(Clone::clone);
-            scored
-                .map(|i| {
-                    let at = keep[i] - lag;
-                    factors
-                        .iter()
-                        .fold(1.0, |acc, &(s, pw)| acc * power(cols[s][at], pw))
-                })
-                .collect()
+            Cow::Owned(
+                scored
+                    .map(|i| {
+                        let at = keep[i] - lag;
+                        factors
+                            .iter()
+                            .fold(1.0, |acc, &(s, pw)| acc * power(cols[s][at], pw))
+                    })
+                    .collect(),
+            )
         };
         let held = full
             .iter()
@@ -147,13 +175,13 @@ impl ScoredRows {
                 Regressor::Term { term, lag } if lag >= 1 => {
                     let m = dict.get(term)?;
                     let at = m.factors.iter().position(|&(s, _)| s == 0)?;
-                    let after = m.factors[at + 1..].iter();
+                    let (before, after) = (&m.factors[..at], &m.factors[at + 1..]);
                     Some(Held {
                         term: m.clone(),
                         lag,
                         q: m.factors[at].1,
-                        before: product(&m.factors[..at], lag),
-                        after: after.map(|f| product(&[*f], lag)).collect(),
+                        before: (!before.is_empty()).then(|| product(before, lag)),
+                        after: after.iter().map(|f| product(&[*f], lag)).collect(),
                     })
                 }
                 _ => None,
@@ -178,7 +206,7 @@ impl ScoredRows {
     /// measured rows before it ([`LocalModel::simulate_runs`]), or one-step. The model's lag is
     /// at most the `lag` these rows were cut with.
     pub(crate) fn errors(&self, model: &LocalModel, kind: ErrorKind) -> ErrorIndices {
-        let cols: Vec<&[f64]> = self.columns.iter().map(Vec::as_slice).collect();
+        let cols: Vec<&[f64]> = self.columns.iter().map(|c| &**c).collect();
         match kind {
             ErrorKind::Simulation => self.simulate(model, &cols),
             ErrorKind::Prediction => {
@@ -211,7 +239,7 @@ impl ScoredRows {
                 Regressor::Term { term, lag } if !model.dictionary[term].has_output() => {
                     let m = &model.dictionary[term];
                     let column = match self.free.iter().find(|(fm, fl, _)| fm == m && *fl == lag) {
-                        Some((_, _, column)) => Cow::Borrowed(column.as_slice()),
+                        Some((_, _, column)) => Cow::Borrowed(&**column),
                         // a regressor the problem does not hold: evaluated here
                         None => Cow::Owned(self.column_of(m, lag, cols)),
                     };
@@ -357,7 +385,8 @@ mod tests {
     }
 
     /// The cut-out rows give the errors of simulating (or predicting) the whole record with the
-    /// mode's runs active, bit for bit, including a regressor the cut-out does not hold.
+    /// mode's runs active (or every row, unweighted), bit for bit, including regressors the
+    /// cut-out does not hold.
     #[test]
     fn errors_are_those_of_the_whole_record_to_the_bit() {
         // with and without output-holding terms other than the autoregressive ones
@@ -403,27 +432,31 @@ mod tests {
         let missing = if signals.contains(&0) { 2 } else { 1 };
         assert_eq!(full.len() + missing, regs.len());
         let terms = TermColumns::new(&cols, &model.dictionary);
-        let cut = ScoredRows::new(&cols, &terms, from, lag, Some(&w), &model.dictionary, &full);
-        for kind in [ErrorKind::Simulation, ErrorKind::Prediction] {
-            let out = match kind {
-                ErrorKind::Simulation => model.simulate_runs(&cols, from, |k| w[k] > 0.0),
-                ErrorKind::Prediction => model.predict(&cols),
-            };
-            let scored: Vec<usize> = (from..rows).filter(|&k| w[k] > 0.0).collect();
-            let want = ScoredErrors {
-                errors: scored.iter().map(|&k| cols[0][k] - out[k]).collect(),
-                weights: Some(scored.iter().map(|&k| w[k]).collect()),
+        // a mode's runs (cut out), and every row unweighted (one run: slices of the record)
+        for weights in [Some(w.as_slice()), None] {
+            let active = |k: usize| weights.is_none_or(|w| w[k] > 0.0);
+            let cut = ScoredRows::new(&cols, &terms, from, lag, weights, &model.dictionary, &full);
+            for kind in [ErrorKind::Simulation, ErrorKind::Prediction] {
+                let out = match kind {
+                    ErrorKind::Simulation => model.simulate_runs(&cols, from, active),
+                    ErrorKind::Prediction => model.predict(&cols),
+                };
+                let scored: Vec<usize> = (from..rows).filter(|&k| active(k)).collect();
+                let want = ScoredErrors {
+                    errors: scored.iter().map(|&k| cols[0][k] - out[k]).collect(),
+                    weights: weights.map(|w| scored.iter().map(|&k| w[k]).collect()),
+                }
+                .indices();
+                let got = cut.errors(&model, kind);
+                assert_eq!(got.rows, scored.len());
+                assert_eq!(got.samples, want.samples);
+                assert_eq!(
+                    got.j.to_bits(),
+                    want.j.to_bits(),
+                    "{kind:?}: {got:?} vs {want:?}"
+                );
+                assert_eq!(got.e_m.to_bits(), want.e_m.to_bits(), "{kind:?}");
             }
-            .indices();
-            let got = cut.errors(&model, kind);
-            assert_eq!(got.rows, scored.len());
-            assert_eq!(got.samples, want.samples);
-            assert_eq!(
-                got.j.to_bits(),
-                want.j.to_bits(),
-                "{kind:?}: {got:?} vs {want:?}"
-            );
-            assert_eq!(got.e_m.to_bits(), want.e_m.to_bits(), "{kind:?}");
         }
     }
 

@@ -912,7 +912,7 @@ pub type Scored = (Entry, Option<LocalModel>);
 /// [`greedy_search`].
 struct Scoring<'a> {
     fit: Fitting<'a>,
-    rows: &'a ScoredRows,
+    rows: &'a ScoredRows<'a>,
 }
 
 impl Scoring<'_> {
