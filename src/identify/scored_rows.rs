@@ -9,7 +9,11 @@
 //! regressors on the scored rows alone, cut out once for all candidates, and the errors are
 //! accumulated as they are simulated ([`WeightedErrors`]): the same sums, in the same order, as
 //! [`LocalModel::simulate_runs`] on the whole record followed by
-//! [`ScoredErrors`](crate::identify::search::ScoredErrors), to the last bit.
+//! [`ScoredErrors`](crate::identify::search::ScoredErrors), to the last bit. A term holding the
+//! output (other than `y(k − l)` itself) is read likewise from cut-out columns of its other
+//! factors, multiplied with the fed-back output in [`Monomial::eval`]'s order. Where the scored
+//! rows are one run of consecutive record rows (a single-model search's), every such column is a
+//! slice of the record's, not a copy.
 
 use std::borrow::Cow;
 use std::ops::Range;
