@@ -538,7 +538,7 @@ impl MultiModel {
         };
         // Output-free parts θ_mᵀφ_m(k) of every mode, one vectorised pass each; every term
         // column is evaluated once for all modes.
-        let mut bases = vec![vec![0.0; n]; modes];
+        let mut bases: Vec<Vec<f64>> = (0..modes).map(|_| vec![0.0; n]).collect();
         let shared = TermColumns::new(columns, self.modes.iter().flat_map(|m| &m.dictionary));
         let recursive: Vec<Recursion> = self
             .modes
