@@ -130,16 +130,19 @@ impl<'a> ScoredRows<'a> {
         // a term column of `cols` at `k − lag` for each scored row `k` (whose `lag` rows before
         // it are kept rows too: `keep[i − lag] = keep[i] − lag`); a slice of it when the scored
         // rows are one run of consecutive rows
+        // the record row of each scored row
+        let at: Vec<usize> = runs
+            .iter()
+            .flat_map(Clone::clone)
+            .map(|i| keep[i])
+            .collect();
         let cut = |column: &'a [f64], lag: usize| -> Cow<'a, [f64]> {
             match runs.as_slice() {
                 [run] if consecutive(run.start, run.end) => {
                     let k0 = keep[run.start] - lag;
                     Cow::Borrowed(&column[k0..k0 + run.len()])
                 }
-                _ => {
-                    let scored = runs.iter().flat_map(Clone::clone);
-                    Cow::Owned(scored.map(|i| column[keep[i] - lag]).collect())
-                }
+                _ => Cow::Owned(at.iter().map(|&k| column[k - lag]).collect()),
             }
         };
         let free = full
@@ -161,14 +164,12 @@ impl<'a> ScoredRows<'a> {
             if let Some(column) = terms.get(&m) {
                 return cut(column, lag);
             }
-            let scored = runs.iter().flat_map(Clone::clone);
             Cow::Owned(
-                scored
-                    .map(|i| {
-                        let at = keep[i] - lag;
+                at.iter()
+                    .map(|&k| {
                         factors
                             .iter()
-                            .fold(1.0, |acc, &(s, pw)| acc * power(cols[s][at], pw))
+                            .fold(1.0, |acc, &(s, pw)| acc * power(cols[s][k - lag], pw))
                     })
                     .collect(),
             )
