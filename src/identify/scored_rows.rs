@@ -83,17 +83,11 @@ impl<'a> ScoredRows<'a> {
         dict: &[Monomial],
         full: &[Regressor],
     ) -> Self {
-        let ones: Vec<f64>;
-        let w = match w {
-            Some(w) => w,
-            None => {
-                ones = vec![1.0; cols.first().map_or(0, |c| c.len())];
-                &ones
-            }
-        };
+        let weight = |k: usize| w.map_or(1.0, |w| w[k]);
+        let rows = cols.first().map_or(0, |c| c.len());
         let mut keep: Vec<usize> = Vec::new();
-        for (k, wk) in w.iter().enumerate().skip(from.max(lag)) {
-            if *wk > 0.0 {
+        for k in from.max(lag)..rows {
+            if weight(k) > 0.0 {
                 let first = keep.last().map_or(0, |&last| last + 1).max(k - lag);
                 keep.extend(first..=k);
             }
@@ -107,35 +101,25 @@ impl<'a> ScoredRows<'a> {
                 _ => Cow::Owned(keep.iter().map(|&k| c[k]).collect()),
             })
             .collect();
-        let weights: Vec<f64> = keep
-            .iter()
-            .map(|&k| if k >= from { w[k] } else { 0.0 })
-            .collect();
+        // the runs of kept rows (after the first `lag`) of positive weight from `from` on
         let mut runs: Vec<Range<usize>> = Vec::new();
-        for (i, wi) in weights.iter().enumerate().skip(lag) {
-            if *wi > 0.0 {
+        for (i, &k) in keep.iter().enumerate().skip(lag) {
+            if k >= from && weight(k) > 0.0 {
                 match runs.last_mut() {
                     Some(run) if run.end == i => run.end = i + 1,
                     _ => runs.push(i..i + 1),
                 }
             }
         }
-        let scored = |column: &[f64], lag: usize| {
-            let mut out = Vec::with_capacity(column.len());
-            for run in &runs {
-                out.extend_from_slice(&column[run.start - lag..run.end - lag]);
-            }
-            out
-        };
-        // a term column of `cols` at `k − lag` for each scored row `k` (whose `lag` rows before
-        // it are kept rows too: `keep[i − lag] = keep[i] − lag`); a slice of it when the scored
-        // rows are one run of consecutive rows
         // the record row of each scored row
         let at: Vec<usize> = runs
             .iter()
             .flat_map(Clone::clone)
             .map(|i| keep[i])
             .collect();
+        // a term column of `cols` at `k − lag` for each scored row `k` (whose `lag` rows before
+        // it are kept rows too: `keep[i − lag] = keep[i] − lag`); a slice of it when the scored
+        // rows are one run of consecutive rows
         let cut = |column: &'a [f64], lag: usize| -> Cow<'a, [f64]> {
             match runs.as_slice() {
                 [run] if consecutive(run.start, run.end) => {
@@ -154,37 +138,28 @@ impl<'a> ScoredRows<'a> {
                 _ => None,
             })
             .collect();
-        // the factors `(s, pw)` of an output-holding term, multiplied in order, at `k − lag`
-        // the product of some factors `(s, pw)` of an output-holding term, in order, at `k − lag`:
-        // a term column when `terms` holds that product, else evaluated here
+        // the product of some factors of an output-holding term, in order, at `k − lag`: a term
+        // column when `terms` holds that product, else evaluated here
         let product = |factors: &[(usize, u32)], lag: usize| -> Cow<'a, [f64]> {
             let m = Monomial {
                 factors: factors.to_vec(),
             };
-            if let Some(column) = terms.get(&m) {
-                return cut(column, lag);
+            match terms.get(&m) {
+                Some(column) => cut(column, lag),
+                None => Cow::Owned(at.iter().map(|&k| m.eval(|s| cols[s][k - lag])).collect()),
             }
-            Cow::Owned(
-                at.iter()
-                    .map(|&k| {
-                        factors
-                            .iter()
-                            .fold(1.0, |acc, &(s, pw)| acc * power(cols[s][k - lag], pw))
-                    })
-                    .collect(),
-            )
         };
         let held = full
             .iter()
             .filter_map(|r| match *r {
                 Regressor::Term { term, lag } if lag >= 1 => {
                     let m = dict.get(term)?;
-                    let at = m.factors.iter().position(|&(s, _)| s == 0)?;
-                    let (before, after) = (&m.factors[..at], &m.factors[at + 1..]);
+                    let y = m.factors.iter().position(|&(s, _)| s == 0)?;
+                    let (before, after) = (&m.factors[..y], &m.factors[y + 1..]);
                     Some(Held {
                         term: m.clone(),
                         lag,
-                        q: m.factors[at].1,
+                        q: m.factors[y].1,
                         before: (!before.is_empty()).then(|| product(before, lag)),
                         after: after.iter().map(|f| product(&[*f], lag)).collect(),
                     })
@@ -193,7 +168,7 @@ impl<'a> ScoredRows<'a> {
             })
             .collect();
         Self {
-            scored_weights: scored(&weights, 0),
+            scored_weights: at.iter().map(|&k| weight(k)).collect(),
             columns,
             runs,
             free,
