@@ -72,11 +72,12 @@ impl<'a> ScoredRows<'a> {
     /// The rows `from..` of `cols` where the weight `w` is positive (every row, of weight 1,
     /// without weights), each run with the `lag` rows before it (runs closer than `lag` share the
     /// rows between them), and the columns of the output-free regressors among `full` (terms of
-    /// `dict`) on the scored rows, read from `terms` (evaluated on `cols`; a term it does not
-    /// hold is evaluated for each candidate that has it).
+    /// `dict`) on the scored rows, read from `terms`: term columns of a record whose rows
+    /// `offset..` are `cols` (a term they do not hold is evaluated for each candidate that has
+    /// it).
     pub(crate) fn new(
         cols: &[&'a [f64]],
-        terms: &'a TermColumns,
+        (terms, offset): (&'a TermColumns, usize),
         from: usize,
         lag: usize,
         w: Option<&[f64]>,
@@ -84,6 +85,8 @@ impl<'a> ScoredRows<'a> {
         full: &[Regressor],
     ) -> Self {
         let weight = |k: usize| w.map_or(1.0, |w| w[k]);
+        // a term column of the record, aligned with `cols`
+        let column_of = |m: &Monomial| terms.get(m).map(|c| &c[offset..]);
         let rows = cols.first().map_or(0, |c| c.len());
         let mut keep: Vec<usize> = Vec::new();
         for k in from.max(lag)..rows {
@@ -134,7 +137,7 @@ impl<'a> ScoredRows<'a> {
             .filter_map(|r| match *r {
                 Regressor::Term { term, lag } => dict
                     .get(term)
-                    .and_then(|m| Some((m.clone(), lag, cut(terms.get(m)?, lag)))),
+                    .and_then(|m| Some((m.clone(), lag, cut(column_of(m)?, lag)))),
                 _ => None,
             })
             .collect();
@@ -144,7 +147,7 @@ impl<'a> ScoredRows<'a> {
             let m = Monomial {
                 factors: factors.to_vec(),
             };
-            match terms.get(&m) {
+            match column_of(&m) {
                 Some(column) => cut(column, lag),
                 None => Cow::Owned(at.iter().map(|&k| m.eval(|s| cols[s][k - lag])).collect()),
             }
@@ -379,10 +382,18 @@ mod tests {
         let mut rng = Xoshiro256PlusPlus::seed_from_u64(11);
         let rows = 3000;
         let model = model(&mut rng, signals);
-        let cols: Vec<Vec<f64>> = (0..3)
-            .map(|_| (0..rows).map(|_| rng.random_range(-0.5..0.5)).collect())
+        // the scored columns are the last `rows` rows of a longer record, whose term columns
+        // they read from row `offset` on
+        let offset = 7;
+        let record: Vec<Vec<f64>> = (0..3)
+            .map(|_| {
+                (0..offset + rows)
+                    .map(|_| rng.random_range(-0.5..0.5))
+                    .collect()
+            })
             .collect();
-        let cols: Vec<&[f64]> = cols.iter().map(Vec::as_slice).collect();
+        let record: Vec<&[f64]> = record.iter().map(Vec::as_slice).collect();
+        let cols: Vec<&[f64]> = record.iter().map(|c| &c[offset..]).collect();
         // runs of random length, weight 0 between them, some gaps shorter than the lag
         let mut w = vec![0.0; rows];
         let mut k = 0;
@@ -411,11 +422,12 @@ mod tests {
             .collect();
         let missing = if signals.contains(&0) { 2 } else { 1 };
         assert_eq!(full.len() + missing, regs.len());
-        let terms = TermColumns::new(&cols, &model.dictionary);
+        let terms = TermColumns::new(&record, &model.dictionary);
         // a mode's runs (cut out), and every row unweighted (one run: slices of the record)
         for weights in [Some(w.as_slice()), None] {
             let active = |k: usize| weights.is_none_or(|w| w[k] > 0.0);
-            let cut = ScoredRows::new(&cols, &terms, from, lag, weights, &model.dictionary, &full);
+            let dict = &model.dictionary;
+            let cut = ScoredRows::new(&cols, (&terms, offset), from, lag, weights, dict, &full);
             for kind in [ErrorKind::Simulation, ErrorKind::Prediction] {
                 let out = match kind {
                     ErrorKind::Simulation => model.simulate_runs(&cols, from, active),
@@ -445,7 +457,7 @@ mod tests {
     fn a_mode_never_visited_is_empty() {
         let y = [1.0; 20];
         let terms = TermColumns::default();
-        let cut = ScoredRows::new(&[&y], &terms, 2, 2, Some(&[0.0; 20]), &[], &[]);
+        let cut = ScoredRows::new(&[&y], (&terms, 0), 2, 2, Some(&[0.0; 20]), &[], &[]);
         assert!(cut.is_empty());
     }
 }

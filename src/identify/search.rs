@@ -7,6 +7,7 @@
 //! the record that the candidate was not fitted on, with free-run simulation errors. Unstable
 //! candidates (η = −∞) are never scored and can never win.
 
+use std::borrow::Cow;
 use std::collections::HashMap;
 use std::ops::Range as Rows;
 
@@ -938,11 +939,14 @@ fn run_search(
     let cols = problem.columns(data)?;
     let n = data.len();
     let lag = problem.lag;
+    let split = Split::new(&problem, &cols, validation, problem.max_params())?;
     let Split {
         fit_rows,
         val_cols,
         val_from,
-    } = Split::new(&problem, &cols, validation, problem.max_params())?;
+        ..
+    } = &split;
+    let (fit_rows, val_from) = (fit_rows.clone(), *val_from);
     let columns = Columns {
         dict: &problem.dictionary,
         columns: &cols,
@@ -961,10 +965,10 @@ fn run_search(
     let (Some(gram), tail) = (grams.next(), grams.next()) else {
         unreachable!("one Gram matrix per range")
     };
-    let val_terms = TermColumns::new(&val_cols, &problem.dictionary);
+    let (val_terms, offset) = split.val_terms(&terms, &problem.dictionary);
     let val_rows = ScoredRows::new(
-        &val_cols,
-        &val_terms,
+        val_cols,
+        (&val_terms, offset),
         val_from,
         lag,
         None,
@@ -1029,6 +1033,10 @@ pub struct Split<'a> {
     pub val_cols: Vec<&'a [f64]>,
     /// First scored validation row.
     pub val_from: usize,
+    /// Where the validation columns are rows of the training columns (the tail held out, or the
+    /// training record itself): the training row of their first row, so that what was computed
+    /// on the training columns serves them too; `None` for a record of their own.
+    pub val_offset: Option<usize>,
 }
 
 impl<'a> Split<'a> {
@@ -1043,23 +1051,24 @@ impl<'a> Split<'a> {
     ) -> Result<Self, IdentifyError> {
         let n = cols.first().map_or(0, |c| c.len());
         let lag = problem.lag;
-        let (fit_rows, val_cols, val_from): (Rows<usize>, Vec<&[f64]>, usize) = match validation {
-            Validation::Fraction(f) => {
-                if !(f > 0.0 && f < 1.0) {
-                    return Err(IdentifyError::Spec(format!(
-                        "validation fraction {f} must lie strictly between 0 and 1"
-                    )));
+        let (fit_rows, val_cols, val_from, val_offset): (Rows<usize>, Vec<&[f64]>, usize, _) =
+            match validation {
+                Validation::Fraction(f) => {
+                    if !(f > 0.0 && f < 1.0) {
+                        return Err(IdentifyError::Spec(format!(
+                            "validation fraction {f} must lie strictly between 0 and 1"
+                        )));
+                    }
+                    let n_val = (n as f64 * f).round() as usize;
+                    let split = n.saturating_sub(n_val);
+                    // the validation simulation starts `lag` rows before the split, measured there
+                    let from = split.saturating_sub(lag);
+                    let vc: Vec<&[f64]> = cols.iter().map(|c| &c[from..]).collect();
+                    (lag..split, vc, split - from, Some(from))
                 }
-                let n_val = (n as f64 * f).round() as usize;
-                let split = n.saturating_sub(n_val);
-                // the validation simulation starts `lag` rows before the split, measured there
-                let from = split.saturating_sub(lag);
-                let vc: Vec<&[f64]> = cols.iter().map(|c| &c[from..]).collect();
-                (lag..split, vc, split - from)
-            }
-            Validation::Data(v) => (lag..n, problem.columns(v)?, lag),
-            Validation::InSample => (lag..n, cols.to_vec(), lag),
-        };
+                Validation::Data(v) => (lag..n, problem.columns(v)?, lag, None),
+                Validation::InSample => (lag..n, cols.to_vec(), lag, Some(0)),
+            };
         let fit_len = fit_rows.end.saturating_sub(fit_rows.start);
         if fit_len < params + 1 {
             return Err(IdentifyError::TooFewSamples {
@@ -1083,7 +1092,24 @@ impl<'a> Split<'a> {
             fit_rows,
             val_cols,
             val_from,
+            val_offset,
         })
+    }
+}
+
+impl Split<'_> {
+    /// The term columns on the validation columns, with the row of their first row: `terms`
+    /// (evaluated on the training columns) where the validation columns are rows of those
+    /// ([`Split::val_offset`]), else evaluated on them here.
+    pub(crate) fn val_terms<'t>(
+        &self,
+        terms: &'t TermColumns,
+        dict: &[Monomial],
+    ) -> (Cow<'t, TermColumns>, usize) {
+        match self.val_offset {
+            Some(offset) => (Cow::Borrowed(terms), offset),
+            None => (Cow::Owned(TermColumns::new(&self.val_cols, dict)), 0),
+        }
     }
 }
 

@@ -369,11 +369,14 @@ pub fn fit_multi(
             (problem.orders(), greedy.max_params(&problem))
         }
     };
+    let split = Split::new(&problem, &cols, validation, params)?;
     let Split {
         fit_rows,
         val_cols,
         val_from,
-    } = Split::new(&problem, &cols, validation, params)?;
+        val_offset,
+    } = &split;
+    let (fit_rows, val_from) = (fit_rows.clone(), *val_from);
     let describe = |m: usize| partition.describe(m).unwrap_or_default();
     let mut samples = Vec::new();
     for (m, w) in weights.iter().enumerate() {
@@ -389,16 +392,13 @@ pub fn fit_multi(
         }
         samples.push(eff);
     }
-    // a validation tail cut from the record has the record's weights (its first row, whose
+    // validation rows of the record have the record's weights (the first row of a tail, whose
     // output schedule would read y(0) of the tail, is an initial condition, never scored)
     let separate: Vec<Vec<f64>>;
-    let val_weights: Vec<&[f64]> = match validation {
-        Validation::Fraction(_) => {
-            let from = fit_rows.end - val_from;
-            weights.iter().map(|w| &w[from..]).collect()
-        }
-        _ => {
-            let xs = schedule_values(&val_cols, &schedule_signals);
+    let val_weights: Vec<&[f64]> = match *val_offset {
+        Some(from) => weights.iter().map(|w| &w[from..]).collect(),
+        None => {
+            let xs = schedule_values(val_cols, &schedule_signals);
             separate = mode_weights(&partition, &xs, multi.local)?;
             separate.iter().map(Vec::as_slice).collect()
         }
@@ -422,15 +422,15 @@ pub fn fit_multi(
     let grams = per_range.next().unwrap_or_default();
     let tail_grams = per_range.next();
     let fit_cols: Vec<&[f64]> = cols.iter().map(|c| &c[..fit_rows.end]).collect();
-    let val_terms = TermColumns::new(&val_cols, &problem.dictionary);
+    let (val_terms, offset) = split.val_terms(&terms, &problem.dictionary);
     let scored_rows: Vec<ScoredRows> = val_weights
         .par_iter()
         .zip(&weights)
         .map(|(w_val, w_fit)| {
             let (dict, full) = (&problem.dictionary, &problem.full);
             let rows = ScoredRows::new(
-                &val_cols,
-                &val_terms,
+                val_cols,
+                (&val_terms, offset),
                 val_from,
                 lag,
                 Some(w_val),
@@ -440,7 +440,7 @@ pub fn fit_multi(
             if rows.is_empty() {
                 ScoredRows::new(
                     &fit_cols,
-                    &terms,
+                    (&terms, 0),
                     fit_rows.start,
                     lag,
                     Some(&w_fit[..fit_rows.end]),
@@ -515,7 +515,7 @@ pub fn fit_multi(
     let refit_rows = if whole { lag..n } else { fit_rows.clone() };
     // the mixed validation run is one serial recursion: the refits run beside it
     let (e, refitted) = rayon::join(
-        || validation_errors(&fitted, &val_cols, val_from),
+        || validation_errors(&fitted, val_cols, val_from),
         || {
             let refit = Refit {
                 problem: &problem,

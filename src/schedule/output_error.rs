@@ -123,6 +123,7 @@ pub(crate) fn fit(
         fit_rows,
         val_cols,
         val_from,
+        ..
     } = Split::new(&problem, &cols, validation, params)?;
     let fit_cols: Vec<&[f64]> = cols.iter().map(|c| &c[..fit_rows.end]).collect();
     let fitted = chain(
