@@ -23,8 +23,6 @@
 //!   rows only, before the refit on the whole record) are part of the result: they are what
 //!   settings such as zones and buffers should be chosen by.
 
-use std::ops::Range as Rows;
-
 use rayon::prelude::*;
 use thiserror::Error;
 
@@ -512,18 +510,32 @@ pub fn fit_multi(
     if let Some(oe) = &polish {
         fitted = output_error::polish(&fitted, spec, &fit_cols, fit_rows.start, oe)?;
     }
+    // each winner refitted on the whole record when a tail was held out: from the Gram matrix
+    // of the fitting rows plus that of the tail
     let refit_rows = if whole { lag..n } else { fit_rows.clone() };
+    let summed: Vec<Gram>;
+    let refit_grams = match &tail_grams {
+        Some(tail) => {
+            summed = grams.iter().zip(tail).map(|(a, b)| a.add(b)).collect();
+            &summed
+        }
+        None => &grams,
+    };
     // the mixed validation run is one serial recursion: the refits run beside it
     let (e, refitted) = rayon::join(
         || validation_errors(&fitted, val_cols, val_from),
         || {
-            let refit = Refit {
-                problem: &problem,
-                columns,
-                terms: &terms,
-                weights: &weight_refs,
-            };
-            whole & refit.modes(&mut winners, &grams, refit_rows, tail_grams.as_deref())
+            let refits = winners
+                .par_iter_mut()
+                .zip(weight_refs.par_iter().zip(refit_grams));
+            // every refit runs (no short cut at the first one refused)
+            let kept: Vec<bool> = refits
+                .map(|(model, (w, gram))| {
+                    let rows = refit_rows.clone();
+                    search::refit_from_gram(model, &problem, gram, columns, &terms, rows, *w)
+                })
+                .collect();
+            whole && kept.into_iter().all(|ok| ok)
         },
     );
     let e = e?;
@@ -560,52 +572,6 @@ pub fn fit_multi(
         samples: e.len(),
         refitted,
     })
-}
-
-/// What the winners of the modes are refitted from ([`search::refit_from_gram`]).
-struct Refit<'a> {
-    problem: &'a Problem,
-    columns: Columns<'a>,
-    terms: &'a TermColumns,
-    /// Every mode's row weights.
-    weights: &'a [Option<&'a [f64]>],
-}
-
-impl Refit<'_> {
-    /// Refits each mode's winner on `rows` from its Gram matrix `grams[m]` of the fitting rows,
-    /// plus `tail[m]`, that of the rows held out for validation, when they were (so, on the
-    /// whole record); whether every refit was kept.
-    fn modes(
-        &self,
-        winners: &mut [LocalModel],
-        grams: &[Gram],
-        rows: Rows<usize>,
-        tail: Option<&[Gram]>,
-    ) -> bool {
-        let Self {
-            problem,
-            columns,
-            terms,
-            weights,
-        } = *self;
-        let summed: Vec<Gram>;
-        let grams = match tail {
-            Some(tail) => {
-                summed = grams.iter().zip(tail).map(|(a, b)| a.add(b)).collect();
-                &summed
-            }
-            None => grams,
-        };
-        winners
-            .par_iter_mut()
-            .zip(weights.par_iter().zip(grams))
-            .map(|(model, (w, gram))| {
-                search::refit_from_gram(model, problem, gram, columns, terms, rows.clone(), *w)
-            })
-            .collect::<Vec<bool>>()
-            .into_iter()
-            .all(|ok| ok)
-    }
 }
 
 /// The free-run errors of the mixed output (9) on the validation columns `val_cols` from row
