@@ -401,23 +401,21 @@ impl LocalModel {
         let terms = self.control_terms();
         let mut b = vec![0.0; self.structure.p + 1];
         rows.find(|&k| {
-            self.control_polynomial(&terms, columns, k, &mut b);
-            !(b[0] != 0.0 && b[0].is_finite() && {
-                let a: Vec<f64> = b[1..].iter().map(|bj| -bj / b[0]).collect();
-                roots_inside_unit_circle(&a)
-            })
+            self.control_polynomial(&terms, columns, k, &mut b)
+                .is_none_or(|a| !roots_inside_unit_circle(&a))
         })
     }
 
     /// The coefficients `b_0 … b_p` of the control polynomial at row `k` into `b`, from the
-    /// model's [`LocalModel::control_terms`].
+    /// model's [`LocalModel::control_terms`], and those of `B(z)/b_0 = z^p − a_1 z^{p−1} − …`,
+    /// `a_j = −b_j/b_0` (`None` where `b_0` is 0 or not finite: no zeros to find).
     fn control_polynomial(
         &self,
         terms: &[(usize, &Monomial, usize, f64)],
         columns: &[&[f64]],
         k: usize,
         b: &mut [f64],
-    ) {
+    ) -> Option<Vec<f64>> {
         b.fill(0.0);
         for &(j, m, lag, t) in terms {
             let at = k - lag;
@@ -426,6 +424,7 @@ impl LocalModel {
                 *bj += t * others;
             }
         }
+        (b[0] != 0.0 && b[0].is_finite()).then(|| b[1..].iter().map(|bj| -bj / b[0]).collect())
     }
 
     /// The terms of θ holding the control to the first power at a lag of at least `nk`, in θ's
@@ -453,13 +452,10 @@ impl LocalModel {
         k: usize,
     ) -> Vec<f64> {
         let mut b = vec![0.0; self.structure.p + 1];
-        self.control_polynomial(terms, columns, k, &mut b);
-        if b[0] == 0.0 || !b[0].is_finite() {
-            return vec![f64::INFINITY];
+        match self.control_polynomial(terms, columns, k, &mut b) {
+            Some(a) => characteristic_root_moduli(&a),
+            None => vec![f64::INFINITY],
         }
-        // zeros of B(z)/b_0 = z^p − a_1 z^{p−1} − … with a_j = −b_j/b_0
-        let a: Vec<f64> = b[1..].iter().map(|bj| -bj / b[0]).collect();
-        characteristic_root_moduli(&a)
     }
 }
 
