@@ -98,9 +98,16 @@ impl Columns<'_> {
     /// Fills `out[(r, c)]` with regressor `c` (and, in the last column, the output) at row
     /// `rows[r]` (`out` has `rows.len()` rows). An autoregressive regressor is read from the
     /// output column and a term held in `terms` (evaluated on these columns) from there, at
-    /// `k − lag`; the others are evaluated.
+    /// `k − lag`, a run of consecutive rows as one slice; the others are evaluated.
     fn fill(&self, regs: &[Regressor], rows: &[usize], terms: &TermColumns, out: &mut Mat<f64>) {
         let y = self.columns[0];
+        // (position in `rows`, first row) of each run of consecutive rows
+        let mut runs: Vec<(usize, usize)> = Vec::new();
+        for (i, &k) in rows.iter().enumerate() {
+            if i == 0 || rows[i - 1] + 1 != k {
+                runs.push((i, k));
+            }
+        }
         for (c, reg) in regs.iter().enumerate() {
             let col = out.col_as_slice_mut(c);
             let held = match *reg {
@@ -114,8 +121,9 @@ impl Columns<'_> {
             };
             match held {
                 Some((t, lag)) => {
-                    for (v, &k) in col.iter_mut().zip(rows) {
-                        *v = t[k - lag];
+                    for (r, &(i, k)) in runs.iter().enumerate() {
+                        let end = runs.get(r + 1).map_or(rows.len(), |next| next.0);
+                        col[i..end].copy_from_slice(&t[k - lag..k - lag + end - i]);
                     }
                 }
                 None => {
@@ -621,21 +629,34 @@ fn residual_products(
             Some(w) => weighted.extend(residual.iter().zip(batch).map(|(r, &b)| r * w[b])),
             None => weighted.extend_from_slice(&residual),
         }
-        for (j, g) in gradient.iter_mut().enumerate() {
-            *g += chunk
-                .col_as_slice(j)
-                .iter()
-                .zip(&weighted)
-                .map(|(v, r)| v * r)
-                .sum::<f64>();
-        }
-        rss += residual
-            .iter()
-            .zip(&weighted)
-            .map(|(r, w)| r * w)
-            .sum::<f64>();
+        add_dots(|j| chunk.col_as_slice(j), &weighted, &mut gradient);
+        add_dots(|_| &residual, &weighted, std::slice::from_mut(&mut rss));
     });
     (gradient, rss)
+}
+
+/// Sums in flight at once in [`add_dots`].
+const LANES: usize = 4;
+
+/// `out[j] += Σ_r column(j)[r] · w[r]` for every `j`, each sum taken in row order from `−0.0`
+/// (the bits of `zip(..).map(..).sum::<f64>()`), [`LANES`] columns per pass over the rows so that
+/// as many independent sums are in flight: one sequential sum waits on each addition's latency.
+fn add_dots<'a>(column: impl Fn(usize) -> &'a [f64], w: &[f64], out: &mut [f64]) {
+    for (block, sums) in out.chunks_mut(LANES).enumerate() {
+        let first = block * LANES;
+        // a short last block repeats its last column in the unused lanes
+        let cols: [&[f64]; LANES] =
+            std::array::from_fn(|l| &column(first + l.min(sums.len() - 1))[..w.len()]);
+        let mut acc = [-0.0; LANES];
+        for (r, wr) in w.iter().enumerate() {
+            for (a, c) in acc.iter_mut().zip(&cols) {
+                *a += c[r] * wr;
+            }
+        }
+        for (o, a) in sums.iter_mut().zip(acc) {
+            *o += a;
+        }
+    }
 }
 
 /// Calls `f(batch, chunk)` for the rows `rows` of positive weight (from the largest lag of
@@ -695,6 +716,29 @@ mod tests {
             .wrapping_mul(6364136223846793005)
             .wrapping_add(1442695040888963407);
         ((*seed >> 11) as f64 / (1u64 << 53) as f64) - 0.5
+    }
+
+    /// Lane sums are the sequential sums to the bit, for every count of columns around the lanes.
+    #[test]
+    fn lane_dots_are_sequential_sums() {
+        let mut s = 11;
+        let w: Vec<f64> = (0..1000).map(|_| lcg(&mut s)).collect();
+        for k in 0..=2 * LANES + 1 {
+            let cols: Vec<Vec<f64>> = (0..k)
+                .map(|_| (0..1000).map(|_| 1e3 * lcg(&mut s)).collect())
+                .collect();
+            let start: Vec<f64> = (0..k).map(|_| lcg(&mut s)).collect();
+            let mut out = start.clone();
+            add_dots(|j| &cols[j], &w, &mut out);
+            for ((o, c), s0) in out.iter().zip(&cols).zip(&start) {
+                let sequential = c.iter().zip(&w).map(|(a, b)| a * b).sum::<f64>();
+                assert_eq!(o.to_bits(), (s0 + sequential).to_bits());
+            }
+        }
+        // an all-negative-zero sum stays −0.0, as `sum` gives it
+        let mut out = [-0.0];
+        add_dots(|_| &[-0.0, 0.0][..], &[1.0, -1.0], &mut out);
+        assert_eq!(out[0].to_bits(), (-0.0f64).to_bits());
     }
 
     /// Weighted Grams over many tasks: the plain sums, and bit for bit the same with one thread
