@@ -16,6 +16,7 @@
 //!   and the multiple-model fit its modes this way, from their Grams.
 
 use std::ops::Range;
+use std::sync::OnceLock;
 
 use faer::dyn_stack::{MemBuffer, MemStack};
 use faer::linalg::matmul::matmul;
@@ -476,72 +477,200 @@ pub fn qr_fit_with(
     rows: Range<usize>,
     weights: Option<&[f64]>,
 ) -> Result<Solution, FitError> {
-    let k = regs.len();
-    let d = k + 1;
-    let rows = rows.start.max(largest_lag(regs))..rows.end;
-    let nrows = rows.end.saturating_sub(rows.start);
-    if nrows < k {
-        return Err(FitError::TooFewRows {
-            rows: nrows,
-            params: k,
-        });
-    }
-    // [R; chunk]: the R factor of the rows so far (`top` rows, upper triangular) above the next
-    // chunk, factored in place
-    let mut stacked = Mat::<f64>::zeros(d + CHUNK, d);
-    let mut top = 0;
-    let mut norms = vec![0.0; d];
-    let mut roots = Vec::with_capacity(CHUNK);
-    for_each_chunk(regs, data, terms, rows, weights, |batch, chunk| {
-        if let Some(w) = weights {
-            roots.clear();
-            roots.extend(batch.iter().map(|&k| w[k].sqrt()));
-            for c in 0..d {
-                for (v, r) in chunk.col_as_slice_mut(c).iter_mut().zip(&roots) {
-                    *v *= r;
+    let all: Vec<usize> = (0..regs.len()).collect();
+    QrFactor::new(regs, data, terms, rows, weights).solve(&all)
+}
+
+/// The triangular factor `R` of `[Φ | Y]` over some rows (weighted rows scaled by `√w`), from a
+/// streaming Householder QR (chunk by chunk, memory independent of the number of rows), and the
+/// norms of its columns. Any subset `S` of the regressors is fitted from it as from a QR of its
+/// own columns: `Φ_S = Q R[:, S]` with `Q` orthogonal, so `‖Y − Φ_S θ‖ = ‖R[:, y] − R[:, S] θ‖`,
+/// a problem of `d` rows ([`QrFactor::solve`]).
+#[derive(Debug, Clone)]
+pub struct QrFactor {
+    /// `R` (upper triangular, `min(rows, d)` rows, `d` = regressors + 1 columns).
+    r: Mat<f64>,
+    /// `‖φ_i‖²` of every column (weighted).
+    norms: Vec<f64>,
+    /// Rows factored.
+    rows: usize,
+}
+
+impl QrFactor {
+    /// The factor of the regressors `regs` and the output over `rows` (from their largest lag;
+    /// rows of weight 0 skipped), the terms held in `terms` read from there.
+    pub fn new(
+        regs: &[Regressor],
+        data: Columns<'_>,
+        terms: &TermColumns,
+        rows: Range<usize>,
+        weights: Option<&[f64]>,
+    ) -> Self {
+        let d = regs.len() + 1;
+        let rows = rows.start.max(largest_lag(regs))..rows.end;
+        let nrows = rows.end.saturating_sub(rows.start);
+        // [R; chunk]: the R factor of the rows so far (`top` rows, upper triangular) above the
+        // next chunk, factored in place
+        let mut stacked = Mat::<f64>::zeros(d + CHUNK, d);
+        let mut top = 0;
+        let mut norms = vec![0.0; d];
+        let mut roots = Vec::with_capacity(CHUNK);
+        for_each_chunk(regs, data, terms, rows, weights, |batch, chunk| {
+            if let Some(w) = weights {
+                roots.clear();
+                roots.extend(batch.iter().map(|&k| w[k].sqrt()));
+                for c in 0..d {
+                    for (v, r) in chunk.col_as_slice_mut(c).iter_mut().zip(&roots) {
+                        *v *= r;
+                    }
                 }
             }
+            for (c, norm) in norms.iter_mut().enumerate() {
+                *norm += chunk.col_as_slice(c).iter().map(|v| v * v).sum::<f64>();
+            }
+            let m = top + batch.len();
+            stacked
+                .as_mut()
+                .submatrix_mut(top, 0, batch.len(), d)
+                .copy_from(&*chunk);
+            householder_in_place(stacked.as_mut().subrows_mut(0, m));
+            top = m.min(d);
+            // keep R, clear the Householder vectors below its diagonal
+            for j in 0..d {
+                for i in j + 1..top {
+                    stacked[(i, j)] = 0.0;
+                }
+            }
+        });
+        Self {
+            r: stacked.as_ref().subrows(0, top).to_owned(),
+            norms,
+            rows: nrows,
         }
-        for (c, norm) in norms.iter_mut().enumerate() {
-            *norm += chunk.col_as_slice(c).iter().map(|v| v * v).sum::<f64>();
+    }
+
+    /// Least squares (4) for the regressors at positions `subset` of the factored set: `R[:, S]`
+    /// and `R[:, y]` factored again (not needed when `S` is the whole set, in order), then back
+    /// substitution. A regressor with `|R_ii| < QR_RANK_TOL ‖φ_i‖` is
+    /// [`FitError::Collinear`] (position in `subset`).
+    ///
+    /// ```
+    /// use mmnarx::identify::fit::{qr_fit, Columns, QrFactor};
+    /// use mmnarx::identify::model::TermColumns;
+    /// use mmnarx::identify::regressors::{dictionary, Regressor};
+    /// // y(k) = 0.5 y(k-1) + u(k-1); the factor of [y(k-1), u(k), u(k-1)] fits any two of them
+    /// let u = [1.0, 0.0, 2.0, -1.0, 0.5, 1.5, -0.5];
+    /// let mut y = vec![0.3; 7];
+    /// for k in 1..7 { y[k] = 0.5 * y[k - 1] + u[k - 1]; }
+    /// let cols: Vec<&[f64]> = vec![&y, &u];
+    /// let dict = dictionary(&[1], 1);
+    /// let data = Columns { dict: &dict, columns: &cols };
+    /// let regs = [
+    ///     Regressor::Autoregressive { lag: 1 },
+    ///     Regressor::Term { term: 0, lag: 0 },
+    ///     Regressor::Term { term: 0, lag: 1 },
+    /// ];
+    /// let factor = QrFactor::new(&regs, data, &TermColumns::default(), 1..7, None);
+    /// let s = factor.solve(&[0, 2])?;
+    /// assert!((s.theta[0] - 0.5).abs() < 1e-12 && (s.theta[1] - 1.0).abs() < 1e-12);
+    /// let own = qr_fit(&[regs[0], regs[2]], data, 1..7, None)?;
+    /// assert!((own.theta[1] - s.theta[1]).abs() < 1e-12);
+    /// # Ok::<(), mmnarx::identify::fit::FitError>(())
+    /// ```
+    pub fn solve(&self, subset: &[usize]) -> Result<Solution, FitError> {
+        let k = subset.len();
+        let (top, d) = self.r.shape();
+        let too_few = FitError::TooFewRows {
+            rows: self.rows,
+            params: k,
+        };
+        if self.rows < k {
+            return Err(too_few);
         }
-        let m = top + batch.len();
-        stacked
-            .as_mut()
-            .submatrix_mut(top, 0, batch.len(), d)
-            .copy_from(&*chunk);
-        householder_in_place(stacked.as_mut().subrows_mut(0, m));
-        top = m.min(d);
-        // keep R, clear the Householder vectors below its diagonal
-        for j in 0..d {
-            for i in j + 1..top {
-                stacked[(i, j)] = 0.0;
+        let whole = k + 1 == d && subset.iter().enumerate().all(|(i, &s)| i == s);
+        let reduced;
+        let r_acc = if whole {
+            self.r.as_ref()
+        } else {
+            let mut a = Mat::<f64>::zeros(top, k + 1);
+            for (j, &s) in subset.iter().chain(&[d - 1]).enumerate() {
+                a.col_as_slice_mut(j)
+                    .copy_from_slice(self.r.col_as_slice(s));
+            }
+            householder_in_place(a.as_mut());
+            let m = top.min(k + 1);
+            reduced = Mat::<f64>::from_fn(m, k + 1, |i, j| if i <= j { a[(i, j)] } else { 0.0 });
+            reduced.as_ref()
+        };
+        if r_acc.nrows() < k + 1 {
+            return Err(too_few);
+        }
+        for (i, &s) in subset.iter().enumerate() {
+            let norm = self.norms[s];
+            if norm == 0.0 || r_acc[(i, i)].abs() < QR_RANK_TOL * norm.sqrt() {
+                return Err(FitError::Collinear { index: i });
             }
         }
-    });
-    let r_acc = stacked.as_ref().subrows(0, top);
-    if r_acc.nrows() < d {
-        return Err(FitError::TooFewRows {
-            rows: nrows,
-            params: k,
-        });
+        // back substitution R θ = R[:, y]
+        let mut theta = vec![0.0; k];
+        for i in (0..k).rev() {
+            let mut s = r_acc[(i, k)];
+            for (j, t) in theta.iter().enumerate().skip(i + 1) {
+                s -= r_acc[(i, j)] * t;
+            }
+            theta[i] = s / r_acc[(i, i)];
+        }
+        let rss = r_acc[(k, k)] * r_acc[(k, k)];
+        Ok(Solution { theta, rss })
     }
-    for (i, norm) in norms.iter().enumerate().take(k) {
-        if *norm == 0.0 || r_acc[(i, i)].abs() < QR_RANK_TOL * norm.sqrt() {
-            return Err(FitError::Collinear { index: i });
+}
+
+/// The [`QrFactor`] of a regressor set over given rows, computed on first use and shared after:
+/// the QR fallback of a search's candidates that are too ill-conditioned for the Gram route
+/// ([`Problem::fit_with`](super::search::Problem::fit_with)), one factorisation of the whole
+/// set instead of one QR over the data per such candidate. The factorisation itself is
+/// sequential, so that parallel candidates may wait on it.
+#[derive(Debug)]
+pub struct LazyQr<'a> {
+    regs: &'a [Regressor],
+    data: Columns<'a>,
+    terms: &'a TermColumns,
+    rows: Range<usize>,
+    weights: Option<&'a [f64]>,
+    factor: OnceLock<QrFactor>,
+}
+
+impl<'a> LazyQr<'a> {
+    /// The factor of `regs` (with the output) over `rows` with `weights`, not computed yet.
+    pub fn new(
+        regs: &'a [Regressor],
+        data: Columns<'a>,
+        terms: &'a TermColumns,
+        rows: Range<usize>,
+        weights: Option<&'a [f64]>,
+    ) -> Self {
+        Self {
+            regs,
+            data,
+            terms,
+            rows,
+            weights,
+            factor: OnceLock::new(),
         }
     }
-    // back substitution R θ = R[:, y]
-    let mut theta = vec![0.0; k];
-    for i in (0..k).rev() {
-        let mut s = r_acc[(i, k)];
-        for (j, t) in theta.iter().enumerate().skip(i + 1) {
-            s -= r_acc[(i, j)] * t;
-        }
-        theta[i] = s / r_acc[(i, i)];
+
+    /// The factor, computed by the first call.
+    pub fn get(&self) -> &QrFactor {
+        self.factor.get_or_init(|| {
+            QrFactor::new(
+                self.regs,
+                self.data,
+                self.terms,
+                self.rows.clone(),
+                self.weights,
+            )
+        })
     }
-    let rss = r_acc[(k, k)] * r_acc[(k, k)];
-    Ok(Solution { theta, rss })
 }
 
 /// The largest condition number of the scaled normal matrix `A` ([`solve_gram`]) for which
@@ -896,6 +1025,74 @@ mod tests {
             solve_gram(&g0[0], &[0]),
             Err(FitError::Collinear { index: 0 })
         );
+    }
+
+    /// The factor of a larger set fits each subset (any order, not a prefix) as a QR of the
+    /// subset's own columns does, including one the Gram route refuses; a repeated column is
+    /// collinear at its position in the subset, and too few rows are reported.
+    #[test]
+    fn factor_of_a_larger_set_fits_subsets_as_their_own_qr() {
+        let n = 3000;
+        let mut s = 5;
+        let u: Vec<f64> = (0..n).map(|_| lcg(&mut s)).collect();
+        // v = u + 1e-7 noise: u and v together are collinear in Gram form, not for QR
+        let v: Vec<f64> = u.iter().map(|a| a + 1e-7 * lcg(&mut s)).collect();
+        let mut y = vec![0.0; n];
+        for k in 1..n {
+            y[k] = 0.5 * y[k - 1] + u[k - 1] - 0.5 * v[k - 1] + 0.2 * u[k] + 0.01 * lcg(&mut s);
+        }
+        let w: Vec<f64> = (0..n).map(|k| (k % 5) as f64 / 4.0).collect();
+        let cols: Vec<&[f64]> = vec![&y, &u, &v];
+        let dict = dictionary(&[1, 2], 1); // u, v
+        let regs = [
+            Regressor::Autoregressive { lag: 1 },
+            Regressor::Intercept,
+            Regressor::Term { term: 0, lag: 1 },
+            Regressor::Term { term: 1, lag: 1 },
+            Regressor::Term { term: 0, lag: 0 },
+            Regressor::Term { term: 1, lag: 0 },
+        ];
+        let data = Columns {
+            dict: &dict,
+            columns: &cols,
+        };
+        let terms = TermColumns::new(&cols, &dict);
+        let factor = QrFactor::new(&regs, data, &terms, 1..n, Some(&w));
+        let g = grams(&regs, data, 1..n, &[Some(&w)]).remove(0);
+        assert!(matches!(
+            solve_gram(&g, &[0, 2, 3]),
+            Err(FitError::Collinear { .. })
+        ));
+        for (subset, tol) in [
+            (vec![0, 2, 3], 1e-6),
+            (vec![3, 0, 2], 1e-6),
+            (vec![4, 1, 0, 2], 1e-10),
+            (vec![5], 1e-10),
+        ] {
+            let own: Vec<Regressor> = subset.iter().map(|&i| regs[i]).collect();
+            let expected = qr_fit(&own, data, 1..n, Some(&w)).unwrap();
+            let got = factor.solve(&subset).unwrap();
+            for (a, b) in got.theta.iter().zip(&expected.theta) {
+                assert!(
+                    (a - b).abs() <= tol * b.abs().max(1.0),
+                    "{subset:?}: {a} vs {b}"
+                );
+            }
+            assert!((got.rss - expected.rss).abs() < 1e-9 * expected.rss);
+        }
+        // the whole set in order is the QR fit itself, to the bit
+        let whole = qr_fit(&regs, data, 1..n, Some(&w)).unwrap();
+        assert_eq!(factor.solve(&[0, 1, 2, 3, 4, 5]).unwrap(), whole);
+        assert_eq!(
+            factor.solve(&[2, 4, 2]),
+            Err(FitError::Collinear { index: 2 })
+        );
+        let short = QrFactor::new(&regs, data, &terms, 1..4, None);
+        assert_eq!(
+            short.solve(&[0, 1, 2, 4]),
+            Err(FitError::TooFewRows { rows: 3, params: 4 })
+        );
+        assert!(short.solve(&[0, 4]).is_ok());
     }
 
     /// A noisy weighted regression on `u, x` with `x ∈ [0.5, 1)`: its powers `x, x², x³` are

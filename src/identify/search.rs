@@ -16,7 +16,7 @@ use serde::Serialize;
 
 use super::IdentifyError;
 use super::data::Dataset;
-use super::fit::{self, Columns, FitError, Gram};
+use super::fit::{self, Columns, FitError, Gram, LazyQr};
 use super::metrics::{self, KappaWeights};
 use super::model::{ErrorKind, Indices, LocalModel, Range, TermColumns};
 use super::regressors::{MAX_LAG, Monomial, Regressor, Role, Signal, Structure, dictionary_within};
@@ -474,18 +474,11 @@ impl Problem {
         }
     }
 
-    /// Fits structure `s` from the Gram sub-block, falling back to a QR fit on `rows` of `data`
-    /// (with `weights`) when the block is too ill-conditioned for Cholesky. A regressor that is
-    /// collinear even for QR is named.
-    pub fn fit(
-        &self,
-        s: &Structure,
-        gram: &Gram,
-        data: Columns<'_>,
-        rows: Rows<usize>,
-        weights: Option<&[f64]>,
-    ) -> Result<Vec<f64>, String> {
-        self.fit_with(s, &self.prefix(s), gram, data, rows, weights)
+    /// Fits structure `s` from the Gram sub-block, falling back to a QR fit ([`LazyQr`]: the
+    /// factor of the full set on the Gram's rows, with its weights) when the block is too
+    /// ill-conditioned for Cholesky. A regressor that is collinear even for QR is named.
+    pub fn fit(&self, s: &Structure, gram: &Gram, qr: &LazyQr<'_>) -> Result<Vec<f64>, String> {
+        self.fit_with(s, &self.prefix(s), gram, qr)
     }
 
     /// [`Problem::fit`] for orders `s` with the dictionary terms `terms`
@@ -495,31 +488,26 @@ impl Problem {
         s: &Structure,
         terms: &[usize],
         gram: &Gram,
-        data: Columns<'_>,
-        rows: Rows<usize>,
-        weights: Option<&[f64]>,
+        qr: &LazyQr<'_>,
     ) -> Result<Vec<f64>, String> {
         let subset = self.subset_with(s, terms).ok_or_else(|| {
             format!("structure {s:?} with terms {terms:?} is not a candidate of this problem")
         })?;
+        let too_few = |rows, params| format!("{rows} rows for {params} parameters");
         match fit::solve_gram(gram, &subset) {
             Ok(sol) => Ok(sol.theta),
-            Err(FitError::TooFewRows { rows, params }) => {
-                Err(format!("{rows} rows for {params} parameters"))
-            }
-            Err(FitError::Collinear { .. }) => {
-                let regs = s.regressors_with(&self.dictionary, terms);
-                fit::qr_fit(&regs, data, rows, weights)
-                    .map(|sol| sol.theta)
-                    .map_err(|e| match e {
-                        FitError::Collinear { index } => regs
-                            .get(index)
-                            .map_or_else(String::new, |r| r.name(&self.signals, &self.dictionary)),
-                        FitError::TooFewRows { rows, params } => {
-                            format!("{rows} rows for {params} parameters")
-                        }
-                    })
-            }
+            Err(FitError::TooFewRows { rows, params }) => Err(too_few(rows, params)),
+            Err(FitError::Collinear { .. }) => qr
+                .get()
+                .solve(&subset)
+                .map(|sol| sol.theta)
+                .map_err(|e| match e {
+                    FitError::Collinear { index } => s
+                        .regressors_with(&self.dictionary, terms)
+                        .get(index)
+                        .map_or_else(String::new, |r| r.name(&self.signals, &self.dictionary)),
+                    FitError::TooFewRows { rows, params } => too_few(rows, params),
+                }),
         }
     }
 }
@@ -977,13 +965,13 @@ fn run_search(
     );
     let ranges = ranges(&cols);
     let control_rows = control_rows(spec.invertible, fit_rows.clone(), None);
+    let qr = LazyQr::new(&problem.full, columns, &terms, fit_rows.clone(), None);
     let scoring = Scoring {
         fit: Fitting {
             problem: &problem,
             gram: &gram,
+            qr: &qr,
             columns,
-            rows: fit_rows.clone(),
-            weights: None,
             ranges: &ranges,
             spec,
             control_rows: &control_rows,
@@ -1204,7 +1192,8 @@ fn keep_if_stable(model: &mut LocalModel, sol: Result<fit::Solution, FitError>) 
 ///
 /// ```
 /// use mmnarx::identify::data::Dataset;
-/// use mmnarx::identify::fit::{self, Columns};
+/// use mmnarx::identify::fit::{self, Columns, LazyQr};
+/// use mmnarx::identify::model::TermColumns;
 /// use mmnarx::identify::search::{self, Fitting, Greedy, OrderRange, Problem, SearchSpec, Status};
 /// // y(k) = 0.5 y(k-1) + 0.1 u(k-1) + 0.4 x(k-1)²: x² is the 4th of d_f = u, x, u·x, x²
 /// let u: Vec<f64> = (0..300).map(|k| ((k * 7919 % 13) as f64 - 6.0) / 6.0).collect();
@@ -1222,10 +1211,12 @@ fn keep_if_stable(model: &mut LocalModel, sol: Result<fit::Solution, FitError>) 
 /// let columns = Columns { dict: &problem.dictionary, columns: &cols };
 /// let rows = problem.lag..300;
 /// let gram = fit::grams(&problem.full, columns, rows.clone(), &[None]).remove(0);
+/// let terms = TermColumns::new(&cols, &problem.dictionary);
+/// let qr = LazyQr::new(&problem.full, columns, &terms, rows.clone(), None);
 /// let ranges = search::ranges(&cols);
 /// let control_rows = search::control_rows(spec.invertible, rows.clone(), None);
 /// let fitting = Fitting {
-///     problem: &problem, gram: &gram, columns, rows, weights: None, ranges: &ranges, spec: &spec,
+///     problem: &problem, gram: &gram, qr: &qr, columns, ranges: &ranges, spec: &spec,
 ///     control_rows: &control_rows,
 /// };
 /// let errors = |m: &_| search::model_errors(m, &cols, 1, spec.error).into();
@@ -1243,14 +1234,13 @@ fn keep_if_stable(model: &mut LocalModel, sol: Result<fit::Solution, FitError>) 
 pub struct Fitting<'a> {
     /// The candidates' problem.
     pub problem: &'a Problem,
-    /// The Gram matrix of [`Problem::full`] on `rows` (with `weights`).
+    /// The Gram matrix of [`Problem::full`] on the fitting rows (with the fit's weights).
     pub gram: &'a Gram,
-    /// The dictionary and the signal columns, for the QR fallback.
+    /// The QR factor of [`Problem::full`] on the same rows with the same weights, for the
+    /// candidates too ill-conditioned for the Gram route.
+    pub qr: &'a LazyQr<'a>,
+    /// The dictionary and the signal columns (the invertibility check reads them).
     pub columns: Columns<'a>,
-    /// The fitting rows.
-    pub rows: Rows<usize>,
-    /// Row weights of the Gram matrix, `None` for all 1.
-    pub weights: Option<&'a [f64]>,
     /// Training ranges of the signals, stored in the models.
     pub ranges: &'a [Range],
     /// κ weights, error kind and the invertibility check.
@@ -1337,9 +1327,8 @@ impl Fitting<'_> {
         let Fitting {
             problem,
             gram,
+            qr,
             columns,
-            ref rows,
-            weights,
             ranges,
             spec,
             control_rows,
@@ -1358,7 +1347,7 @@ impl Fitting<'_> {
             status: Status::Scored,
             terms: names,
         };
-        match problem.fit_with(s, terms, gram, columns, rows.clone(), weights) {
+        match problem.fit_with(s, terms, gram, qr) {
             Err(term) => {
                 entry.status = Status::Collinear(term);
                 (entry, None)
@@ -1499,10 +1488,16 @@ mod tests {
             let data = Columns { dict: &problem.dictionary, columns: &cols };
             let rows = problem.lag..600;
             let gram = fit::grams(&problem.full, data, rows.clone(), &[None]).remove(0);
-            let est = problem.fit(&structure, &gram, data, rows.clone(), None).unwrap();
+            let terms = TermColumns::default();
+            let lazy = LazyQr::new(&problem.full, data, &terms, rows.clone(), None);
+            let est = problem.fit(&structure, &gram, &lazy).unwrap();
             let qr = fit::qr_fit(&regs, data, rows, None).unwrap().theta;
+            // the candidate from the factor of the full set, as from its own QR
+            let subset = problem.subset_with(&structure, &problem.prefix(&structure)).unwrap();
+            let from_full = lazy.get().solve(&subset).unwrap().theta;
             for i in 0..theta.len() {
                 prop_assert!((qr[i] - theta[i]).abs() < 1e-8, "QR θ{i}: {} vs {}", qr[i], theta[i]);
+                prop_assert!((from_full[i] - qr[i]).abs() < 1e-9, "full-set QR θ{i}");
                 prop_assert!((est[i] - theta[i]).abs() < 1e-6, "Gram θ{i}: {} vs {}", est[i], theta[i]);
             }
         }

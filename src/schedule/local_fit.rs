@@ -34,7 +34,7 @@ use super::refine::RefineError;
 use super::split;
 use crate::identify::IdentifyError;
 use crate::identify::data::Dataset;
-use crate::identify::fit::{self, Columns, Gram};
+use crate::identify::fit::{self, Columns, Gram, LazyQr};
 use crate::identify::metrics;
 use crate::identify::model::{LocalModel, TermColumns};
 use crate::identify::regressors::Structure;
@@ -455,6 +455,10 @@ pub fn fit_multi(
         .iter()
         .map(|w| search::control_rows(spec.invertible, fit_rows.clone(), Some(w)))
         .collect();
+    let qrs: Vec<LazyQr> = weights
+        .iter()
+        .map(|w| LazyQr::new(&problem.full, columns, &terms, fit_rows.clone(), Some(w)))
+        .collect();
     let jobs: Vec<(usize, &Structure)> = (0..weights.len())
         .flat_map(|m| candidates.iter().map(move |s| (m, s)))
         .collect();
@@ -464,9 +468,8 @@ pub fn fit_multi(
             let fitting = Fitting {
                 problem: &problem,
                 gram: &grams[m],
+                qr: &qrs[m],
                 columns,
-                rows: fit_rows.clone(),
-                weights: Some(&weights[m]),
                 ranges: &ranges,
                 spec,
                 control_rows: &control_rows[m],
