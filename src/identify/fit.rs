@@ -9,7 +9,9 @@
 //!   the structure search screens candidates with: O(d³) per candidate.
 //! * [`qr_fit`] fits one regressor set directly from the data with a streaming Householder QR of
 //!   `[Φ | Y]` (the `R` factor is updated chunk by chunk), which keeps the accuracy of an
-//!   orthogonal factorisation for ill-conditioned polynomial regressors.
+//!   orthogonal factorisation for ill-conditioned polynomial regressors. [`QrFactor`] is that
+//!   factor for a whole regressor set: any subset is fitted from it without touching the data
+//!   again, which is how a search refits the candidates the Gram route refuses ([`LazyQr`]).
 //! * [`refined_fit`] solves from a Gram matrix that is already there and refines the solution
 //!   against the data (iterative refinement) when the block is well conditioned, reaching the QR
 //!   fit's parameters to rounding; otherwise it is [`qr_fit_with`]. The search refits its winner
