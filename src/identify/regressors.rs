@@ -96,14 +96,29 @@ impl Monomial {
     /// assert_eq!(m.column(&[&y, &u, &x]), vec![20.0, -9.0]);
     /// ```
     pub fn column(&self, columns: &[&[f64]]) -> Vec<f64> {
+        let mut out = Vec::new();
+        self.column_into(columns, &mut out);
+        out
+    }
+
+    /// [`Monomial::column`] into `out` (resized to the rows of `columns`), reusing its memory.
+    ///
+    /// ```
+    /// use mmnarx::identify::regressors::Monomial;
+    /// let m = Monomial { factors: vec![(0, 2)] }; // y²
+    /// let mut out = vec![7.0; 5];
+    /// m.column_into(&[&[3.0, -1.0]], &mut out);
+    /// assert_eq!(out, [9.0, 1.0]);
+    /// ```
+    pub fn column_into(&self, columns: &[&[f64]], out: &mut Vec<f64>) {
         let rows = columns.first().map_or(0, |c| c.len());
-        let mut out = vec![1.0; rows];
+        out.clear();
+        out.resize(rows, 1.0);
         for &(s, pw) in &self.factors {
             for (o, x) in out.iter_mut().zip(columns[s]) {
                 *o *= power(*x, pw);
             }
         }
-        out
     }
 
     /// Readable name at a lag: `u(k-2)*map(k-2)^2`.

@@ -284,15 +284,22 @@ pub fn refine(
     let mut iterations = 0;
     let mut slow = 0;
     let mut information = Vec::new();
+    let mut work = Workspace::default();
     while iterations < settings.iterations && total > 0.0 {
         iterations += 1;
-        let jac = jacobian(&model.with_parameters(&theta)?, columns, start, &sim)?;
+        let jac = jacobian(
+            &model.with_parameters(&theta)?,
+            columns,
+            start,
+            &sim,
+            &mut work,
+        )?;
         let residual: Vec<f64> = y[start..]
             .iter()
             .zip(&sim.y[start..])
             .map(|(a, b)| a - b)
             .collect();
-        let (mut a, mut g) = normal_equations(&jac, &residual, &w);
+        let (mut a, mut g) = normal_equations(jac, &residual, &w);
         information = (0..params).map(|j| a[(j, j)]).collect();
         if let Some(p) = prior {
             for (j, gj) in g.iter_mut().enumerate() {
@@ -331,7 +338,13 @@ pub fn refine(
         }
     }
     if information.is_empty() {
-        let jac = jacobian(&model.with_parameters(&theta)?, columns, start, &sim)?;
+        let jac = jacobian(
+            &model.with_parameters(&theta)?,
+            columns,
+            start,
+            &sim,
+            &mut work,
+        )?;
         information = jac
             .iter()
             .map(|c| c.iter().zip(&w).map(|(v, w)| w * v * v).sum())
@@ -369,27 +382,89 @@ const BLOCK: usize = 1024;
 /// `sim.y` and the weights `sim.weights` it was mixed with, so the Jacobian is that of exactly
 /// the run the cost was taken on.
 ///
-/// Two passes: the gains, row by row (`O(N P)`, blocks of rows in parallel), then each
-/// parameter's recursion (`O(N L)` each, the parameters in parallel): `O(N P L)` in all, against
-/// the `O(N P²)` of one finite-difference free run per parameter.
-fn jacobian(
+/// First every regressor and every output derivative on the rows `start..`, as columns (the
+/// dictionary terms over whole columns with `ŷ` in place of `y`, [`Monomial::column_into`]:
+/// the same values as [`Regressor::value`] per row); then the gains, row by row (blocks of rows
+/// in parallel), from the output-holding regressors only; then each parameter's recursion
+/// (`O(N L)` each, the parameters in parallel): `O(N P L)` in all, against the `O(N P²)` of
+/// one finite-difference free run per parameter. Every column is written into `work`, whose
+/// buffers the iterations of a refinement share.
+fn jacobian<'w>(
     model: &MultiModel,
     columns: &[&[f64]],
     start: usize,
     sim: &Mixed,
-) -> Result<Vec<Vec<f64>>, RefineError> {
+    work: &'w mut Workspace,
+) -> Result<&'w [Vec<f64>], RefineError> {
     let yhat = &sim.y;
     let n = yhat.len();
     let start = start.max(model.max_lag()).min(n);
     let rows = n - start;
     let lags = model.max_lag().max(1);
     let modes = model.modes();
-    let regressors: Vec<Vec<Regressor>> = modes.iter().map(|m| m.regressors()).collect();
     let axes = model.schedule_sources().len();
     let scheduled_on_output = model.output_scheduled();
     let weight = |k: usize, m: usize| sim.weights_row(k).get(m).copied().unwrap_or(0.0);
+    // the signals with the model's own output in place of the measured one
+    let own: Vec<&[f64]> = std::iter::once(yhat.as_slice())
+        .chain(columns.iter().skip(1).copied())
+        .collect();
+    // every dictionary term of every mode on the whole record, with ŷ
+    let Workspace {
+        terms,
+        derivatives,
+        gains,
+        jacobian,
+    } = work;
+    terms.resize_with(modes.len(), Vec::new);
+    terms.par_iter_mut().zip(modes).for_each(|(out, mode)| {
+        out.resize_with(mode.dictionary.len(), Vec::new);
+        for (o, m) in out.iter_mut().zip(&mode.dictionary) {
+            m.column_into(&own, o);
+        }
+    });
+    let owners: Vec<(usize, Regressor, f64)> = modes
+        .iter()
+        .enumerate()
+        .flat_map(|(m, mode)| {
+            mode.regressors()
+                .into_iter()
+                .zip(mode.theta.clone())
+                .map(move |(r, t)| (m, r, t))
+        })
+        .collect();
+    // (mode, ℓ, θ, ∂φ/∂y(k−ℓ) on rows start..: a column of `derivatives`, `None` for 1) of each
+    // output-holding regressor, in θ's order
+    let mut held: Vec<(usize, usize, f64, Option<usize>)> = Vec::new();
+    let mut written = 0;
+    for &(m, r, t) in &owners {
+        if let Regressor::Autoregressive { lag } = r {
+            held.push((m, lag, t, None));
+        } else if written == derivatives.len() {
+            derivatives.push(Vec::new());
+        }
+        if let Some(slot) = derivatives.get_mut(written)
+            && let Some(lag) =
+                output_derivative(&r, &modes[m].dictionary, yhat, columns, start..n, slot)
+        {
+            held.push((m, lag, t, Some(written)));
+            written += 1;
+        }
+    }
+    let (terms, derivatives) = (&*terms, &*derivatives);
+    // φ_{m,r}(k) for k = start.. (the intercept: none, it is 1)
+    let value: Vec<Option<&[f64]>> = owners
+        .iter()
+        .map(|&(m, r, _)| match r {
+            Regressor::Autoregressive { lag } => Some(&yhat[start - lag..n - lag]),
+            Regressor::Term { term, lag } => Some(&terms[m][term][start - lag..n - lag]),
+            Regressor::Intercept => None,
+        })
+        .collect();
+    let phi = |j: usize, i: usize| value[j].map_or(1.0, |c| c[i]);
     // g_ℓ(k), row-major: row k − start holds g_1 … g_L
-    let mut gains = vec![0.0; rows * lags];
+    gains.clear();
+    gains.resize(rows * lags, 0.0);
     gains
         .par_chunks_mut(BLOCK * lags)
         .enumerate()
@@ -397,27 +472,32 @@ fn jacobian(
             let mut slopes = vec![0.0; modes.len()];
             let (mut xs, mut dxs) = (vec![0.0; axes], vec![0.0; axes]);
             for (i, g) in block.chunks_mut(lags).enumerate() {
-                let k = start + b * BLOCK + i;
+                let i = b * BLOCK + i;
+                let k = start + i;
                 if scheduled_on_output {
                     let y_prev = yhat[k.saturating_sub(1)];
                     model.weight_slopes(columns, y_prev, k, &mut xs, &mut dxs, &mut slopes)?;
                 }
-                for (m, (mode, regs)) in modes.iter().zip(&regressors).enumerate() {
+                let mut j = 0;
+                for (m, mode) in modes.iter().enumerate() {
+                    let first = j;
+                    j += mode.theta.len();
                     let (wm, dm) = (weight(k, m), slopes[m]);
                     if wm == 0.0 && dm == 0.0 {
                         continue;
                     }
-                    let mut f = 0.0; // θ_mᵀφ_m(k), needed for the weight slope only
-                    for (r, &t) in regs.iter().zip(&mode.theta) {
-                        if dm != 0.0 {
-                            f += t * r.value(&mode.dictionary, yhat, columns, k);
+                    if wm != 0.0 {
+                        for &(_, lag, t, d) in held.iter().filter(|h| h.0 == m) {
+                            if let Some(gl) = lag.checked_sub(1).and_then(|l| g.get_mut(l)) {
+                                *gl += wm * t * d.map_or(1.0, |d| derivatives[d][i]);
+                            }
                         }
-                        if wm != 0.0
-                            && let Some((lag, d)) =
-                                output_derivative(r, &mode.dictionary, yhat, columns, k)
-                            && let Some(gl) = lag.checked_sub(1).and_then(|l| g.get_mut(l))
-                        {
-                            *gl += wm * t * d;
+                    }
+                    // θ_mᵀφ_m(k), needed for the weight slope only
+                    let mut f = 0.0;
+                    if dm != 0.0 {
+                        for (r, t) in (first..j).zip(&mode.theta) {
+                            f += t * phi(r, i);
                         }
                     }
                     if let Some(g1) = g.first_mut() {
@@ -427,65 +507,73 @@ fn jacobian(
             }
             Ok(())
         })?;
-    let owners: Vec<(usize, Regressor)> = regressors
-        .iter()
-        .enumerate()
-        .flat_map(|(m, regs)| regs.iter().map(move |r| (m, *r)))
-        .collect();
-    Ok(owners
-        .par_iter()
-        .map(|&(m, r)| {
-            let dict = &modes[m].dictionary;
-            let mut col = vec![0.0; rows];
-            for (i, g) in gains.chunks_exact(lags).enumerate() {
-                let k = start + i;
-                let wm = weight(k, m);
-                let direct = if wm == 0.0 {
-                    0.0
-                } else {
-                    wm * r.value(dict, yhat, columns, k)
-                };
-                // Σ_ℓ g_ℓ(k) s_j(k − ℓ) over the lags that reach back no further than `start`
-                let feedback: f64 = g
-                    .iter()
-                    .zip(col[..i].iter().rev())
-                    .map(|(g, s)| g * s)
-                    .sum();
-                col[i] = direct + feedback;
-            }
-            col
-        })
-        .collect())
+    let gains = &*gains;
+    jacobian.resize_with(owners.len(), Vec::new);
+    jacobian.truncate(owners.len());
+    jacobian.par_iter_mut().enumerate().for_each(|(j, col)| {
+        let m = owners[j].0;
+        col.clear();
+        col.resize(rows, 0.0);
+        for (i, g) in gains.chunks_exact(lags).enumerate() {
+            let wm = weight(start + i, m);
+            let direct = if wm == 0.0 { 0.0 } else { wm * phi(j, i) };
+            // Σ_ℓ g_ℓ(k) s_j(k − ℓ) over the lags that reach back no further than `start`
+            let feedback: f64 = g
+                .iter()
+                .zip(col[..i].iter().rev())
+                .map(|(g, s)| g * s)
+                .sum();
+            col[i] = direct + feedback;
+        }
+    });
+    Ok(jacobian)
 }
 
-/// `(ℓ, ∂φ_r(k)/∂y(k−ℓ))` for a regressor that holds the output (at its lag `ℓ`), `None` for
-/// one that does not: 1 for `y(k−ℓ)`, `p y^{p−1} Π(other factors)` at `k − ℓ` for a dictionary
-/// monomial of output power `p`.
+/// The buffers of [`jacobian`], shared by the iterations of a refinement: the Jacobian of a long
+/// record is many columns of its length, and allocating them afresh at every iteration cost
+/// more than filling them (page faults, and the allocator handing the memory back to the
+/// system in between).
+#[derive(Debug, Default)]
+struct Workspace {
+    /// Each mode's dictionary terms on the model's own output.
+    terms: Vec<Vec<Vec<f64>>>,
+    /// The output derivatives of the output-holding dictionary regressors.
+    derivatives: Vec<Vec<f64>>,
+    /// The feedback gains, row-major.
+    gains: Vec<f64>,
+    /// One column per parameter.
+    jacobian: Vec<Vec<f64>>,
+}
+
+/// The lag `ℓ` of a dictionary regressor that holds the output, with `∂φ_r(k)/∂y(k−ℓ) =
+/// p y^{p−1} Π(other factors)` at `k − ℓ` (output power `p`) written into `out` for the rows
+/// `rows`; `None` (and `out` untouched) for any other regressor.
 fn output_derivative(
     r: &Regressor,
     dict: &[Monomial],
     y: &[f64],
     columns: &[&[f64]],
-    k: usize,
-) -> Option<(usize, f64)> {
-    match *r {
-        Regressor::Autoregressive { lag } => Some((lag, 1.0)),
-        Regressor::Term { term, lag } => {
-            let m = dict.get(term)?;
-            let p = m.power_of(0);
-            (p > 0).then(|| {
-                let d = m.factors.iter().fold(1.0, |acc, &(s, pw)| {
-                    if s == 0 {
-                        acc * f64::from(pw) * y[k - lag].powi(pw as i32 - 1)
-                    } else {
-                        acc * columns[s][k - lag].powi(pw as i32)
-                    }
-                });
-                (lag, d)
-            })
+    rows: std::ops::Range<usize>,
+    out: &mut Vec<f64>,
+) -> Option<usize> {
+    let Regressor::Term { term, lag } = *r else {
+        return None;
+    };
+    let m = dict.get(term).filter(|m| m.has_output())?;
+    out.clear();
+    out.resize(rows.len(), 1.0);
+    for &(s, pw) in &m.factors {
+        let source = if s == 0 { y } else { columns[s] };
+        let at = &source[rows.start - lag..rows.end - lag];
+        for (acc, v) in out.iter_mut().zip(at) {
+            *acc = if s == 0 {
+                *acc * f64::from(pw) * v.powi(pw as i32 - 1)
+            } else {
+                *acc * v.powi(pw as i32)
+            };
         }
-        Regressor::Intercept => None,
     }
+    Some(lag)
 }
 
 /// Rows per block of [`normal_equations`].
@@ -846,7 +934,8 @@ mod tests {
             .simulate(columns, start, Switching::Mixing, None)
             .unwrap();
         assert!(sim.y.iter().all(|v| v.is_finite() && v.abs() < 10.0));
-        let exact = jacobian(model, columns, start, &sim).unwrap();
+        let mut work = Workspace::default();
+        let exact = jacobian(model, columns, start, &sim, &mut work).unwrap();
         let numeric = central_difference(model, columns, start);
         assert_eq!(exact.len(), model.parameters().len());
         for (j, (e, d)) in exact.iter().zip(&numeric).enumerate() {
