@@ -5,6 +5,7 @@ pub mod data;
 pub mod fit;
 pub mod metrics;
 pub mod model;
+pub(crate) mod output_term;
 pub mod regressors;
 pub(crate) mod scored_rows;
 pub mod search;

@@ -19,7 +19,8 @@ use std::borrow::Cow;
 use std::ops::Range;
 
 use crate::identify::model::{ErrorKind, LocalModel, TermColumns};
-use crate::identify::regressors::{Monomial, Regressor, power};
+use crate::identify::output_term::OutputTerm;
+use crate::identify::regressors::{Monomial, Regressor};
 use crate::identify::search::{ErrorIndices, WeightedErrors};
 
 /// Rows of a block small enough to stay in L1 while every term is added to it.
@@ -38,34 +39,7 @@ pub(crate) struct ScoredRows<'a> {
     /// Each output-free regressor `m(k − lag)` of the problem on the scored rows.
     free: Vec<(Monomial, usize, Cow<'a, [f64]>)>,
     /// Each output-holding regressor of the problem but the autoregressive ones.
-    held: Vec<Held<'a>>,
-}
-
-/// An output-holding regressor `m(k − lag)` (`lag ≥ 1`) split at its output factor `y^q`: the
-/// product of `m`'s factors before it, then `y^q`, then each factor after it, in `m`'s order, as
-/// [`Monomial::eval`] multiplies them; the factors other than the output as columns on the
-/// scored rows (`None`: no factor before the output, a product of 1).
-struct Held<'a> {
-    term: Monomial,
-    lag: usize,
-    q: u32,
-    before: Option<Cow<'a, [f64]>>,
-    after: Vec<Cow<'a, [f64]>>,
-}
-
-impl Held<'_> {
-    /// The regressor at scored row `i`, the output `lag` rows before it being `y`.
-    #[inline]
-    fn value(&self, y: f64, i: usize) -> f64 {
-        let mut v = match &self.before {
-            Some(before) => before[i] * power(y, self.q),
-            None => power(y, self.q),
-        };
-        for a in &self.after {
-            v *= a[i];
-        }
-        v
-    }
+    held: Vec<OutputTerm<'a>>,
 }
 
 impl<'a> ScoredRows<'a> {
@@ -155,18 +129,7 @@ impl<'a> ScoredRows<'a> {
         let held = full
             .iter()
             .filter_map(|r| match *r {
-                Regressor::Term { term, lag } if lag >= 1 => {
-                    let m = dict.get(term)?;
-                    let y = m.factors.iter().position(|&(s, _)| s == 0)?;
-                    let (before, after) = (&m.factors[..y], &m.factors[y + 1..]);
-                    Some(Held {
-                        term: m.clone(),
-                        lag,
-                        q: m.factors[y].1,
-                        before: (!before.is_empty()).then(|| product(before, lag)),
-                        after: after.iter().map(|f| product(&[*f], lag)).collect(),
-                    })
-                }
+                Regressor::Term { term, lag } => OutputTerm::new(dict.get(term)?, lag, product),
                 _ => None,
             })
             .collect();
@@ -250,7 +213,7 @@ impl<'a> ScoredRows<'a> {
             return self.recurse(model.max_lag(), cols, &part, &ar, |v, _, _, _, _| v);
         }
         // the problem's output-holding terms from their cut-out factors, others in general
-        let steps: Vec<(Result<&Held, Regressor>, f64)> = recursive
+        let steps: Vec<(Result<&OutputTerm, Regressor>, f64)> = recursive
             .iter()
             .map(|&(r, t)| {
                 let held = match r {

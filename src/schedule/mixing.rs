@@ -5,6 +5,8 @@
 //! signal at step `k`, or the output at `k − 1` (the measured one in prediction, the model's own
 //! in free-run simulation, since `y(k)` is what is being computed).
 
+use std::borrow::Cow;
+
 use serde::{Deserialize, Serialize};
 use thiserror::Error;
 
@@ -13,6 +15,7 @@ use super::partition::{Partition, PartitionError};
 use super::reweight::{ReweightError, Reweighting};
 use crate::identify::IdentifyError;
 use crate::identify::model::{LocalModel, TermColumns};
+use crate::identify::output_term::OutputTerm;
 use crate::identify::regressors::{Monomial, Regressor};
 
 /// Everything that can be wrong with a multiple model or with the data it is run on.
@@ -544,7 +547,10 @@ impl MultiModel {
             .modes
             .iter()
             .zip(bases.iter_mut())
-            .map(|(m, base)| Recursion::new(m.output_free_with(columns, start, base, &shared)))
+            .map(|(m, base)| {
+                let terms = m.output_free_with(columns, start, base, &shared);
+                Recursion::new(terms, &m.dictionary, columns, &shared)
+            })
             .collect();
         let mut weights = vec![0.0; n * modes];
         let mut xs = vec![0.0; self.sources.len()];
@@ -678,20 +684,49 @@ impl MultiModel {
 }
 
 /// The output-holding part of one mode's `θᵀφ(k)`: the autoregressive terms as plain
-/// `(lag, θ)` pairs (the hot loop of a free run), the other output terms as regressors.
-struct Recursion {
+/// `(lag, θ)` pairs (the hot loop of a free run), the other output terms split at their output
+/// factor, the other factors read from columns of the record ([`OutputTerm`]; held ones from
+/// the run's term columns), in θ's order.
+struct Recursion<'a> {
     ar: Vec<(usize, f64)>,
-    other: Vec<(Regressor, f64)>,
+    other: Vec<(Result<OutputTerm<'a>, Regressor>, f64)>,
 }
 
-impl Recursion {
-    fn new(terms: Vec<(Regressor, f64)>) -> Self {
+impl<'a> Recursion<'a> {
+    /// The recursion of the output-holding `terms` of a model with dictionary `dict`, reading
+    /// its factor columns from `shared` (evaluated on `columns` where it does not hold them).
+    fn new(
+        terms: Vec<(Regressor, f64)>,
+        dict: &[Monomial],
+        columns: &[&[f64]],
+        shared: &'a TermColumns,
+    ) -> Self {
+        let product = |factors: &[(usize, u32)], _lag: usize| -> Cow<'a, [f64]> {
+            let m = Monomial {
+                factors: factors.to_vec(),
+            };
+            match shared.get(&m) {
+                Some(column) => Cow::Borrowed(column),
+                None => Cow::Owned(m.column(columns)),
+            }
+        };
         let (ar, other): (Vec<_>, Vec<_>) = terms
             .into_iter()
             .partition(|(r, _)| matches!(r, Regressor::Autoregressive { .. }));
         Self {
             ar: ar.into_iter().map(|(r, t)| (r.lag(), t)).collect(),
-            other,
+            other: other
+                .into_iter()
+                .map(|(r, t)| {
+                    let split = match r {
+                        Regressor::Term { term, lag } => dict
+                            .get(term)
+                            .and_then(|m| OutputTerm::new(m, lag, product)),
+                        _ => None,
+                    };
+                    (split.ok_or(r), t)
+                })
+                .collect(),
         }
     }
 
@@ -699,9 +734,12 @@ impl Recursion {
     #[inline]
     fn value(&self, dict: &[Monomial], y: &[f64], columns: &[&[f64]], k: usize) -> f64 {
         let ar: f64 = self.ar.iter().map(|&(lag, t)| t * y[k - lag]).sum();
-        self.other
-            .iter()
-            .fold(ar, |v, (r, t)| v + t * r.value(dict, y, columns, k))
+        self.other.iter().fold(ar, |v, (r, t)| {
+            v + t * match r {
+                Ok(split) => split.value(y[k - split.lag], k - split.lag),
+                Err(r) => r.value(dict, y, columns, k),
+            }
+        })
     }
 }
 

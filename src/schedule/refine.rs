@@ -287,13 +287,8 @@ pub fn refine(
     let mut work = Workspace::default();
     while iterations < settings.iterations && total > 0.0 {
         iterations += 1;
-        let jac = jacobian(
-            &model.with_parameters(&theta)?,
-            columns,
-            start,
-            &sim,
-            &mut work,
-        )?;
+        let current = model.with_parameters(&theta)?;
+        let jac = jacobian(&current, columns, start, &sim, &mut work)?;
         let residual: Vec<f64> = y[start..]
             .iter()
             .zip(&sim.y[start..])
@@ -338,13 +333,8 @@ pub fn refine(
         }
     }
     if information.is_empty() {
-        let jac = jacobian(
-            &model.with_parameters(&theta)?,
-            columns,
-            start,
-            &sim,
-            &mut work,
-        )?;
+        let current = model.with_parameters(&theta)?;
+        let jac = jacobian(&current, columns, start, &sim, &mut work)?;
         information = jac
             .iter()
             .map(|c| c.iter().zip(&w).map(|(v, w)| w * v * v).sum())
