@@ -498,26 +498,38 @@ fn jacobian<'w>(
             Ok(())
         })?;
     let gains = &*gains;
+    // each mode's weight on the rows start..
+    let mode_weights: Vec<Vec<f64>> = (0..modes.len())
+        .map(|m| (start..n).map(|k| weight(k, m)).collect())
+        .collect();
     jacobian.resize_with(owners.len(), Vec::new);
     jacobian.truncate(owners.len());
-    jacobian.par_iter_mut().enumerate().for_each(|(j, col)| {
-        let m = owners[j].0;
-        col.clear();
-        col.resize(rows, 0.0);
-        for (i, g) in gains.chunks_exact(lags).enumerate() {
-            let wm = weight(start + i, m);
-            let direct = if wm == 0.0 { 0.0 } else { wm * phi(j, i) };
-            // Σ_ℓ g_ℓ(k) s_j(k − ℓ) over the lags that reach back no further than `start`
-            let feedback: f64 = g
-                .iter()
-                .zip(col[..i].iter().rev())
-                .map(|(g, s)| g * s)
-                .sum();
-            col[i] = direct + feedback;
-        }
-    });
+    // s_j(k) = w φ(k) + Σ_ℓ g_ℓ(k) s_j(k − ℓ) (the lags reaching back no further than
+    // `start`, summed in order), a few parameters side by side: each row waits on the one
+    // before, so one recursion alone leaves the processor idle
+    jacobian
+        .par_chunks_mut(LANES)
+        .enumerate()
+        .for_each(|(c, cols)| {
+            for (j, col) in (c * LANES..).zip(cols.iter_mut()) {
+                let w = &mode_weights[owners[j].0];
+                col.clear();
+                col.extend((0..rows).map(|i| if w[i] == 0.0 { 0.0 } else { w[i] * phi(j, i) }));
+            }
+            for (i, g) in gains.chunks_exact(lags).enumerate() {
+                let g = &g[..lags.min(i)];
+                for col in cols.iter_mut() {
+                    let (past, now) = col.split_at_mut(i);
+                    let feedback: f64 = g.iter().zip(past.iter().rev()).map(|(g, s)| g * s).sum();
+                    now[0] += feedback;
+                }
+            }
+        });
     Ok(jacobian)
 }
+
+/// Parameters whose sensitivity recursions [`jacobian`] runs side by side.
+const LANES: usize = 4;
 
 /// The buffers of [`jacobian`], shared by the iterations of a refinement: the Jacobian of a long
 /// record is many columns of its length, and allocating them afresh at every iteration cost
