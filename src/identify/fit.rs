@@ -630,8 +630,10 @@ impl QrFactor {
 /// The [`QrFactor`] of a regressor set over given rows, computed on first use and shared after:
 /// the QR fallback of a search's candidates that are too ill-conditioned for the Gram route
 /// ([`Problem::fit_with`](super::search::Problem::fit_with)), one factorisation of the whole
-/// set instead of one QR over the data per such candidate. The factorisation itself is
-/// sequential, so that parallel candidates may wait on it.
+/// set instead of one QR over the data per such candidate. It costs about two Gram passes of
+/// the full set (Householder's `2Nd²` flops against the Gram's `Nd²`), paid once per search or
+/// mode and only if some candidate needs it. The factorisation itself is sequential, so that
+/// parallel candidates may wait on it.
 #[derive(Debug)]
 pub struct LazyQr<'a> {
     regs: &'a [Regressor],
