@@ -99,18 +99,16 @@ pub struct Columns<'a> {
 
 impl Columns<'_> {
     /// Fills `out[(r, c)]` with regressor `c` (and, in the last column, the output) at row
-    /// `rows[r]` (`out` has `rows.len()` rows). An autoregressive regressor is read from the
-    /// output column and a term held in `terms` (evaluated on these columns) from there, at
-    /// `k − lag`, a run of consecutive rows as one slice; the others are evaluated.
+    /// `rows[r]` (`rows` increasing, `out` has `rows.len()` rows). An autoregressive regressor
+    /// is read from the output column and a term held in `terms` (evaluated on these columns)
+    /// from there, at `k − lag` (one slice when `rows` are consecutive); the others are
+    /// evaluated.
     fn fill(&self, regs: &[Regressor], rows: &[usize], terms: &TermColumns, out: &mut Mat<f64>) {
         let y = self.columns[0];
-        // (position in `rows`, first row) of each run of consecutive rows
-        let mut runs: Vec<(usize, usize)> = Vec::new();
-        for (i, &k) in rows.iter().enumerate() {
-            if i == 0 || rows[i - 1] + 1 != k {
-                runs.push((i, k));
-            }
-        }
+        // the rows one run of consecutive rows (a Gram chunk), from the first: a slice each
+        let first = rows
+            .first()
+            .filter(|&&k| rows.last().is_some_and(|&last| last - k + 1 == rows.len()));
         for (c, reg) in regs.iter().enumerate() {
             let col = out.col_as_slice_mut(c);
             let held = match *reg {
@@ -123,12 +121,15 @@ impl Columns<'_> {
                 Regressor::Intercept => None,
             };
             match held {
-                Some((t, lag)) => {
-                    for (r, &(i, k)) in runs.iter().enumerate() {
-                        let end = runs.get(r + 1).map_or(rows.len(), |next| next.0);
-                        col[i..end].copy_from_slice(&t[k - lag..k - lag + end - i]);
+                Some((t, lag)) => match first {
+                    Some(&k) => col.copy_from_slice(&t[k - lag..k - lag + rows.len()]),
+                    // a mode's kept rows come in runs of a few rows: gathered one by one
+                    None => {
+                        for (v, &k) in col.iter_mut().zip(rows) {
+                            *v = t[k - lag];
+                        }
                     }
-                }
+                },
                 None => {
                     for (v, &k) in col.iter_mut().zip(rows) {
                         *v = reg.value(self.dict, y, self.columns, k);
