@@ -428,17 +428,22 @@ fn jacobian<'w>(
     let mut held: Vec<(usize, usize, f64, Option<usize>)> = Vec::new();
     let mut written = 0;
     for &(m, r, t) in &owners {
-        if let Regressor::Autoregressive { lag } = r {
-            held.push((m, lag, t, None));
-        } else if written == derivatives.len() {
-            derivatives.push(Vec::new());
-        }
-        if let Some(slot) = derivatives.get_mut(written)
-            && let Some(lag) =
-                output_derivative(&r, &modes[m].dictionary, yhat, columns, start..n, slot)
-        {
-            held.push((m, lag, t, Some(written)));
-            written += 1;
+        match r {
+            Regressor::Autoregressive { lag } => held.push((m, lag, t, None)),
+            Regressor::Term { term, lag } => {
+                let Some(monomial) = modes[m].dictionary.get(term).filter(|d| d.has_output())
+                else {
+                    continue;
+                };
+                if written == derivatives.len() {
+                    derivatives.push(Vec::new());
+                }
+                let slot = &mut derivatives[written];
+                output_derivative(monomial, lag, yhat, columns, start..n, slot);
+                held.push((m, lag, t, Some(written)));
+                written += 1;
+            }
+            Regressor::Intercept => {}
         }
     }
     let (terms, derivatives) = (&*terms, &*derivatives);
@@ -547,21 +552,16 @@ struct Workspace {
     jacobian: Vec<Vec<f64>>,
 }
 
-/// The lag `ℓ` of a dictionary regressor that holds the output, with `∂φ_r(k)/∂y(k−ℓ) =
-/// p y^{p−1} Π(other factors)` at `k − ℓ` (output power `p`) written into `out` for the rows
-/// `rows`; `None` (and `out` untouched) for any other regressor.
+/// `∂φ(k)/∂y(k−ℓ) = p y^{p−1} Π(other factors)` at `k − ℓ` of the output-holding regressor
+/// `m(k − ℓ)` (output power `p`), for the rows `rows`, into `out`.
 fn output_derivative(
-    r: &Regressor,
-    dict: &[Monomial],
+    m: &Monomial,
+    lag: usize,
     y: &[f64],
     columns: &[&[f64]],
     rows: std::ops::Range<usize>,
     out: &mut Vec<f64>,
-) -> Option<usize> {
-    let Regressor::Term { term, lag } = *r else {
-        return None;
-    };
-    let m = dict.get(term).filter(|m| m.has_output())?;
+) {
     out.clear();
     out.resize(rows.len(), 1.0);
     for &(s, pw) in &m.factors {
@@ -575,7 +575,6 @@ fn output_derivative(
             };
         }
     }
-    Some(lag)
 }
 
 /// Rows per block of [`normal_equations`].
