@@ -1775,6 +1775,65 @@ mod tests {
         );
     }
 
+    /// A candidate whose regressors are collinear in Gram form but not for QR (`v = u + 1e-7
+    /// noise`) is fitted from the factor of the full set, as a QR of its own columns, and
+    /// scored by the search.
+    #[test]
+    fn gram_refused_candidates_are_fitted_by_the_full_set_qr() {
+        let n = 2000;
+        let mut rng = Xoshiro256PlusPlus::seed_from_u64(3);
+        let u: Vec<f64> = (0..n).map(|_| rng.random_range(-1.0..1.0)).collect();
+        let v: Vec<f64> = u
+            .iter()
+            .map(|a| a + 1e-7 * rng.random_range(-1.0..1.0))
+            .collect();
+        let mut y = vec![0.0; n];
+        for k in 1..n {
+            y[k] = 0.5 * y[k - 1] + u[k - 1] + 0.3 * v[k - 1] + 1e-3 * rng.random_range(-1.0..1.0);
+        }
+        let data = Dataset::new(
+            "near-collinear",
+            vec!["u".into(), "v".into(), "y".into()],
+            vec![u, v, y],
+        )
+        .unwrap();
+        let spec = SearchSpec {
+            inputs: vec!["v".into()],
+            n: OrderRange::single(1),
+            p: OrderRange::single(0),
+            ..SearchSpec::new("y", "u")
+        };
+        let problem = Problem::new(&spec).unwrap();
+        let cols = problem.columns(&data).unwrap();
+        let data_cols = Columns {
+            dict: &problem.dictionary,
+            columns: &cols,
+        };
+        let rows = problem.lag..n;
+        let gram = fit::grams(&problem.full, data_cols, rows.clone(), &[None]).remove(0);
+        let both = *problem.structures.iter().max_by_key(|s| s.l).unwrap();
+        let subset = problem.subset(&both).unwrap();
+        assert!(matches!(
+            fit::solve_gram(&gram, &subset),
+            Err(FitError::Collinear { .. })
+        ));
+        let terms = TermColumns::new(&cols, &problem.dictionary);
+        let lazy = LazyQr::new(&problem.full, data_cols, &terms, rows.clone(), None);
+        let theta = problem.fit(&both, &gram, &lazy).unwrap();
+        let regs = both.regressors(&problem.dictionary);
+        let own = fit::qr_fit(&regs, data_cols, rows, None).unwrap().theta;
+        for (a, b) in theta.iter().zip(&own) {
+            assert!((a - b).abs() < 1e-6 * b.abs().max(1.0), "{a} vs {b}");
+        }
+        let found = search(&data, &spec, Validation::Fraction(0.3), &|| {}).unwrap();
+        let row = found
+            .leaderboard
+            .iter()
+            .find(|e| e.structure == both)
+            .unwrap();
+        assert_eq!(row.status, Status::Scored);
+    }
+
     #[test]
     fn constant_input_is_reported_collinear() {
         let y: Vec<f64> = (0..100).map(|k| (k as f64 * 0.3).sin()).collect();
