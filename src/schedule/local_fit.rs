@@ -649,7 +649,7 @@ pub(crate) fn signal_indices(
 }
 
 /// Builds the partition `multi` asks for from the training columns `cols` of `problem`
-/// (split axes placed first, [`split`](super::split)).
+/// (split axes placed first, [`split`]).
 pub(crate) fn scheduled(
     problem: &Problem,
     cols: &[&[f64]],

@@ -86,7 +86,7 @@ impl Default for OutputError {
 /// mode has the global model's structure and delay. Nor does the per-mode sample check of the
 /// least-squares fit: a mode the data hardly visits has little to gain from leaving the global
 /// model, so the prior keeps it there (`μ > 0`). Called by
-/// [`fit_multi`](super::local_fit::fit_multi) when `multi.output_error` is set. `global`: the
+/// [`fit_multi`] when `multi.output_error` is set. `global`: the
 /// result of [`global_search`] on the same data, spec and validation if already at hand (the
 /// split search fits many partitions with one global structure), else it is run here.
 pub(crate) fn fit(
