@@ -406,11 +406,15 @@ fn jacobian<'w>(
         gains,
         jacobian,
     } = work;
+    // (the output-free ones do not change between the calls of one refinement: from the first)
+    let first_call = terms.is_empty();
     terms.resize_with(modes.len(), Vec::new);
     terms.par_iter_mut().zip(modes).for_each(|(out, mode)| {
         out.resize_with(mode.dictionary.len(), Vec::new);
         for (o, m) in out.iter_mut().zip(&mode.dictionary) {
-            m.column_into(&own, o);
+            if first_call || m.has_output() {
+                m.column_into(&own, o);
+            }
         }
     });
     let owners: Vec<(usize, Regressor, f64)> = modes
@@ -519,7 +523,11 @@ fn jacobian<'w>(
             for (j, col) in (c * LANES..).zip(cols.iter_mut()) {
                 let w = &mode_weights[owners[j].0];
                 col.clear();
-                col.extend((0..rows).map(|i| if w[i] == 0.0 { 0.0 } else { w[i] * phi(j, i) }));
+                let direct = |wm: f64, v: f64| if wm == 0.0 { 0.0 } else { wm * v };
+                match value[j] {
+                    Some(v) => col.extend(w.iter().zip(v).map(|(&wm, &v)| direct(wm, v))),
+                    None => col.extend(w.iter().map(|&wm| direct(wm, 1.0))),
+                }
             }
             for (i, g) in gains.chunks_exact(lags).enumerate() {
                 let g = &g[..lags.min(i)];
@@ -536,10 +544,11 @@ fn jacobian<'w>(
 /// Parameters whose sensitivity recursions [`jacobian`] runs side by side.
 const LANES: usize = 4;
 
-/// The buffers of [`jacobian`], shared by the iterations of a refinement: the Jacobian of a long
-/// record is many columns of its length, and allocating them afresh at every iteration cost
-/// more than filling them (page faults, and the allocator handing the memory back to the
-/// system in between).
+/// The buffers of [`jacobian`], shared by the iterations of one refinement (one model
+/// structure on one record: the output-free term columns are computed at the first call only):
+/// the Jacobian of a long record is many columns of its length, and allocating them afresh at
+/// every iteration cost more than filling them (page faults, and the allocator handing the
+/// memory back to the system in between).
 #[derive(Debug, Default)]
 struct Workspace {
     /// Each mode's dictionary terms on the model's own output.
