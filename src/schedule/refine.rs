@@ -461,6 +461,23 @@ fn jacobian<'w>(
         })
         .collect();
     let phi = |j: usize, i: usize| value[j].map_or(1.0, |c| c[i]);
+    // each mode's weight on the rows start..
+    let mode_weights: Vec<Vec<f64>> = (0..modes.len())
+        .map(|m| (start..n).map(|k| weight(k, m)).collect())
+        .collect();
+    // each mode's output-holding regressors, in θ's order
+    let held: Vec<Vec<GainTerm>> = (0..modes.len())
+        .map(|m| {
+            held.iter()
+                .filter(|h| h.0 == m && h.1 >= 1 && h.1 <= lags)
+                .map(|&(_, lag, theta, d)| GainTerm {
+                    gain: lag - 1,
+                    theta,
+                    slope: d.map(|d| derivatives[d].as_slice()),
+                })
+                .collect()
+        })
+        .collect();
     // g_ℓ(k), row-major: row k − start holds g_1 … g_L
     gains.clear();
     gains.resize(rows * lags, 0.0);
@@ -478,18 +495,16 @@ fn jacobian<'w>(
                     model.weight_slopes(columns, y_prev, k, &mut xs, &mut dxs, &mut slopes)?;
                 }
                 let mut j = 0;
-                for (m, mode) in modes.iter().enumerate() {
+                for (m, (mode, held)) in modes.iter().zip(&held).enumerate() {
                     let first = j;
                     j += mode.theta.len();
-                    let (wm, dm) = (weight(k, m), slopes[m]);
+                    let (wm, dm) = (mode_weights[m][i], slopes[m]);
                     if wm == 0.0 && dm == 0.0 {
                         continue;
                     }
                     if wm != 0.0 {
-                        for &(_, lag, t, d) in held.iter().filter(|h| h.0 == m) {
-                            if let Some(gl) = lag.checked_sub(1).and_then(|l| g.get_mut(l)) {
-                                *gl += wm * t * d.map_or(1.0, |d| derivatives[d][i]);
-                            }
+                        for h in held {
+                            g[h.gain] += wm * h.theta * h.slope.map_or(1.0, |d| d[i]);
                         }
                     }
                     // θ_mᵀφ_m(k), needed for the weight slope only
@@ -507,10 +522,6 @@ fn jacobian<'w>(
             Ok(())
         })?;
     let gains = &*gains;
-    // each mode's weight on the rows start..
-    let mode_weights: Vec<Vec<f64>> = (0..modes.len())
-        .map(|m| (start..n).map(|k| weight(k, m)).collect())
-        .collect();
     jacobian.resize_with(owners.len(), Vec::new);
     jacobian.truncate(owners.len());
     // s_j(k) = w φ(k) + Σ_ℓ g_ℓ(k) s_j(k − ℓ) (the lags reaching back no further than
@@ -539,6 +550,17 @@ fn jacobian<'w>(
             }
         });
     Ok(jacobian)
+}
+
+/// An output-holding regressor of one mode in the gains pass of [`jacobian`]: it adds
+/// `w_m(k) θ ∂φ(k)/∂y(k−ℓ)` to `g_ℓ(k)`.
+struct GainTerm<'a> {
+    /// `ℓ − 1`, the position of `g_ℓ` in a row of gains.
+    gain: usize,
+    /// Its parameter.
+    theta: f64,
+    /// `∂φ/∂y(k−ℓ)` on the rows `start..`; `None` for `y(k−ℓ)` itself (1).
+    slope: Option<&'a [f64]>,
 }
 
 /// Parameters whose sensitivity recursions [`jacobian`] runs side by side.
