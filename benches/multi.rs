@@ -3,7 +3,9 @@
 //! 3, n 1..4, p 0..3. `cargo bench --bench multi_ratio` measures the ratio of the two fits.
 //! Then the demo's identification on the engine record (30 000 rows, lambda with map, speed,
 //! torque and lambda in the terms, invertible candidates only): one search, and the six torque
-//! modes of the guide.
+//! modes of the guide; then 20 Levenberg–Marquardt iterations of the output-error refinement of
+//! those six modes (lambda among the terms: output-holding regressors in the free run and the
+//! Jacobian).
 
 mod common;
 #[path = "common/scheduled.rs"]
@@ -15,6 +17,7 @@ use mmnarx::identify::search::{SearchSpec, Validation, search};
 use mmnarx::plants::engine::{EngineConfig, TRAIN_SAMPLES, identification_data};
 use mmnarx::schedule::local_fit::{LocalFit, MultiSpec, ScheduleSpec, Zones, fit_multi};
 use mmnarx::schedule::mixing::Switching;
+use mmnarx::schedule::refine::{Refine, refine};
 use scheduled::{N, data, five_modes as multi};
 
 fn spec() -> SearchSpec {
@@ -70,6 +73,26 @@ fn bench(c: &mut Criterion) {
             )
             .unwrap()
         })
+    });
+    g.finish();
+    let modes = fit_multi(
+        &engine,
+        &search_spec(),
+        &torque,
+        Validation::Fraction(0.3),
+        &|| {},
+    )
+    .unwrap()
+    .model;
+    let cols = modes.modes()[0].columns(&engine).unwrap();
+    let settings = Refine {
+        iterations: 20,
+        ..Refine::default()
+    };
+    let mut g = c.benchmark_group("output error");
+    g.sample_size(10);
+    g.bench_function("6 torque modes, 20 iterations", |b| {
+        b.iter(|| refine(&modes, &cols, modes.max_lag(), settings, None, None).unwrap())
     });
     g.finish();
 }
