@@ -18,7 +18,7 @@
 //! otherwise `λ` grows. The least-squares estimate is the starting point, so the result is never
 //! worse than it on the rows refined on. The structures (lags, terms) do not change.
 
-use faer::linalg::matmul::matmul;
+use faer::linalg::matmul::triangular::{self, BlockStructure};
 use faer::linalg::solvers::Solve;
 use faer::{Accum, Mat, Par, Side};
 use rayon::prelude::*;
@@ -646,11 +646,16 @@ fn normal_equations(jac: &[Vec<f64>], r: &[f64], w: &[f64]) -> (Mat<f64>, Vec<f6
                 }
             }
             let filled = block.as_ref().subrows(0, len);
-            matmul(
+            // A is symmetric and only its lower triangle is read (the step's Cholesky): about
+            // half the products of a full one for the many parameters of a multiple model
+            triangular::matmul(
                 a.as_mut(),
+                BlockStructure::TriangularLower,
                 Accum::Add,
                 filled.transpose(),
+                BlockStructure::Rectangular,
                 filled,
+                BlockStructure::Rectangular,
                 1.0,
                 Par::Seq,
             );
@@ -671,11 +676,17 @@ fn normal_equations(jac: &[Vec<f64>], r: &[f64], w: &[f64]) -> (Mat<f64>, Vec<f6
         .into_par_iter()
         .map(task)
         .collect();
-    parts.into_iter().fold(zero(), |(mut a, mut g), (b, h)| {
+    let (mut a, g) = parts.into_iter().fold(zero(), |(mut a, mut g), (b, h)| {
         a += &b;
         g.iter_mut().zip(h).for_each(|(x, y)| *x += y);
         (a, g)
-    })
+    });
+    for j in 0..p {
+        for i in j + 1..p {
+            a[(j, i)] = a[(i, j)];
+        }
+    }
+    (a, g)
 }
 
 /// The Marquardt step `(A + λ diag A) δ = g`, solved in Jacobi-scaled form; a parameter without
