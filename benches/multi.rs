@@ -31,13 +31,10 @@ fn bench(c: &mut Criterion) {
     g.bench_function("single search", |b| {
         b.iter(|| search(&d, &spec(), Validation::Fraction(0.3), &|| {}).unwrap())
     });
-    g.bench_function("5 modes", |b| {
-        b.iter(|| fit_multi(&d, &spec(), &multi(), Validation::Fraction(0.3), &|| {}).unwrap())
-    });
+    let five = || fit_multi(&d, &spec(), &multi(), Validation::Fraction(0.3), &|| {}).unwrap();
+    g.bench_function("5 modes", |b| b.iter(five));
     g.finish();
-    let model = fit_multi(&d, &spec(), &multi(), Validation::Fraction(0.3), &|| {})
-        .unwrap()
-        .model;
+    let model = five().model;
     let cols = model.modes()[0].columns(&d).unwrap();
     let mut g = c.benchmark_group("simulate");
     g.throughput(Throughput::Elements(N as u64));
@@ -62,28 +59,13 @@ fn bench(c: &mut Criterion) {
     g.bench_function("single search, invertible", |b| {
         b.iter(|| search(&engine, &search_spec(), Validation::Fraction(0.3), &|| {}).unwrap())
     });
-    g.bench_function("6 torque modes, invertible", |b| {
-        b.iter(|| {
-            fit_multi(
-                &engine,
-                &search_spec(),
-                &torque,
-                Validation::Fraction(0.3),
-                &|| {},
-            )
-            .unwrap()
-        })
-    });
+    let six = || {
+        let spec = search_spec();
+        fit_multi(&engine, &spec, &torque, Validation::Fraction(0.3), &|| {}).unwrap()
+    };
+    g.bench_function("6 torque modes, invertible", |b| b.iter(six));
     g.finish();
-    let modes = fit_multi(
-        &engine,
-        &search_spec(),
-        &torque,
-        Validation::Fraction(0.3),
-        &|| {},
-    )
-    .unwrap()
-    .model;
+    let modes = six().model;
     let cols = modes.modes()[0].columns(&engine).unwrap();
     let settings = Refine {
         iterations: 20,
