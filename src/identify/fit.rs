@@ -601,9 +601,9 @@ impl QrFactor {
                     .copy_from_slice(self.r.col_as_slice(s));
             }
             householder_in_place(a.as_mut());
-            let m = top.min(k + 1);
-            reduced = Mat::<f64>::from_fn(m, k + 1, |i, j| if i <= j { a[(i, j)] } else { 0.0 });
-            reduced.as_ref()
+            // the Householder vectors below the diagonal stay: only the triangle is read
+            reduced = a;
+            reduced.as_ref().subrows(0, top.min(k + 1))
         };
         if r_acc.nrows() < k + 1 {
             return Err(too_few);
