@@ -411,13 +411,19 @@ impl LocalModel {
     /// `a_j = −b_j/b_0` (`None` where `b_0` is 0 or not finite: no zeros to find).
     fn control_polynomial(
         &self,
-        terms: &[(usize, &Monomial, usize, f64)],
+        terms: &[ControlTerm<'_>],
         columns: &[&[f64]],
         k: usize,
         b: &mut [f64],
     ) -> Option<Vec<f64>> {
         b.fill(0.0);
-        for &(j, m, lag, t) in terms {
+        for &ControlTerm {
+            j,
+            term: m,
+            lag,
+            theta: t,
+        } in terms
+        {
             let at = k - lag;
             let others = m.eval(|s| if s == 1 { 1.0 } else { columns[s][at] });
             if let Some(bj) = b.get_mut(j) {
@@ -428,8 +434,8 @@ impl LocalModel {
     }
 
     /// The terms of θ holding the control to the first power at a lag of at least `nk`, in θ's
-    /// order: `(j, term, lag, θ_i)` for the term's share of `b_j`, `j = lag − nk`.
-    fn control_terms(&self) -> Vec<(usize, &Monomial, usize, f64)> {
+    /// order.
+    fn control_terms(&self) -> Vec<ControlTerm<'_>> {
         let nk = self.structure.nk;
         self.regressors()
             .iter()
@@ -437,7 +443,12 @@ impl LocalModel {
             .filter_map(|(r, &t)| match *r {
                 Regressor::Term { term, lag } => {
                     let m = self.dictionary.get(term)?;
-                    (m.power_of(1) == 1 && lag >= nk).then_some((lag - nk, m, lag, t))
+                    (m.power_of(1) == 1 && lag >= nk).then_some(ControlTerm {
+                        j: lag - nk,
+                        term: m,
+                        lag,
+                        theta: t,
+                    })
                 }
                 _ => None,
             })
@@ -447,7 +458,7 @@ impl LocalModel {
     /// [`LocalModel::control_zero_moduli`] from the model's [`LocalModel::control_terms`].
     fn control_zeros_with(
         &self,
-        terms: &[(usize, &Monomial, usize, f64)],
+        terms: &[ControlTerm<'_>],
         columns: &[&[f64]],
         k: usize,
     ) -> Vec<f64> {
@@ -457,6 +468,20 @@ impl LocalModel {
             None => vec![f64::INFINITY],
         }
     }
+}
+
+/// A term of θ holding the control `u(k − nk − j)` to the first power: its share of the control
+/// polynomial's coefficient `b_j` ([`LocalModel::control_zero_moduli`]).
+#[derive(Debug, Clone, Copy)]
+struct ControlTerm<'a> {
+    /// `j = lag − nk`.
+    j: usize,
+    /// The monomial.
+    term: &'a Monomial,
+    /// Its lag.
+    lag: usize,
+    /// Its parameter.
+    theta: f64,
 }
 
 /// The columns `m(k)` of dictionary terms that hold no output (products of signal powers, (2)),
