@@ -113,9 +113,20 @@ fn a_killed_plant_leaves_no_grandchild_behind() {
     assert!(gone_within_5_s(&pid), "grandchild {pid} survived the plant");
 }
 
-/// Whether process `pid` exists (`kill -0`).
+/// Whether process `pid` runs: exists (`kill -0`) and, on Linux, is not a zombie. A killed
+/// orphan is re-parented to init and stays a zombie until init reaps it, which a container's
+/// init may do seconds later (measured here: 1–3 s), so `kill -0` alone would call it alive.
 #[cfg(unix)]
 fn alive(pid: &str) -> bool {
+    #[cfg(target_os = "linux")]
+    if let Ok(stat) = std::fs::read_to_string(format!("/proc/{pid}/stat")) {
+        // "pid (comm) S …": the state follows the last ')'
+        let state = stat
+            .rsplit(')')
+            .next()
+            .and_then(|s| s.trim_start().chars().next());
+        return state.is_some_and(|c| c != 'Z');
+    }
     std::process::Command::new("kill")
         .args(["-0", pid])
         .stderr(std::process::Stdio::null())
