@@ -12,8 +12,9 @@
 //! 3. **Table 2**: the closed loop through the fixed test drive cycle (tip-ins and tip-outs),
 //!    regulating lambda to 1: hierarchical switching vs mixing (the model with the lowest
 //!    validation J of Table 1) vs a PI controller on top of the production-style fuel map. The
-//!    error pole of the model-based controllers and the PI gains are tuned on a separate random
-//!    drive cycle, never on the test cycle.
+//!    error pole, PID gains and re-weighting of the model-based controllers and the PI gains are
+//!    chosen by the robust tuner ([`crate::tune`]) on the identified model and the validation part
+//!    of the training record, never on the engine itself.
 //!
 //! Everything is written under the output directory (data, model files, closed-loop logs,
 //! figures, `report.html`), so every number can be re-derived with `mmnarx fit`, `simulate` and
@@ -43,6 +44,8 @@ use crate::schedule::local_fit::{
 };
 use crate::schedule::mixing::{MultiModel, Switching};
 use crate::schedule::output_error::{OutputError, Start};
+use crate::tune::baseline::{MapPi, StaticMap};
+use crate::tune::{TuneError, TuneOptions, Tuning, tune_from};
 
 /// Everything that can stop the demo.
 #[derive(Debug, Error)]
@@ -68,6 +71,9 @@ pub enum DemoError {
     /// A closed loop failed.
     #[error(transparent)]
     ClosedLoop(#[from] ClosedLoopError),
+    /// The controllers could not be tuned.
+    #[error(transparent)]
+    Tune(#[from] TuneError),
     /// The report could not be written.
     #[error(transparent)]
     Report(#[from] ReportError),
@@ -86,9 +92,9 @@ pub enum DemoError {
 pub struct DemoOptions {
     /// Output directory.
     pub out: PathBuf,
-    /// Seed of the identification experiment, the tuning cycle and the noise.
+    /// Seed of the identification experiment and the noise.
     pub seed: u64,
-    /// A short run (fewer training samples, a shorter tuning cycle) for tests.
+    /// A short run (fewer training samples) for tests.
     pub short: bool,
 }
 
@@ -136,12 +142,8 @@ pub struct DemoResult {
     pub identification: Vec<IdentRow>,
     /// Index of the Table 1 row used for control.
     pub chosen: usize,
-    /// Error pole chosen on the tuning cycle.
-    pub pole: f64,
-    /// Re-weighting (8) `(α, M)` chosen on the tuning cycle for the mixing controller.
-    pub adapt: Option<(f64, usize)>,
-    /// PI gains chosen on the tuning cycle.
-    pub pi: (f64, f64),
+    /// The controllers' settings, tuned on the model and the validation record.
+    pub tuning: Tuning,
     /// Table 2 rows.
     pub control: Vec<LoopRow>,
     /// The report file.
@@ -333,44 +335,27 @@ pub fn run(opts: &DemoOptions, progress: &mut dyn FnMut(&str)) -> Result<DemoRes
         .cloned()
         .unwrap_or_else(|| MultiModel::single(single.model.clone()));
 
-    // tuning on a separate random cycle
+    // tuning on the model and the validation part of the training record, never on the plant
+    progress("tuning the controllers on the model and the validation record");
     let config = EngineConfig::default();
     let bounds = Bounds::new(config.u_min_ms, config.u_max_ms)?;
-    let tune_len = if opts.short { 1500 } else { 4000 };
-    let tune_cycle = DriveCycle::new(opts.seed.wrapping_add(100), tune_len)?;
-    let mut best = (f64::INFINITY, 0.8, None);
-    for pole in [0.7, 0.8, 0.9, 0.95] {
-        for adapt in [None, Some((20.0, 5)), Some((100.0, 5))] {
-            progress(&format!(
-                "tuning on a separate cycle: error pole {pole}, re-weighting {adapt:?}"
-            ));
-            let mut ctl = model_controller(&model, bounds, pole, Weighting::Mixing, adapt)?;
-            let (rows, _) = closed_loop_rows(&config, &tune_cycle, opts.seed, &mut ctl)?;
-            let j = loop_indices(&rows).0;
-            if j < best.0 {
-                best = (j, pole, adapt);
-            }
-        }
-    }
-    let (pole, adapt) = (best.1, best.2);
-    let mut best_pi = (f64::INFINITY, (0.5, 0.05));
-    for kp in [0.2, 0.5, 1.0, 2.0] {
-        for ki in [0.02, 0.05, 0.1, 0.2] {
-            progress(&format!(
-                "tuning the fuel trim on the tuning cycle: KP {kp}, KI {ki}"
-            ));
-            let mut pi = FuelTrim::new(&config, bounds, kp, ki);
-            let (rows, _) = closed_loop_rows(&config, &tune_cycle, opts.seed, &mut pi)?;
-            let j = loop_indices(&rows).0;
-            if j < best_pi.0 {
-                best_pi = (j, (kp, ki));
-            }
-        }
-    }
-    let (kp, ki) = best_pi.1;
+    let validation = train.rows(validation_rows(train.len()));
+    validation.write_csv(&out.join("data/validation.csv"))?;
+    let test_cycle = DriveCycle::test_cycle(TS)?;
+    let regulate = vec![1.0; test_cycle.len()];
+    let map = fuel_map(&config);
+    let tuning = tune_from(
+        &model,
+        Some(&validation),
+        Some(&regulate),
+        bounds,
+        TuneOptions::default(),
+        Some(&map),
+    )?;
+    crate::tune::save(&out.join("tuning.json"), &tuning)?;
+    let hierarchical = tuning.hierarchical.as_ref().unwrap_or(&tuning.mixing);
 
     // Table 2 on the test cycle
-    let test_cycle = DriveCycle::test_cycle(TS)?;
     Dataset::new(
         "reference",
         vec!["r".into()],
@@ -384,25 +369,26 @@ pub fn run(opts: &DemoOptions, progress: &mut dyn FnMut(&str)) -> Result<DemoRes
             "hierarchical",
             Box::new(model_controller(
                 &model,
-                bounds,
-                pole,
-                Weighting::Hierarchical,
-                None,
+                hierarchical.settings(bounds, Weighting::Hierarchical),
             )?),
         ),
         (
             "mixing",
             Box::new(model_controller(
                 &model,
-                bounds,
-                pole,
-                Weighting::Mixing,
-                adapt,
+                tuning.mixing.settings(bounds, Weighting::Mixing),
             )?),
         ),
         (
-            "PI fuel trim",
-            Box::new(FuelTrim::new(&config, bounds, kp, ki)),
+            "PI + fuel map",
+            Box::new(MapPi::new(
+                tuning.pi.kp,
+                tuning.pi.ki,
+                tuning.pi.gain,
+                bounds,
+                0,
+                map(&engine_names())?,
+            )?),
         ),
     ];
     for (name, mut law) in laws {
@@ -437,97 +423,59 @@ pub fn run(opts: &DemoOptions, progress: &mut dyn FnMut(&str)) -> Result<DemoRes
         &control,
         &logs,
         &test_cycle,
-        (pole, adapt),
-        (kp, ki),
+        &tuning,
     )?
     .write(out)?;
     Ok(DemoResult {
         identification,
         chosen,
-        pole,
-        adapt,
-        pi: (kp, ki),
+        tuning,
         control,
         report,
     })
 }
 
-/// The model-based controller of the demo: one error pole, the default PID and anti-windup,
-/// optional re-weighting (8).
-fn model_controller(
-    model: &MultiModel,
-    bounds: Bounds,
-    pole: f64,
-    weighting: Weighting,
-    adapt: Option<(f64, usize)>,
-) -> Result<Controller, DemoError> {
-    let names: Vec<String> = SIGNALS.iter().map(|s| (*s).to_owned()).collect();
-    let settings = Settings {
-        poles: vec![pole],
-        weighting,
-        adapt,
-        ..Settings::new(bounds)
-    };
+/// The model-based controller of the demo on the engine's measurements.
+fn model_controller(model: &MultiModel, settings: Settings) -> Result<Controller, DemoError> {
     Ok(Controller::new(
         model.modes(),
         model.partition().cloned(),
         settings,
-        &names,
+        &engine_names(),
     )?)
 }
 
-/// The production baseline: the base fuel map times a closed-loop fuel trim,
-/// `u = u_map(map, speed) · (1 + trim)`, `trim = KP e + KI Σe` on the lambda error
-/// the lean error `λ − 1`, so that a lean reading adds fuel. The trim is limited to
-/// ±25 % and its integrator is frozen at the limit (no wind-up), as in an engine control unit.
-struct FuelTrim {
-    config: EngineConfig,
-    bounds: Bounds,
-    kp: f64,
-    ki: f64,
-    integral: f64,
+/// The engine's measurement names, in the order of every measurement slice.
+fn engine_names() -> Vec<String> {
+    SIGNALS.iter().map(|s| (*s).to_owned()).collect()
 }
 
-impl FuelTrim {
-    const LIMIT: f64 = 0.25;
-
-    fn new(config: &EngineConfig, bounds: Bounds, kp: f64, ki: f64) -> Self {
-        Self {
-            config: config.clone(),
-            bounds,
-            kp,
-            ki,
-            integral: 0.0,
-        }
-    }
+/// The rows of a record that a fit with `Validation::Fraction(0.3)` validates on: its last 30 %.
+fn validation_rows(n: usize) -> std::ops::Range<usize> {
+    n - (n as f64 * 0.3).round() as usize..n
 }
 
-impl ControlLaw for FuelTrim {
-    fn step(&mut self, measurements: &[f64], reference: &[f64]) -> closed_loop::Control {
-        let (map, speed) = (2, 3); // positions in engine::SIGNALS
-        let m = |i: usize| measurements.get(i).copied().unwrap_or(f64::NAN);
-        let base = engine::base_fuel_map(&self.config, m(map), m(speed));
-        let lean = m(0) - reference.first().copied().unwrap_or(1.0);
-        if !lean.is_finite() || !base.is_finite() {
-            let u = self.bounds.clamp(base);
-            return closed_loop::Control {
-                u,
-                u_ff: u,
-                u_fb: 0.0,
-            };
-        }
-        let trial = self.integral + lean;
-        let unclamped = self.kp * lean + self.ki * trial;
-        if unclamped.abs() < Self::LIMIT {
-            self.integral = trial;
-        }
-        let trim = (self.kp * lean + self.ki * self.integral).clamp(-Self::LIMIT, Self::LIMIT);
-        let u = self.bounds.clamp(base * (1.0 + trim));
-        closed_loop::Control {
-            u,
-            u_ff: base,
-            u_fb: u - base,
-        }
+/// The production feedforward of the engine: the base fuel map ([`engine::base_fuel_map`], with
+/// its calibration error) scaled for the lambda target, `u = u_map(p_m, n) / r`, reading the
+/// manifold pressure and speed by name from the measurements it is given.
+pub fn fuel_map(
+    config: &EngineConfig,
+) -> impl Fn(&[String]) -> Result<StaticMap, TuneError> + Sync + '_ {
+    move |names: &[String]| {
+        let find = |name: &str| {
+            names.iter().position(|n| n == name).ok_or_else(|| {
+                TuneError::Control(ControlError::MissingSignal {
+                    name: name.into(),
+                    present: names.join(", "),
+                })
+            })
+        };
+        let (map, speed) = (find("map")?, find("speed")?);
+        let config = config.clone();
+        Ok(
+            Box::new(move |y: &[f64], r: f64| engine::base_fuel_map(&config, y[map], y[speed]) / r)
+                as StaticMap,
+        )
     }
 }
 
@@ -593,9 +541,10 @@ fn build_report(
     control: &[LoopRow],
     logs: &[(String, Vec<Row>)],
     cycle: &DriveCycle,
-    (pole, adapt): (f64, Option<(f64, usize)>),
-    pi: (f64, f64),
+    tuning: &Tuning,
 ) -> Result<Report, DemoError> {
+    let (pole, adapt) = (tuning.mixing.pole, tuning.mixing.adapt);
+    let pi = tuning.pi.gains();
     let reweighting = match adapt {
         Some((alpha, m)) => format!("with the online re-weighting (8), α = {alpha}, M = {m}"),
         None => "without re-weighting (8)".to_owned(),
@@ -760,7 +709,7 @@ fn build_report(
                 heading: "Closed loop (Table 2 analogue)".into(),
                 blocks: vec![
                     Block::Paragraph(format!(
-                        "Lambda is regulated to 1 through a 60 s drive cycle with sharp tip-ins and tip-outs. The model-based controllers invert the mixed model (feedforward (12) with a Smith predictor over the input delay, error pole {pole} chosen on a separate random tuning cycle), add the nonlinear PID (13) in output units and keep u in [0.5, 20] ms with the anti-windup (14)–(18). Hierarchical switching uses the mode of largest salience with hysteresis; mixing blends the local models by the normalised salience (7), {reweighting} (chosen on the tuning cycle). The baseline is the production structure: the base fuel map times a PI fuel trim (KP {}, KI {}, tuned on the same tuning cycle, trim limited to ±25 %).",
+                        "Lambda is regulated to 1 through a 60 s drive cycle with sharp tip-ins and tip-outs. The model-based controllers invert the mixed model (feedforward (12) with a Smith predictor over the input delay, error pole {pole}), add the nonlinear PID (13) in output units and keep u in [0.5, 20] ms with the anti-windup (14)–(18). Hierarchical switching uses the mode of largest salience with hysteresis; mixing blends the local models by the normalised salience (7), {reweighting}. The baseline is the production structure: the base fuel map (with its calibration error) plus a PI correction (KP {}, KI {}). Every setting was chosen by `mmnarx tune` on the identified model and the validation part of the training record, robustly over an uncertainty set of input delays and gains (tuning.json); the engine is met only on the test cycle.",
                         pi.0, pi.1
                     )),
                     Block::Table(t2),
@@ -779,7 +728,7 @@ fn build_report(
             Section {
                 heading: "Re-deriving the numbers".into(),
                 blocks: vec![Block::Preformatted(format!(
-                    "mmnarx fit --data data/train.csv --y lambda --u u {} --schedule torque --zones {} --buffer {} --joint-nk{} --out model.json\nmmnarx simulate --model model.json --data data/test.csv --skip 10\nmmnarx control --model {} --plant-cmd 'mmnarx plant engine --seed {}' --reference data/reference.csv --u-min 0.5 --u-max 20 --poles {pole}{} --out log.csv",
+                    "mmnarx fit --data data/train.csv --y lambda --u u {} --schedule torque --zones {} --buffer {} --joint-nk{} --out model.json\nmmnarx simulate --model model.json --data data/test.csv --skip 10\nmmnarx tune --model {model} --data data/validation.csv --reference data/reference.csv --u-min 0.5 --u-max 20 --out tuning.json\nmmnarx control --model {model} --tuning tuning.json --plant-cmd 'mmnarx plant engine --seed {}' --reference data/reference.csv --u-min 0.5 --u-max 20 --out log.csv",
                     spec_options(&spec),
                     chosen_row
                         .zones
@@ -793,15 +742,12 @@ fn build_report(
                     } else {
                         ""
                     },
-                    chosen_row
+                    opts.seed.wrapping_add(7),
+                    model = chosen_row
                         .model
                         .strip_prefix(&opts.out)
                         .unwrap_or(&chosen_row.model)
                         .display(),
-                    opts.seed.wrapping_add(7),
-                    adapt
-                        .map(|(a, m)| format!(" --adapt {a},{m}"))
-                        .unwrap_or_default(),
                 ))],
             },
         ],

@@ -24,3 +24,4 @@ pub mod model_file;
 pub mod plants;
 pub mod report;
 pub mod schedule;
+pub mod tune;

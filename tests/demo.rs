@@ -30,6 +30,8 @@ fn demo_writes_the_report_and_mixing_wins() {
         "data/test.csv",
         "data/meta.json",
         "data/reference.csv",
+        "data/validation.csv",
+        "tuning.json",
         "models/single.json",
         "models/table1_1.json",
         "logs/mixing.csv",
@@ -48,8 +50,8 @@ fn demo_writes_the_report_and_mixing_wins() {
             .filter_map(|v| v.trim_end_matches('%').parse().ok())
             .collect()
     };
-    let (hier, mix, pi) = (row("hierarchical"), row("mixing"), row("PI fuel trim"));
-    // measured with seed 1: mixing has the smallest maximum error (hierarchical switching jumps
+    let (hier, mix, pi) = (row("hierarchical"), row("mixing"), row("PI + fuel map"));
+    // measured with seed 1, every setting from the tuner: mixing has the smallest maximum error (hierarchical switching jumps
     // at a switch), the smallest RMS and a mean error under 2 %
     assert!(
         mix[1] < hier[1],
@@ -58,9 +60,11 @@ fn demo_writes_the_report_and_mixing_wins() {
         hier[1]
     );
     assert!(
-        mix[0] < hier[0] && mix[0] < pi[0],
+        mix[0] < hier[0] && mix[0] < pi[0] && mix[1] < pi[1],
         "J {mix:?} {hier:?} {pi:?}"
     );
+    // lambda through the test cycle, measured with seed 1: 21 % at the worst instant
+    assert!(mix[1] < 0.25, "e_m {}", mix[1]);
     assert!(mix[3] < 2.0, "mean error {} %", mix[3]);
     // every logged row of the model-based loops respects the actuator limits
     let log = std::fs::read_to_string(dir.join("logs/mixing.csv")).unwrap();

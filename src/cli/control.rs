@@ -14,8 +14,12 @@ use mmnarx::identify::data::Dataset;
 use mmnarx::model_file;
 use mmnarx::plants::Plant;
 use mmnarx::plants::protocol::{DEFAULT_TIMEOUT, ProcessPlant};
+use mmnarx::schedule::mixing::MultiModel;
+use mmnarx::tune::baseline::MapPi;
+use mmnarx::tune::{TuneOptions, Tuning, model_map, tune_from};
 
 use super::output::{self, json_line, parse_list};
+use super::tune as tune_cmd;
 
 /// How the local models are combined in the loop.
 #[derive(Debug, Clone, Copy, ValueEnum)]
@@ -37,9 +41,13 @@ pub enum LawArg {
 
 #[derive(Debug, Args)]
 pub struct ControlArgs {
-    /// Model file written by `mmnarx fit` (not needed with --controller pi).
+    /// Model file written by `mmnarx fit` (not needed with --controller pi --pi KP,KI).
     #[arg(long, required_unless_present = "pi")]
     model: Option<PathBuf>,
+    /// Tuning file written by `mmnarx tune` for this model and these bounds; without it the
+    /// controller tunes itself on the model file alone (and says so).
+    #[arg(long)]
+    tuning: Option<PathBuf>,
     /// Plant command, run with `sh -c`.
     #[arg(long)]
     plant_cmd: String,
@@ -59,7 +67,9 @@ pub struct ControlArgs {
     /// Control law.
     #[arg(long, value_enum, default_value = "model")]
     controller: LawArg,
-    /// PI gains KP,KI for --controller pi (u = KP e + KI Σe, e = r − y).
+    /// Fixed PI gains KP,KI for --controller pi (u = KP e + KI Σe, e = r − y), no map; without
+    /// it the PI runs around the model's steady-state map with gains tuned on the model, their
+    /// sign from the model's gain.
     #[arg(long, allow_hyphen_values = true)]
     pi: Option<String>,
     /// Name of the measured output for --controller pi (default: the plant's first signal).
@@ -68,13 +78,13 @@ pub struct ControlArgs {
     /// Mixing or hierarchical switching of the local models.
     #[arg(long, value_enum, default_value = "mixing")]
     switching: SwitchingArg,
-    /// Online re-weighting (8): ALPHA,M.
+    /// Online re-weighting (8): ALPHA,M, instead of the tuned re-weighting (`off`: none).
     #[arg(long)]
     adapt: Option<String>,
-    /// Desired discrete-time error poles P1,… (|p| < 1).
+    /// Desired discrete-time error poles P1,… (|p| < 1), instead of the tuned pole.
     #[arg(long, allow_hyphen_values = true)]
     poles: Option<String>,
-    /// Nonlinear PID gains K1,K2,K3,K4,K5 (output units).
+    /// Nonlinear PID gains K1,K2,K3,K4,K5 (output units), instead of the tuned gains.
     #[arg(long, allow_hyphen_values = true)]
     pid: Option<String>,
     /// Write the closed-loop log (k, r, y, u, u_ff, u_fb, w_*), row by row.
@@ -85,13 +95,12 @@ pub struct ControlArgs {
     json: bool,
 }
 
-/// The model-based controller for a model file and the plant's signal names.
+/// The model-based controller for a model and the plant's signal names.
 pub fn model_controller(
-    path: &std::path::Path,
+    multi: &MultiModel,
     settings: Settings,
     names: &[String],
 ) -> anyhow::Result<Controller> {
-    let multi = model_file::load(path)?.into_multi();
     Ok(Controller::new(
         multi.modes(),
         multi.partition().cloned(),
@@ -100,11 +109,20 @@ pub fn model_controller(
     )?)
 }
 
-/// Settings from the command-line options.
-pub fn settings(args: &ControlArgs, bounds: Bounds) -> anyhow::Result<Settings> {
-    let mut s = Settings::new(bounds);
+/// Settings from the tuned ones, with the command-line options on top.
+pub fn settings(args: &ControlArgs, bounds: Bounds, tuning: &Tuning) -> anyhow::Result<Settings> {
+    let weighting = match args.switching {
+        SwitchingArg::Mixing => Weighting::Mixing,
+        SwitchingArg::Hierarchical => Weighting::Hierarchical,
+    };
+    let law = match weighting {
+        Weighting::Hierarchical => tuning.hierarchical.as_ref().unwrap_or(&tuning.mixing),
+        Weighting::Mixing => &tuning.mixing,
+    };
+    let mut s = law.settings(bounds, weighting);
     if let Some(p) = &args.poles {
         s.poles = parse_list(p, "--poles")?;
+        s.disturbance_filter = None;
     }
     if let Some(p) = &args.pid {
         let k = parse_list(p, "--pid")?;
@@ -118,18 +136,80 @@ pub fn settings(args: &ControlArgs, bounds: Bounds) -> anyhow::Result<Settings> 
         };
     }
     if let Some(a) = &args.adapt {
-        let v = parse_list(a, "--adapt")?;
-        anyhow::ensure!(
-            v.len() == 2 && v[1] >= 1.0 && v[1].fract() == 0.0,
-            "--adapt takes ALPHA,M with a whole window M ≥ 1"
-        );
-        s.adapt = Some((v[0], v[1] as usize));
+        if a.trim() == "off" {
+            s.adapt = None;
+        } else {
+            let v = parse_list(a, "--adapt")?;
+            anyhow::ensure!(
+                v.len() == 2 && v[1] >= 1.0 && v[1].fract() == 0.0,
+                "--adapt takes ALPHA,M with a whole window M ≥ 1, or off"
+            );
+            s.adapt = Some((v[0], v[1] as usize));
+        }
     }
-    s.weighting = match args.switching {
-        SwitchingArg::Mixing => Weighting::Mixing,
-        SwitchingArg::Hierarchical => Weighting::Hierarchical,
-    };
     Ok(s)
+}
+
+/// The tuning of `model` for `bounds`: read from `--tuning` (checked against both), or made on
+/// the model file alone for the reference `r` (said on stdout unless `json`).
+pub fn tuning_for(
+    path: Option<&std::path::Path>,
+    model: &MultiModel,
+    bounds: Bounds,
+    r: &[f64],
+    json: bool,
+) -> anyhow::Result<Tuning> {
+    match path {
+        Some(p) => {
+            let t = mmnarx::tune::load(p)?;
+            t.check(model, bounds)
+                .map_err(|e| anyhow::anyhow!("{}: {e}", p.display()))?;
+            Ok(t)
+        }
+        None => {
+            let t = tune_from(model, None, Some(r), bounds, TuneOptions::default(), None)?;
+            if !json {
+                println!(
+                    "no --tuning: the controller tuned itself on the model file alone (mmnarx tune --data VAL.csv tunes on a validation record)"
+                );
+                tune_cmd::print_summary(&t);
+            }
+            Ok(t)
+        }
+    }
+}
+
+/// Refuses options that the chosen control law would ignore.
+fn check_options(args: &ControlArgs) -> anyhow::Result<()> {
+    match args.controller {
+        LawArg::Model => {
+            anyhow::ensure!(
+                args.pi.is_none(),
+                "--pi sets the gains of --controller pi; the model controller takes --poles, --pid, --adapt"
+            );
+            anyhow::ensure!(
+                args.y.is_none(),
+                "--y names the output for --controller pi --pi; the model controller tracks the model's output"
+            );
+        }
+        LawArg::Pi => {
+            for (given, flag) in [
+                (args.poles.is_some(), "--poles"),
+                (args.pid.is_some(), "--pid"),
+                (args.adapt.is_some(), "--adapt"),
+                (
+                    matches!(args.switching, SwitchingArg::Hierarchical),
+                    "--switching",
+                ),
+            ] {
+                anyhow::ensure!(
+                    !given,
+                    "{flag} sets the model controller; --controller pi takes --pi KP,KI (or its tuning)"
+                );
+            }
+        }
+    }
+    Ok(())
 }
 
 /// Prints a closed-loop summary (or its JSON line).
@@ -164,6 +244,7 @@ pub fn run_cmd(args: ControlArgs) -> anyhow::Result<()> {
             ],
         )?;
     }
+    check_options(&args)?;
     let bounds = Bounds::new(args.u_min, args.u_max)?;
     let reference = Dataset::load_selected(&args.reference, Some(&["r"]))?;
     let r = reference.column("r")?.to_vec();
@@ -172,25 +253,47 @@ pub fn run_cmd(args: ControlArgs) -> anyhow::Result<()> {
         "--plant-timeout takes a positive number of seconds (got {})",
         args.plant_timeout
     );
+    let model = match &args.model {
+        Some(p) => Some(model_file::load(p)?.into_multi()),
+        None => None,
+    };
+    // tune before the plant starts: nothing of the plant is used
+    let tuning = match (&model, args.controller, &args.pi) {
+        (Some(m), LawArg::Model, _) | (Some(m), LawArg::Pi, None) => Some(tuning_for(
+            args.tuning.as_deref(),
+            m,
+            bounds,
+            &r,
+            args.json,
+        )?),
+        _ => None,
+    };
     let timeout = Duration::from_secs_f64(args.plant_timeout);
     let mut plant = ProcessPlant::spawn_with_timeout(&args.plant_cmd, timeout)?;
     let names: Vec<String> = plant.signal_names().to_vec();
-    let (mut law, output): (Box<dyn ControlLaw>, usize) = match args.controller {
-        LawArg::Model => {
-            let path = args
-                .model
-                .as_deref()
-                .ok_or_else(|| anyhow::anyhow!("--model is required with --controller model"))?;
-            let ctl = model_controller(path, settings(&args, bounds)?, &names)?;
+    let (mut law, output): (Box<dyn ControlLaw>, usize) = match (args.controller, &model, &tuning) {
+        (LawArg::Model, Some(m), Some(t)) => {
+            let ctl = model_controller(m, settings(&args, bounds, t)?, &names)?;
             let y_name = ctl.output_name().to_owned();
             let out = plant.require(&[y_name.as_str()])?[0];
             (Box::new(ctl), out)
         }
-        LawArg::Pi => {
+        (LawArg::Model, _, _) => anyhow::bail!("--model is required with --controller model"),
+        (LawArg::Pi, Some(m), Some(t)) => {
+            let y_name = m.modes()[0].signals[0].name.clone();
+            let out = plant.require(&[y_name.as_str()])?[0];
+            // the map reads the model's inputs by name in the plant's measurement order
+            let map = model_map(m, bounds)(&names)?;
+            (
+                Box::new(MapPi::new(t.pi.kp, t.pi.ki, t.pi.gain, bounds, out, map)?),
+                out,
+            )
+        }
+        (LawArg::Pi, _, _) => {
             let g = parse_list(
-                args.pi
-                    .as_deref()
-                    .ok_or_else(|| anyhow::anyhow!("--controller pi needs --pi KP,KI"))?,
+                args.pi.as_deref().ok_or_else(|| {
+                    anyhow::anyhow!("--controller pi needs --pi KP,KI, or --model to tune it")
+                })?,
                 "--pi",
             )?;
             anyhow::ensure!(g.len() == 2, "--pi takes two gains KP,KI");

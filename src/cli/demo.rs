@@ -47,14 +47,10 @@ pub fn run(args: DemoArgs) -> anyhow::Result<()> {
         demo::table1(&result.identification, result.chosen).to_text()
     );
     println!("{}", demo::table2(&result.control).to_text());
-    let adapt = match result.adapt {
-        Some((alpha, m)) => format!("re-weighting (8) alpha {alpha}, M {m}"),
-        None => "no re-weighting".to_owned(),
-    };
     println!(
-        "error pole {}, {adapt} and fuel-trim gains KP {}, KI {} were tuned on a separate random drive cycle.",
-        result.pole, result.pi.0, result.pi.1
+        "Every controller was tuned on the identified model and the validation part of the training record (never on the engine):"
     );
+    super::tune::print_summary(&result.tuning);
     println!(
         "report: {}  (data, models and logs beside it; {:.1} s)",
         result.report.display(),

@@ -7,6 +7,7 @@ mod generate;
 mod output;
 mod plant;
 mod simulate;
+mod tune;
 
 use clap::{Parser, Subcommand};
 
@@ -32,6 +33,8 @@ enum Command {
     Generate(generate::GenerateArgs),
     /// Run a built-in plant as a process speaking the controller protocol on stdin/stdout.
     Plant(plant::PlantArgs),
+    /// Tune the controllers robustly on the model and a validation record (never the plant).
+    Tune(tune::TuneArgs),
     /// Close the loop: a model-based (or PI) controller against a plant process.
     Control(control::ControlArgs),
 }
@@ -66,6 +69,7 @@ pub fn run() -> anyhow::Result<()> {
         Command::Predict(a) => simulate::run(a, mmnarx::identify::model::ErrorKind::Prediction),
         Command::Generate(a) => generate::run(a),
         Command::Plant(a) => plant::run(a),
+        Command::Tune(a) => tune::run(a),
         Command::Control(a) => control::run_cmd(a),
     }
 }

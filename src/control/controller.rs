@@ -24,6 +24,12 @@
 //!    the integrator does not integrate while the control sits at a bound in the direction the
 //!    error pushes.
 //!
+//! Measured inputs other than the control are held to the range the models were trained on
+//! before they enter the regressors (the schedule's saliences saturate at the outer zones by
+//! themselves): outside it the polynomial would be extrapolated, so the controller leans on the
+//! disturbance estimate and the feedback instead, and the clamp lets go continuously when the
+//! signal comes back (bumpless).
+//!
 //! `step` allocates nothing and always returns a finite control within the bounds; a non-finite
 //! measurement holds the last control and is counted (the signal's history keeps its last finite
 //! value for that sample, so the lags stay aligned).
@@ -126,6 +132,8 @@ struct Inputs {
     signal: Vec<usize>,
     /// Measurement position of each scheduling column.
     schedule: Vec<usize>,
+    /// Trained range of each model signal (the union over the modes; unbounded where unknown).
+    range: Vec<(f64, f64)>,
 }
 
 /// The combined controller; see the module documentation.
@@ -203,6 +211,21 @@ impl Controller {
             Some(p) => p.columns().map(find).collect::<Result<Vec<_>, _>>()?,
             None => Vec::new(),
         };
+        let range = (0..union.signals.len())
+            .map(|s| {
+                let (lo, hi) = models
+                    .iter()
+                    .filter_map(|m| m.ranges.get(s))
+                    .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), r| {
+                        (lo.min(r.min), hi.max(r.max))
+                    });
+                if lo.is_finite() && hi.is_finite() && lo <= hi {
+                    (lo, hi)
+                } else {
+                    (f64::NEG_INFINITY, f64::INFINITY)
+                }
+            })
+            .collect();
         let a = error_dynamics(&settings.poles)?;
         let rho = settings
             .disturbance_filter
@@ -247,7 +270,11 @@ impl Controller {
             anti_windup,
             min_gain: settings.min_gain,
             rho,
-            inputs: Inputs { signal, schedule },
+            inputs: Inputs {
+                signal,
+                schedule,
+                range,
+            },
             history,
             started: false,
             last_u: settings.bounds.midpoint(),
@@ -376,10 +403,17 @@ impl ControlLaw for Controller {
             if s == 1 {
                 continue;
             }
+            // inputs held to their trained range; the output is used as measured
+            let value = if s == 0 {
+                measurements[pos]
+            } else {
+                let (lo, hi) = self.inputs.range[s];
+                measurements[pos].clamp(lo, hi)
+            };
             if !self.started {
-                self.history.fill(s, measurements[pos]);
+                self.history.fill(s, value);
             } else if finite(pos) {
-                self.history.set(s, 0, measurements[pos]);
+                self.history.set(s, 0, value);
             } else {
                 let held = self.history.at(s, -1);
                 self.history.set(s, 0, held);

@@ -1,0 +1,147 @@
+//! `mmnarx tune`: robust tuning of the controllers from the model and a validation record.
+
+use std::path::{Path, PathBuf};
+
+use clap::Args;
+use serde_json::json;
+
+use mmnarx::control::anti_windup::Bounds;
+use mmnarx::identify::data::Dataset;
+use mmnarx::model_file;
+use mmnarx::tune::{LawTuning, TuneOptions, Tuning, tune_from};
+
+use super::output::{self, json_line};
+
+#[derive(Debug, Args)]
+pub struct TuneArgs {
+    /// Model file written by `mmnarx fit`.
+    #[arg(long)]
+    model: PathBuf,
+    /// Validation record (CSV with the model's columns); without it the runs are made from the
+    /// model file alone (inputs at mid-range, schedule swept, reference steps).
+    #[arg(long)]
+    data: Option<PathBuf>,
+    /// Reference the loop will track (CSV with a column `r`); default: steps over the record's
+    /// 10–90 % output range.
+    #[arg(long)]
+    reference: Option<PathBuf>,
+    /// Lower control bound.
+    #[arg(long, allow_hyphen_values = true)]
+    u_min: f64,
+    /// Upper control bound.
+    #[arg(long, allow_hyphen_values = true)]
+    u_max: f64,
+    /// Delay uncertainty ±N samples around the model's nk; default: the modes' largest
+    /// input-lag count p, held to [2, 6].
+    #[arg(long, value_name = "N")]
+    delay_spread: Option<usize>,
+    /// Gain uncertainty ε (the gain ranges over [1/(1+ε), 1+ε]); default: the model's
+    /// free-run NRMSE on the record, held to [0.1, 0.5].
+    #[arg(long, value_name = "EPS")]
+    gain_spread: Option<f64>,
+    /// Samples per tuning run taken from the record.
+    #[arg(long, default_value_t = 2000)]
+    run_length: usize,
+    /// Tuning runs taken from the record, spread over it.
+    #[arg(long, default_value_t = 3)]
+    runs: usize,
+    /// Tuning file to write.
+    #[arg(long)]
+    out: PathBuf,
+    /// Print one JSON object as the last stdout line.
+    #[arg(long)]
+    json: bool,
+}
+
+/// Reads the column `r` of a reference file.
+pub fn reference(path: &Path) -> anyhow::Result<Vec<f64>> {
+    Ok(Dataset::load_selected(path, Some(&["r"]))?
+        .column("r")?
+        .to_vec())
+}
+
+/// One law's line of the summary.
+pub fn describe(name: &str, t: &LawTuning) -> String {
+    let adapt = match t.adapt {
+        Some((a, m)) => format!("re-weighting α {a:.4}, M {m}"),
+        None => "no re-weighting".into(),
+    };
+    let m = &t.margins;
+    format!(
+        "{name}: error pole {:.4}, PID k1 {} k2 {}, {adapt}; robust J {:.6} (nominal {:.6}); margins: delay {:+}..{:+} samples, gain ×{:.2}..×{:.2}",
+        t.pole,
+        t.pid[0],
+        t.pid[1],
+        t.score,
+        t.nominal,
+        m.delay_min,
+        m.delay_max,
+        m.gain_min,
+        m.gain_max
+    )
+}
+
+/// The human summary of a tuning.
+pub fn print_summary(t: &Tuning) {
+    println!(
+        "tuned on the {} ({}), uncertainty: delay ±{} samples, gain ×/÷ {:.3}",
+        if t.source == "record" {
+            "validation record"
+        } else {
+            "model file alone"
+        },
+        t.source,
+        t.uncertainty.delay,
+        1.0 + t.uncertainty.gain
+    );
+    println!("  {}", describe("mixing", &t.mixing));
+    if let Some(h) = &t.hierarchical {
+        println!("  {}", describe("hierarchical", h));
+    }
+    let (kp, ki) = t.pi.gains();
+    println!(
+        "  PI + map: KP {kp:.6}, KI {ki:.6} (loop gains {} / {} over the model's steady gain {:.6}); robust J {:.6}",
+        t.pi.kp, t.pi.ki, t.pi.gain, t.pi.score
+    );
+}
+
+pub fn run(args: TuneArgs) -> anyhow::Result<()> {
+    output::ensure_not_an_input(
+        &args.out,
+        &[
+            ("--model", Some(&args.model)),
+            ("--data", args.data.as_deref()),
+            ("--reference", args.reference.as_deref()),
+        ],
+    )?;
+    let bounds = Bounds::new(args.u_min, args.u_max)?;
+    let model = model_file::load(&args.model)?.into_multi();
+    let data = match &args.data {
+        Some(p) => {
+            let names: Vec<&str> = model.modes()[0]
+                .signals
+                .iter()
+                .map(|s| s.name.as_str())
+                .collect();
+            Some(Dataset::load_selected(p, Some(&names))?)
+        }
+        None => None,
+    };
+    let r = args.reference.as_deref().map(reference).transpose()?;
+    anyhow::ensure!(args.run_length >= 1, "--run-length takes a positive number");
+    let options = TuneOptions {
+        delay_spread: args.delay_spread,
+        gain_spread: args.gain_spread,
+        run_length: args.run_length,
+        runs: args.runs,
+    };
+    let tuning = tune_from(&model, data.as_ref(), r.as_deref(), bounds, options, None)?;
+    mmnarx::tune::save(&args.out, &tuning)?;
+    if args.json {
+        json_line(&json!({ "out": args.out, "tuning": tuning }));
+    } else {
+        print_summary(&tuning);
+        println!("tuning written to {}", args.out.display());
+    }
+    Ok(())
+}

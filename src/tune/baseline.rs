@@ -1,0 +1,311 @@
+//! The model's steady state (its static map from inputs and output to the control that holds
+//! them) and the PI-with-map baseline the model-based controller is compared with.
+
+use crate::closed_loop::{Control, ControlLaw};
+use crate::control::ControlError;
+use crate::control::anti_windup::Bounds;
+use crate::control::feedforward::UnionModel;
+use crate::control::pid::Saturation;
+use crate::identify::regressors::Regressor;
+use crate::schedule::mixing::MultiModel;
+use crate::schedule::partition::Partition;
+
+/// The mixed model at rest. With every signal held constant, output `y`, inputs `x`, the one-step
+/// model is affine in the control, `f(y, u) = A(x, y) + G(x, y)·u`; the steady control that holds
+/// `y` solves `f(y, u) = y`, and the steady gain is `dy/du = ∂f/∂u / (1 − ∂f/∂y)` (the implicit
+/// function theorem on `f(y, u) − y = 0`, `∂f/∂y` by a central difference).
+///
+/// ```
+/// # use mmnarx::identify::model::{LocalModel, Range};
+/// # use mmnarx::identify::regressors::{dictionary, Role, Signal, Structure};
+/// use mmnarx::schedule::mixing::MultiModel;
+/// use mmnarx::tune::baseline::SteadyMap;
+/// // y(k) = 0.5 y(k−1) + 2 u(k−1): steady y = 4 u, so u = y / 4 and dy/du = 4
+/// let model = LocalModel {
+///     signals: vec![Signal { name: "y".into(), role: Role::Output },
+///                   Signal { name: "u".into(), role: Role::Control }],
+///     dictionary: dictionary(&[1], 1),
+///     structure: Structure { n: 1, p: 0, nk: 1, l: 1, intercept: false },
+///     theta: vec![0.5, 2.0], indices: Default::default(),
+///     ranges: vec![Range { min: -1.0, max: 1.0 }; 2] };
+/// let map = SteadyMap::new(&MultiModel::single(model))?;
+/// let mut w = [0.0];
+/// assert!((map.control(&[], 2.0, &mut w).unwrap() - 0.5).abs() < 1e-12);
+/// assert!((map.gain(&[], 2.0, 0.5, &mut w).unwrap() - 4.0).abs() < 1e-6);
+/// # Ok::<(), mmnarx::control::ControlError>(())
+/// ```
+#[derive(Debug, Clone)]
+pub struct SteadyMap {
+    union: UnionModel,
+    partition: Option<Partition>,
+    /// Per schedule axis: the signal it reads (0: the output).
+    schedule: Vec<usize>,
+}
+
+impl SteadyMap {
+    /// The steady state of `model`.
+    pub fn new(model: &MultiModel) -> Result<Self, ControlError> {
+        let union = UnionModel::new(model.modes())?;
+        let partition = model.partition().cloned();
+        let schedule = match &partition {
+            Some(p) => p
+                .columns()
+                .map(|c| {
+                    union
+                        .signals
+                        .iter()
+                        .position(|s| s.name == c)
+                        .ok_or_else(|| ControlError::Model(format!("no signal '{c}'")))
+                })
+                .collect::<Result<Vec<_>, _>>()?,
+            None => Vec::new(),
+        };
+        Ok(Self {
+            union,
+            partition,
+            schedule,
+        })
+    }
+
+    /// Number of local models (the length of the weight scratch the methods take).
+    pub fn modes(&self) -> usize {
+        self.union.thetas.len()
+    }
+
+    /// `(A, G)` of `f(y, u) = A + G u` with every signal held: `inputs[i]` is model signal
+    /// `i + 2`; `weights` is scratch of [`SteadyMap::modes`] entries.
+    fn affine(&self, inputs: &[f64], y: f64, weights: &mut [f64]) -> Option<(f64, f64)> {
+        let value = |s: usize| match s {
+            0 => y,
+            1 => 1.0,
+            s => inputs.get(s - 2).copied().unwrap_or(f64::NAN),
+        };
+        match &self.partition {
+            Some(p) => {
+                let sched: Vec<f64> = self.schedule.iter().map(|&s| value(s)).collect();
+                p.salience(&sched, weights).ok()?;
+            }
+            None => weights.iter_mut().for_each(|w| *w = 1.0),
+        }
+        let (mut a, mut g) = (0.0, 0.0);
+        for (j, r) in self.union.regressors.iter().enumerate() {
+            let theta: f64 = weights
+                .iter()
+                .zip(&self.union.thetas)
+                .map(|(w, th)| w * th[j])
+                .sum();
+            match *r {
+                Regressor::Autoregressive { .. } => a += theta * y,
+                Regressor::Intercept => a += theta,
+                Regressor::Term { term, .. } => {
+                    let m = &self.union.dictionary[term];
+                    let v = theta * m.eval(value);
+                    if m.power_of(1) > 0 {
+                        g += v;
+                    } else {
+                        a += v;
+                    }
+                }
+            }
+        }
+        (a.is_finite() && g.is_finite()).then_some((a, g))
+    }
+
+    /// The steady control that holds the output at `y` with the inputs held at `inputs`
+    /// (`None` where the model's control gain vanishes there or a value is not finite).
+    pub fn control(&self, inputs: &[f64], y: f64, weights: &mut [f64]) -> Option<f64> {
+        let (a, g) = self.affine(inputs, y, weights)?;
+        let u = (y - a) / g;
+        (g != 0.0 && u.is_finite()).then_some(u)
+    }
+
+    /// The steady gain `dy/du` at output `y` and control `u` (see the type's documentation).
+    pub fn gain(&self, inputs: &[f64], y: f64, u: f64, weights: &mut [f64]) -> Option<f64> {
+        let h = 1e-6 * (1.0 + y.abs());
+        let f = |yy: f64, w: &mut [f64]| self.affine(inputs, yy, w).map(|(a, g)| a + g * u);
+        let (_, g) = self.affine(inputs, y, weights)?;
+        let fy = (f(y + h, weights)? - f(y - h, weights)?) / (2.0 * h);
+        let gain = g / (1.0 - fy);
+        gain.is_finite().then_some(gain)
+    }
+}
+
+/// Where the map of a [`MapPi`] comes from.
+pub type StaticMap = Box<dyn Fn(&[f64], f64) -> f64 + Send + Sync>;
+
+/// The baseline: a static map plus a PI in output units scaled by the model's steady gain,
+/// `u(k) = P[map(y(k), r(k)) + (k_p e(k) + k_i Σ e) / Ĝ]`, `e = r − y`, `P` the projection onto
+/// the bounds. The sign of the correction is the sign of `Ĝ`, taken from the model, so the gains
+/// `k_p, k_i ≥ 0` are dimensionless loop gains. Conditional integration: `e(k)` is left out of
+/// the sum while the previous control sat at a bound and integrating would push it further out.
+/// A non-finite measurement or map value holds the previous control.
+///
+/// ```
+/// use mmnarx::closed_loop::ControlLaw;
+/// use mmnarx::control::anti_windup::Bounds;
+/// use mmnarx::tune::baseline::MapPi;
+/// // map u = r / 4, plant gain −2 (u up, y down): the correction has the gain's sign
+/// let map = Box::new(|_: &[f64], r: f64| r / 4.0);
+/// let mut pi = MapPi::new(0.5, 0.1, -2.0, Bounds::new(-10.0, 10.0)?, 0, map)?;
+/// let c = pi.step(&[1.0], &[2.0]);
+/// // e = 1: u = 0.5 + (0.5·1 + 0.1·1) / (−2) = 0.2
+/// assert!((c.u - 0.2).abs() < 1e-15);
+/// # Ok::<(), mmnarx::control::ControlError>(())
+/// ```
+pub struct MapPi {
+    kp: f64,
+    ki: f64,
+    gain: f64,
+    bounds: Bounds,
+    output: usize,
+    map: StaticMap,
+    integral: f64,
+    last: Control,
+}
+
+impl std::fmt::Debug for MapPi {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("MapPi")
+            .field("kp", &self.kp)
+            .field("ki", &self.ki)
+            .field("gain", &self.gain)
+            .field("integral", &self.integral)
+            .finish()
+    }
+}
+
+impl MapPi {
+    /// A PI on measurement `output` with loop gains `kp, ki ≥ 0`, around `map`, for a plant of
+    /// steady gain `gain ≠ 0`.
+    pub fn new(
+        kp: f64,
+        ki: f64,
+        gain: f64,
+        bounds: Bounds,
+        output: usize,
+        map: StaticMap,
+    ) -> Result<Self, ControlError> {
+        for (name, value) in [("kp", kp), ("ki", ki)] {
+            if !(value.is_finite() && value >= 0.0) {
+                return Err(ControlError::InvalidParameter {
+                    name,
+                    value,
+                    requirement: "a loop gain must be finite and ≥ 0 (its sign comes from the model)",
+                });
+            }
+        }
+        if !(gain.is_finite() && gain != 0.0) {
+            return Err(ControlError::InvalidParameter {
+                name: "steady gain",
+                value: gain,
+                requirement: "must be finite and non-zero",
+            });
+        }
+        Ok(Self {
+            kp,
+            ki,
+            gain,
+            bounds,
+            output,
+            map,
+            integral: 0.0,
+            last: Control {
+                u: bounds.midpoint(),
+                u_ff: bounds.midpoint(),
+                u_fb: 0.0,
+            },
+        })
+    }
+}
+
+impl ControlLaw for MapPi {
+    fn step(&mut self, measurements: &[f64], reference: &[f64]) -> Control {
+        let (Some(&y), Some(&r)) = (measurements.get(self.output), reference.first()) else {
+            return self.last;
+        };
+        let e = r - y;
+        let ff = (self.map)(measurements, r);
+        if !e.is_finite() || !ff.is_finite() {
+            return self.last;
+        }
+        // the correction's direction in u is sign(Ĝ)·e
+        let push = e * self.gain.signum();
+        let winds_up = match self.bounds.saturation(self.last.u) {
+            Saturation::None => false,
+            Saturation::Upper => self.ki * push > 0.0,
+            Saturation::Lower => self.ki * push < 0.0,
+        };
+        if !winds_up {
+            self.integral += e;
+        }
+        let u_fb = (self.kp * e + self.ki * self.integral) / self.gain;
+        self.last = Control {
+            u: self.bounds.clamp(ff + u_fb),
+            u_ff: ff,
+            u_fb,
+        };
+        self.last
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::identify::model::{LocalModel, Range};
+    use crate::identify::regressors::{Role, Signal, Structure, dictionary};
+
+    /// y(k) = 0.5 y(k−1) + u(k−1)·x(k−1) + 0.1 y(k−1)² (terms of u, x: u, x, u·x, x²; y²)
+    fn model() -> LocalModel {
+        let s = |n: &str, role| Signal {
+            name: n.into(),
+            role,
+        };
+        LocalModel {
+            signals: vec![
+                s("y", Role::Output),
+                s("u", Role::Control),
+                s("x", Role::Input),
+            ],
+            dictionary: dictionary(&[1, 2], 2)[..3].to_vec(),
+            structure: Structure {
+                n: 1,
+                p: 0,
+                nk: 1,
+                l: 3,
+                intercept: false,
+            },
+            theta: vec![0.5, 0.0, 0.0, 1.0],
+            indices: Default::default(),
+            ranges: vec![Range { min: 0.0, max: 2.0 }; 3],
+        }
+    }
+
+    #[test]
+    fn steady_control_and_gain_by_hand() {
+        let map = SteadyMap::new(&MultiModel::single(model())).unwrap();
+        let mut w = [0.0];
+        // y = 0.5 y + u x at rest: u = 0.5 y / x; y = 2, x = 4: u = 0.25; dy/du = x / 0.5 = 8
+        let u = map.control(&[4.0], 2.0, &mut w).unwrap();
+        assert!((u - 0.25).abs() < 1e-12);
+        let g = map.gain(&[4.0], 2.0, u, &mut w).unwrap();
+        assert!((g - 8.0).abs() < 1e-6, "{g}");
+        // x = 0: no control gain
+        assert!(map.control(&[0.0], 2.0, &mut w).is_none());
+    }
+
+    #[test]
+    fn pi_does_not_wind_up_against_a_bound() {
+        let map: StaticMap = Box::new(|_: &[f64], _| 0.0);
+        let b = Bounds::new(0.0, 1.0).unwrap();
+        let mut pi = MapPi::new(0.0, 1.0, 1.0, b, 0, map).unwrap();
+        for _ in 0..100 {
+            pi.step(&[0.0], &[5.0]);
+        }
+        // pinned at u_max the sum stopped growing after the first samples
+        assert_eq!(pi.step(&[0.0], &[5.0]).u, 1.0);
+        assert!(pi.integral <= 10.0, "{}", pi.integral);
+        // a negative loop gain is refused: the sign is the model's
+        let map: StaticMap = Box::new(|_: &[f64], _| 0.0);
+        assert!(MapPi::new(-1.0, 0.0, 1.0, b, 0, map).is_err());
+    }
+}
