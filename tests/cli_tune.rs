@@ -1,0 +1,236 @@
+//! `mmnarx tune` and the tuned `mmnarx control`: a newcomer's first closed loop on the built-in
+//! engine does not run away, tuning files belong to their model, options the law would ignore
+//! are refused.
+
+mod common;
+
+use std::path::PathBuf;
+
+use common::cli::{fails_with, json_ok, run, tmp};
+
+/// `mmnarx generate engine` once per test binary: (train, test) records and the reference of
+/// the served plant's test cycle (r = 1, 3000 samples).
+fn engine_data() -> (PathBuf, PathBuf) {
+    static DATA: std::sync::Mutex<Option<(PathBuf, PathBuf)>> = std::sync::Mutex::new(None);
+    let mut guard = DATA.lock().unwrap();
+    if let Some(d) = guard.as_ref() {
+        return d.clone();
+    }
+    let dir = tmp("engine");
+    json_ok(&run(&[
+        "generate",
+        "engine",
+        "--out",
+        dir.to_str().unwrap(),
+        "--json",
+    ]));
+    let reference = tmp("reference.csv");
+    let mut text = String::from("r\n");
+    text.push_str(&"1\n".repeat(3000));
+    std::fs::write(&reference, text).unwrap();
+    let d = (dir.join("train.csv"), reference);
+    *guard = Some(d.clone());
+    d
+}
+
+/// The plain recipe: three torque modes, every delay from 1 to 10, invertible.
+fn fit_plain(out: &str) -> PathBuf {
+    let (train, _) = engine_data();
+    let m = tmp(out);
+    json_ok(&run(&[
+        "fit",
+        "--data",
+        train.to_str().unwrap(),
+        "--y",
+        "lambda",
+        "--u",
+        "u",
+        "--inputs",
+        "throttle,speed,map",
+        "--n",
+        "1..3",
+        "--p",
+        "0..4",
+        "--nk",
+        "1..10",
+        "--smax",
+        "2",
+        "--schedule",
+        "torque",
+        "--zones",
+        "35,80",
+        "--buffer",
+        "8",
+        "--joint-nk",
+        "--invertible",
+        "--out",
+        m.to_str().unwrap(),
+        "--json",
+    ]));
+    m
+}
+
+fn control(model: &str, extra: &[&str]) -> std::process::Output {
+    let (_, reference) = engine_data();
+    let plant = format!("{} plant engine --seed 7", env!("CARGO_BIN_EXE_mmnarx"));
+    let mut args = vec![
+        "control",
+        "--model",
+        model,
+        "--plant-cmd",
+        plant.as_str(),
+        "--reference",
+        reference.to_str().unwrap(),
+        "--u-min",
+        "0.5",
+        "--u-max",
+        "20",
+        "--json",
+    ];
+    args.extend_from_slice(extra);
+    run(&args)
+}
+
+#[test]
+fn the_default_loop_on_a_plain_fit_does_not_run_away() {
+    let m = fit_plain("plain.json");
+    let v = json_ok(&control(m.to_str().unwrap(), &[]));
+    // before self-tuning: J 1.40, e_m 4.0 (lambda pinned at the lean limit)
+    let (j, e_m) = (v["J"].as_f64().unwrap(), v["e_max"].as_f64().unwrap());
+    assert!(j < 0.05 && e_m < 0.6, "J {j}, e_m {e_m}");
+    // without --json the summary says that it tuned itself
+    let out = {
+        let (_, reference) = engine_data();
+        let plant = format!("{} plant engine --seed 7", env!("CARGO_BIN_EXE_mmnarx"));
+        run(&[
+            "control",
+            "--model",
+            m.to_str().unwrap(),
+            "--plant-cmd",
+            plant.as_str(),
+            "--reference",
+            reference.to_str().unwrap(),
+            "--u-min",
+            "0.5",
+            "--u-max",
+            "20",
+        ])
+    };
+    let text = String::from_utf8_lossy(&out.stdout);
+    assert!(text.contains("tuned itself on the model file"), "{text}");
+}
+
+#[test]
+fn tune_writes_a_file_that_control_uses_and_that_binds_to_its_model() {
+    let (train, reference) = engine_data();
+    let m = fit_plain("tuned.json");
+    let t = tmp("tuning.json");
+    let v = json_ok(&run(&[
+        "tune",
+        "--model",
+        m.to_str().unwrap(),
+        "--data",
+        train.to_str().unwrap(),
+        "--reference",
+        reference.to_str().unwrap(),
+        "--u-min",
+        "0.5",
+        "--u-max",
+        "20",
+        "--run-length",
+        "1500",
+        "--runs",
+        "2",
+        "--out",
+        t.to_str().unwrap(),
+        "--json",
+    ]));
+    assert_eq!(v["tuning"]["source"], "record");
+    let pole = v["tuning"]["mixing"]["pole"].as_f64().unwrap();
+    assert!((0.0..1.0).contains(&pole), "{pole}");
+    // the PI's steady gain is the engine's sign: more fuel, lower lambda
+    assert!(v["tuning"]["pi"]["gain"].as_f64().unwrap() < 0.0);
+    let tuning = t.to_str().unwrap();
+    for law in [
+        vec!["--tuning", tuning],
+        vec!["--tuning", tuning, "--switching", "hierarchical"],
+        vec!["--tuning", tuning, "--controller", "pi"],
+    ] {
+        let v = json_ok(&control(m.to_str().unwrap(), &law));
+        let (j, e_m) = (v["J"].as_f64().unwrap(), v["e_max"].as_f64().unwrap());
+        assert!(j < 0.06 && e_m < 0.8, "{law:?}: J {j}, e_m {e_m}");
+    }
+    // the same file with other bounds
+    let out = control(m.to_str().unwrap(), &["--tuning", tuning, "--u-max", "19"]);
+    fails_with(&out, "bounds");
+}
+
+#[test]
+fn a_tuning_file_of_another_model_is_refused_before_the_plant_starts() {
+    let (train, reference) = engine_data();
+    let m = fit_plain("mine.json");
+    let single = tmp("single.json");
+    json_ok(&run(&[
+        "fit",
+        "--data",
+        train.to_str().unwrap(),
+        "--y",
+        "lambda",
+        "--u",
+        "u",
+        "--inputs",
+        "map,speed",
+        "--nk",
+        "3",
+        "--out",
+        single.to_str().unwrap(),
+        "--json",
+    ]));
+    let t = tmp("mine-tuning.json");
+    json_ok(&run(&[
+        "tune",
+        "--model",
+        m.to_str().unwrap(),
+        "--u-min",
+        "0.5",
+        "--u-max",
+        "20",
+        "--out",
+        t.to_str().unwrap(),
+        "--json",
+    ]));
+    let out = run(&[
+        "control",
+        "--model",
+        single.to_str().unwrap(),
+        "--tuning",
+        t.to_str().unwrap(),
+        "--plant-cmd",
+        "echo never started; exit 3",
+        "--reference",
+        reference.to_str().unwrap(),
+        "--u-min",
+        "0.5",
+        "--u-max",
+        "20",
+    ]);
+    fails_with(&out, "another model");
+    let corrupt = common::cli::write("corrupt-tuning.json", "{\"format\": 3");
+    let out = control(
+        single.to_str().unwrap(),
+        &["--tuning", corrupt.to_str().unwrap()],
+    );
+    fails_with(&out, "not a tuning file");
+}
+
+#[test]
+fn options_the_law_would_ignore_are_refused() {
+    let m = fit_plain("opts.json");
+    let m = m.to_str().unwrap();
+    fails_with(&control(m, &["--pi", "1,0.1"]), "--pi");
+    fails_with(&control(m, &["--controller", "pi", "--poles", "0.9"]), "--poles");
+    fails_with(
+        &control(m, &["--controller", "pi", "--adapt", "20,5"]),
+        "--adapt",
+    );
+}
