@@ -257,6 +257,11 @@ pub fn run_cmd(args: ControlArgs) -> anyhow::Result<()> {
         Some(p) => Some(model_file::load(p)?.into_multi()),
         None => None,
     };
+    if let Some(m) = &model {
+        for w in mmnarx::tune::preflight::warnings(m, bounds, &r) {
+            eprintln!("warning: {w}");
+        }
+    }
     // tune before the plant starts: nothing of the plant is used
     let tuning = match (&model, args.controller, &args.pi) {
         (Some(m), LawArg::Model, _) | (Some(m), LawArg::Pi, None) => Some(tuning_for(

@@ -29,6 +29,7 @@
 
 pub mod baseline;
 pub mod perturbed;
+pub mod preflight;
 pub mod scenario;
 
 use rayon::prelude::*;

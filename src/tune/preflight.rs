@@ -1,0 +1,91 @@
+//! Checks of a model, bounds and reference before a loop starts: what would make the loop fail
+//! for a reason the tuner cannot remove, said in words.
+
+use crate::control::anti_windup::Bounds;
+use crate::schedule::mixing::MultiModel;
+
+use super::baseline::SteadyMap;
+
+/// Warnings about running `model` within `bounds` on `reference`, each one sentence naming its
+/// cause (empty when nothing is wrong):
+///
+/// * the reference leaves the output range the model was trained on (the model extrapolates);
+/// * a mode is not minimum-phase at mid-range inputs (a zero of its control polynomial on or
+///   outside the unit circle, [`LocalModel::control_zero_moduli`](crate::identify::model::LocalModel::control_zero_moduli)):
+///   its inverse is unstable there;
+/// * the steady control that holds a reference value at mid-range inputs lies outside the
+///   bounds: that reference is unreachable there.
+///
+/// ```
+/// # use mmnarx::identify::model::{LocalModel, Range};
+/// # use mmnarx::identify::regressors::{dictionary, Role, Signal, Structure};
+/// use mmnarx::control::anti_windup::Bounds;
+/// use mmnarx::schedule::mixing::MultiModel;
+/// use mmnarx::tune::preflight::warnings;
+/// // y(k) = 0.5 y(k−1) + u(k−1): steady y = 2u, trained on y in [0, 2]
+/// let model = MultiModel::single(LocalModel {
+///     signals: vec![Signal { name: "y".into(), role: Role::Output },
+///                   Signal { name: "u".into(), role: Role::Control }],
+///     dictionary: dictionary(&[1], 1),
+///     structure: Structure { n: 1, p: 0, nk: 1, l: 1, intercept: false },
+///     theta: vec![0.5, 1.0], indices: Default::default(),
+///     ranges: vec![Range { min: 0.0, max: 2.0 }; 2] });
+/// let b = Bounds::new(0.0, 1.0).unwrap();
+/// assert!(warnings(&model, b, &[1.0, 1.5]).is_empty());
+/// let w = warnings(&model, b, &[1.0, 3.0]);
+/// assert_eq!(w.len(), 2, "{w:?}"); // outside the trained range, and needs u = 1.5
+/// ```
+pub fn warnings(model: &MultiModel, bounds: Bounds, reference: &[f64]) -> Vec<String> {
+    let mut out = Vec::new();
+    let first = &model.modes()[0];
+    let name = &first.signals[0].name;
+    let range = first.ranges[0];
+    if let Some((k, r)) = reference
+        .iter()
+        .enumerate()
+        .find(|(_, r)| **r < range.min || **r > range.max)
+    {
+        out.push(format!(
+            "the reference leaves the range of {name} the model was trained on, [{}, {}], at step {k} (r = {r}): the model is extrapolated there",
+            range.min, range.max
+        ));
+    }
+    let mid: Vec<f64> = first.ranges.iter().map(|r| 0.5 * (r.min + r.max)).collect();
+    for (m, mode) in model.modes().iter().enumerate() {
+        let lag = mode.max_lag();
+        let columns: Vec<Vec<f64>> = mid.iter().map(|&v| vec![v; lag + 1]).collect();
+        let cols: Vec<&[f64]> = columns.iter().map(Vec::as_slice).collect();
+        let zero = mode
+            .control_zero_moduli(&cols, lag)
+            .into_iter()
+            .fold(0.0, f64::max);
+        if zero >= 1.0 {
+            out.push(format!(
+                "local model {} is not invertible at mid-range inputs (a control zero of modulus {zero:.3} ≥ 1): its inverse is unstable there; fit with --invertible",
+                m + 1
+            ));
+        }
+    }
+    if let Ok(map) = SteadyMap::new(model) {
+        let mut w = vec![0.0; map.modes()];
+        let inputs = &mid[2.min(mid.len())..];
+        let (lo, hi) = reference
+            .iter()
+            .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), r| {
+                (a.min(*r), b.max(*r))
+            });
+        for r in [lo, hi] {
+            if let Some(u) = map.control(inputs, r, &mut w)
+                && (u < bounds.min() || u > bounds.max())
+            {
+                out.push(format!(
+                    "holding {name} at {r} takes u = {u:.4} at mid-range inputs, outside the bounds [{}, {}]: that reference is unreachable there",
+                    bounds.min(),
+                    bounds.max()
+                ));
+                break;
+            }
+        }
+    }
+    out
+}
