@@ -5,15 +5,32 @@ use std::path::PathBuf;
 use clap::{Args, ValueEnum};
 use serde_json::json;
 
-use mmnarx::plants::engine;
+use mmnarx::plants;
 
 use super::output::json_line;
 
-/// Built-in plants that can generate identification data.
+/// Built-in plants that can generate identification data and be served.
 #[derive(Debug, Clone, Copy, ValueEnum)]
 pub enum PlantName {
     /// Mean-value spark-ignition engine, air-to-fuel ratio (lambda) from injection pulse width.
     Engine,
+}
+
+impl PlantName {
+    /// The name the library's `plants::builtin_variant` and `plants::generate` take.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            PlantName::Engine => "engine",
+        }
+    }
+}
+
+/// The `--variant` help: every built-in plant's variant names.
+pub fn variant_help() -> String {
+    format!(
+        "The plant's parameter set (engine: {})",
+        plants::engine::VARIANTS.join(", ")
+    )
 }
 
 #[derive(Debug, Args)]
@@ -21,7 +38,9 @@ pub struct GenerateArgs {
     /// Which built-in plant.
     #[arg(value_enum)]
     plant: PlantName,
-    /// Directory for train.csv, test.csv and meta.json (created if missing).
+    #[arg(long, default_value = "default", help = variant_help())]
+    variant: String,
+    /// Directory for train.csv, test.csv, reference.csv and meta.json (created if missing).
     #[arg(long)]
     out: PathBuf,
     /// Seed of the excitation and the measurement noise.
@@ -33,22 +52,17 @@ pub struct GenerateArgs {
 }
 
 pub fn run(args: GenerateArgs) -> anyhow::Result<()> {
-    match args.plant {
-        PlantName::Engine => {
-            std::fs::create_dir_all(&args.out).map_err(|e| {
-                anyhow::anyhow!("{}: cannot create the directory: {e}", args.out.display())
-            })?;
-            let meta = engine::generate(&args.out, args.seed)?;
-            if args.json {
-                json_line(&json!({ "dir": args.out, "meta": meta }));
-            } else {
-                println!(
-                    "engine identification data (seed {}) written to {}: train.csv, test.csv, meta.json",
-                    args.seed,
-                    args.out.display()
-                );
-            }
-        }
+    let name = args.plant.as_str();
+    let meta = plants::generate(name, &args.variant, &args.out, args.seed)?;
+    if args.json {
+        json_line(&json!({ "dir": args.out, "meta": meta }));
+    } else {
+        println!(
+            "{name} (variant {}) identification data (seed {}) written to {}: train.csv, test.csv, reference.csv, meta.json",
+            args.variant,
+            args.seed,
+            args.out.display()
+        );
     }
     Ok(())
 }

@@ -3,25 +3,24 @@
 
 use clap::Args;
 
-use mmnarx::plants::{builtin, protocol::serve};
+use mmnarx::plants::{builtin_variant, protocol::serve};
 
-use super::generate::PlantName;
+use super::generate::{PlantName, variant_help};
 
 #[derive(Debug, Args)]
 pub struct PlantArgs {
     /// Which built-in plant.
     #[arg(value_enum)]
     plant: PlantName,
+    #[arg(long, default_value = "default", help = variant_help())]
+    variant: String,
     /// Seed of the measurement noise.
     #[arg(long, default_value_t = 1)]
     seed: u64,
 }
 
 pub fn run(args: PlantArgs) -> anyhow::Result<()> {
-    let name = match args.plant {
-        PlantName::Engine => "engine",
-    };
-    let mut plant = builtin(name, args.seed)?;
+    let mut plant = builtin_variant(args.plant.as_str(), &args.variant, args.seed)?;
     let stdin = std::io::stdin();
     serve(plant.as_mut(), stdin.lock(), std::io::stdout().lock())?;
     Ok(())

@@ -197,15 +197,7 @@ impl DriveCycle {
             return Err(DriveCycleError::NoSamples);
         }
         let at = |t: f64, pick: fn(&(f64, f64, f64)) -> f64| {
-            let i = TEST_CYCLE.partition_point(|b| b.0 <= t);
-            match (TEST_CYCLE.get(i.wrapping_sub(1)), TEST_CYCLE.get(i)) {
-                (Some(a), Some(b)) => {
-                    let w = (t - a.0) / (b.0 - a.0);
-                    pick(a) + w * (pick(b) - pick(a))
-                }
-                (Some(a), None) => pick(a),
-                (None, _) => pick(&TEST_CYCLE[0]),
-            }
+            piecewise_linear(&TEST_CYCLE, t, |b| b.0, pick)
         };
         let times = (0..samples).map(|k| k as f64 * sampling_period);
         Ok(Self {
@@ -305,13 +297,33 @@ impl DriveCycle {
     }
 }
 
+/// The value at time `t` of the breakpoints `points` (sorted by `time`) joined by straight
+/// lines: `v_a + (t − t_a)/(t_b − t_a) (v_b − v_a)` between neighbours `a`, `b`; before the
+/// first and after the last breakpoint its value is held (NaN for no breakpoints).
+pub(crate) fn piecewise_linear<T>(
+    points: &[T],
+    t: f64,
+    time: impl Fn(&T) -> f64,
+    value: impl Fn(&T) -> f64,
+) -> f64 {
+    let i = points.partition_point(|b| time(b) <= t);
+    match (points.get(i.wrapping_sub(1)), points.get(i)) {
+        (Some(a), Some(b)) => {
+            let w = (t - time(a)) / (time(b) - time(a));
+            value(a) + w * (value(b) - value(a))
+        }
+        (Some(a), None) => value(a),
+        (None, _) => points.first().map_or(f64::NAN, value),
+    }
+}
+
 /// Appends `n` samples moving linearly from `from` (exclusive) to `to` (inclusive).
-fn push_line(out: &mut Vec<f64>, from: f64, to: f64, n: usize) {
+pub(crate) fn push_line(out: &mut Vec<f64>, from: f64, to: f64, n: usize) {
     out.extend((1..=n).map(|i| from + (to - from) * i as f64 / n as f64));
 }
 
 /// `values[k]`, or the last value past the end (values is never empty by construction).
-fn held(values: &[f64], k: usize) -> f64 {
+pub(crate) fn held(values: &[f64], k: usize) -> f64 {
     values.get(k).or(values.last()).copied().unwrap_or(f64::NAN)
 }
 

@@ -28,11 +28,13 @@
 //!   `τ = τ_0 + τ_p p_m/p_a + τ_n 1000/n`: more film and slower evaporation at high load and
 //!   low speed.
 //! * Cylinder lambda `λ_c = ṁ_cyl / (14.7 ṁ_fc)`, capped at `λ_cap = 5` (no fuel: `λ_c = 5`).
-//! * Exhaust transport delay `t_d = θ_d / (6 n) + t_gas` (the crank angle θ_d from combustion to
-//!   the exhaust port, 360°, plus gas transport to the sensor, 8 ms) realised as an integer
-//!   delay `d = round(t_d / T_s)` samples: 4 samples from 800 to 968 rpm, 3 up to 1429, 2 up
-//!   to 2727, 1 above (the boundaries are where `t_d / T_s` ends in .5:
-//!   `n = 60 / (0.02 d + 0.002)` rpm, away from round speeds).
+//! * Exhaust transport delay `t_d = θ_d / (6 n) + t_gas + t_pipe 1000 / n` (the crank angle θ_d
+//!   from combustion to the exhaust port, 360°, plus gas transport to the sensor, 8 ms, plus
+//!   the transport along an exhaust pipe whose gas velocity is proportional to speed, `t_pipe`
+//!   at 1000 rpm, 0 by default) realised as an integer delay `d = round(t_d / T_s)` samples:
+//!   by default 4 samples from 800 to 968 rpm, 3 up to 1429, 2 up to 2727, 1 above (the
+//!   boundaries are where `t_d / T_s` ends in .5: `n = 60 / (0.02 d + 0.002)` rpm, away from
+//!   round speeds).
 //! * UEGO sensor, first order, `τ_s dλ_s/dt = λ_e − λ_s` with `τ_s = 0.1 s`.
 //! * Brake torque: `T_b = η_i η_λ(λ_c) H_l m_air / (14.7 · 4π) − (p_e − p_m) V_d/(4π) −
 //!   fmep(n) V_d/(4π)`, with `m_air = ṁ_cyl 120/n` the air per cycle, `η_λ = 1 − c_λ (λ − 0.9)²`
@@ -42,6 +44,11 @@
 //!
 //! Speed and throttle are exogenous (a [`DriveCycle`]): speed is an input, as on a dynamometer
 //! in speed control, not simulated from torque.
+//!
+//! # Variants
+//! [`EngineConfig::variant`] gives the named parameter sets of [`VARIANTS`]: `default` (the
+//! 2.0 l four-cylinder above), `small`, `large`, `slow-sensor` and `wet`, each described there.
+//! They share these equations and differ only in their parameters.
 //!
 //! # Discretisation
 //! Sampling period `T_s = 20 ms`. Over each sample `u`, throttle and speed are held. The
@@ -54,7 +61,7 @@
 
 use std::collections::VecDeque;
 use std::f64::consts::PI;
-use std::path::{Path, PathBuf};
+use std::path::Path;
 
 use rand::{RngExt, SeedableRng};
 use rand_xoshiro::Xoshiro256PlusPlus;
@@ -62,7 +69,9 @@ use serde::{Deserialize, Serialize};
 use thiserror::Error;
 
 use super::drive_cycle::{DriveCycle, DriveCycleError};
-use super::{Plant, PlantError};
+pub use super::metadata::{Column, Metadata, Role};
+use super::metadata::{WriteError, write_data_set};
+use super::{Plant, PlantError, gaussian, splitmix};
 use crate::identify::data::{DataError, Dataset};
 
 /// Names of the measured signals, in the order of every measurement slice.
@@ -99,17 +108,17 @@ pub enum EngineError {
     /// The data could not be assembled or written.
     #[error(transparent)]
     Data(#[from] DataError),
-    /// A directory or file could not be written.
-    #[error("{path}: cannot write: {source}")]
-    Write {
-        /// The path.
-        path: PathBuf,
-        /// The operating system's error.
-        source: std::io::Error,
+    /// The files could not be written.
+    #[error(transparent)]
+    Files(#[from] WriteError),
+    /// [`EngineConfig::variant`] was asked for a name it does not know.
+    #[error("unknown engine variant '{name}' (known variants: {known})")]
+    UnknownVariant {
+        /// The name asked for.
+        name: String,
+        /// The names of [`VARIANTS`], comma-separated.
+        known: String,
     },
-    /// The metadata could not be serialised.
-    #[error("cannot serialise the metadata: {0}")]
-    Json(#[from] serde_json::Error),
 }
 
 /// Every parameter of the engine model (module docs give the equations). Defaults: a 2.0 l
@@ -190,6 +199,10 @@ pub struct EngineConfig {
     pub exhaust_delay_crank_deg: f64,
     /// Gas transport time from the exhaust port to the sensor `t_gas` \[s\]: 0.008.
     pub gas_transport_s: f64,
+    /// Transport time along the exhaust pipe at 1000 rpm `t_pipe` \[s\], scaled by 1000/n (the
+    /// gas velocity is proportional to speed): 0 (the sensor sits at the exhaust port).
+    #[serde(default)]
+    pub exhaust_pipe_transport_s: f64,
     /// Lambda sensor time constant `τ_s` \[s\]: 0.1.
     pub sensor_time_constant_s: f64,
     /// Lower heating value of gasoline `H_l` \[J/kg\]: 43e6.
@@ -257,6 +270,7 @@ impl Default for EngineConfig {
             lambda_cap: 5.0,
             exhaust_delay_crank_deg: 360.0,
             gas_transport_s: 0.008,
+            exhaust_pipe_transport_s: 0.0,
             sensor_time_constant_s: 0.1,
             fuel_lower_heating_value: 43.0e6,
             indicated_efficiency: 0.44,
@@ -274,7 +288,140 @@ impl Default for EngineConfig {
     }
 }
 
+/// Names accepted by [`EngineConfig::variant`], `default` first (that function's docs give
+/// each one's parameters and why they are plausible).
+pub const VARIANTS: [&str; 5] = ["default", "small", "large", "slow-sensor", "wet"];
+
 impl EngineConfig {
+    /// The named parameter set `name` of [`VARIANTS`]; each differs from [`Default`] only in
+    /// the fields listed (all else as the default 2.0 l four-cylinder). The torque ranges given
+    /// are the steady brake torque at lambda 1 from zero to full pedal
+    /// ([`pedal_to_throttle`](super::drive_cycle::pedal_to_throttle)) over the drive cycles'
+    /// 1000–4000 rpm; [`torque_zones`] scales the default's zones to each displacement.
+    ///
+    /// * `default`: the 2.0 l four-cylinder of [`Default`]; −2 to 176 N·m.
+    /// * `small`: a 1.2 l three-cylinder (`displacement_m3` 1.2e-3, `cylinders` 3,
+    ///   `compression_ratio` 10.5), with a compact manifold (`manifold_volume_m3` 1.5e-3,
+    ///   1.25 V_d against the default's 1.5 V_d: a faster manifold), a throttle sized to the
+    ///   displacement (bore ∝ √V_d: `throttle_diameter_m` 0.042, `throttle_leak_area_m2` 3e-6,
+    ///   so the drive cycle's throttle angles give the default's loads), injectors sized to its
+    ///   0.4 l cylinders (`injector_gain_mg_per_ms` 2.0, 160 cm³/min, the default's pulse
+    ///   widths), small hot ports with a faster, thinner film (`film_x_base` 0.08,
+    ///   `film_x_load` 0.15, `film_tau_base_s` 0.03, `film_tau_load_s` 0.10,
+    ///   `film_tau_speed_s` 0.06), an exhaust manifold cast into the head (`gas_transport_s`
+    ///   0.006), and its own calibration error (`map_error_offset` −0.015, `map_error_load`
+    ///   0.05, `map_error_speed` −0.02: steady λ from 0.97 to 1.05); −2 to 105 N·m.
+    /// * `large`: a 4.0 l V8 (`displacement_m3` 4.0e-3, `cylinders` 8), with long runners and a
+    ///   large plenum (`manifold_volume_m3` 7.0e-3, 1.75 V_d: a slower manifold) tuned for
+    ///   low-speed torque (`vol_eff_peak_speed_rpm` 3500, `vol_eff_speed_drop` 0.010), a
+    ///   throttle sized to the displacement (`throttle_diameter_m` 0.078,
+    ///   `throttle_leak_area_m2` 1e-5), larger, slower-opening injectors
+    ///   (`injector_gain_mg_per_ms` 3.0, 240 cm³/min, `injector_dead_time_ms` 1.0), large
+    ///   ports with more and slower film (`film_x_base` 0.14, `film_x_load` 0.26,
+    ///   `film_tau_base_s` 0.08, `film_tau_load_s` 0.25, `film_tau_speed_s` 0.15), the friction
+    ///   of eight cylinders and a bigger valve train (`fmep_bar` (0.6, 0.12, 0.02)), the sensor
+    ///   behind each bank's collector (`gas_transport_s` 0.014), and its own calibration error
+    ///   (`map_error_offset` 0.01, `map_error_load` −0.04, `map_error_speed` −0.03: steady λ from 0.95
+    ///   to 1.04); −9 to 348 N·m.
+    /// * `slow-sensor`: the default engine (and its calibration) with an aged UEGO mounted
+    ///   farther downstream: `sensor_time_constant_s` 0.2 (twice the default's: a slow
+    ///   response), `gas_transport_s` 0.020 (the default's 8 ms plus the 12 ms delayed response
+    ///   of a clogged protection tube) and `exhaust_pipe_transport_s` 0.046 (about 0.55 m more
+    ///   pipe at the 12 m/s of light load at 1000 rpm), so the delay is longer at every speed
+    ///   and depends more on speed: 8 samples at 800 rpm, 6 at 1000, 5 at 1500, 4 at 2000, 3 at
+    ///   2500 and 3000, 2 at 4000 (default: 4, 3, 2, 2, 2, 1, 1); torque as the default's.
+    /// * `wet`: the default engine cold (about 10 °C intake air, `ambient_temperature_k` 283,
+    ///   `manifold_temperature_k` 290), before its ports and valves are warm: heavy wall wetting
+    ///   that evaporates slowly (`film_x_base` 0.20, `film_x_load` 0.30, `film_x_speed` 0.03,
+    ///   `film_tau_base_s` 0.10, `film_tau_load_s` 0.30, `film_tau_speed_s` 0.25: at full load
+    ///   and 1000 rpm x = 0.45 and τ = 0.63 s, against the default's 0.27 and 0.29 s) and cold
+    ///   oil (`fmep_bar` (0.65, 0.13, 0.025)). Its fuel map is the warm calibration, which knows
+    ///   the intake air temperature (speed density) but not the film; −6 to 177 N·m.
+    ///
+    /// ```
+    /// use mmnarx::plants::engine::{EngineConfig, VARIANTS};
+    /// assert_eq!(EngineConfig::variant("default")?, EngineConfig::default());
+    /// let small = EngineConfig::variant("small")?;
+    /// assert_eq!((small.cylinders, small.displacement_m3), (3, 1.2e-3));
+    /// for name in VARIANTS {
+    ///     assert!(EngineConfig::variant(name)?.validate().is_ok());
+    /// }
+    /// let err = EngineConfig::variant("diesel").unwrap_err().to_string();
+    /// assert!(err.contains("unknown engine variant 'diesel'") && err.contains("slow-sensor"));
+    /// # Ok::<(), mmnarx::plants::engine::EngineError>(())
+    /// ```
+    pub fn variant(name: &str) -> Result<Self, EngineError> {
+        let default = Self::default();
+        Ok(match name {
+            "default" => default,
+            "small" => Self {
+                displacement_m3: 1.2e-3,
+                cylinders: 3,
+                compression_ratio: 10.5,
+                manifold_volume_m3: 1.5e-3,
+                throttle_diameter_m: 0.042,
+                throttle_leak_area_m2: 3.0e-6,
+                injector_gain_mg_per_ms: 2.0,
+                film_x_base: 0.08,
+                film_x_load: 0.15,
+                film_tau_base_s: 0.03,
+                film_tau_load_s: 0.10,
+                film_tau_speed_s: 0.06,
+                gas_transport_s: 0.006,
+                map_error_offset: -0.015,
+                map_error_load: 0.05,
+                map_error_speed: -0.02,
+                ..default
+            },
+            "large" => Self {
+                displacement_m3: 4.0e-3,
+                cylinders: 8,
+                manifold_volume_m3: 7.0e-3,
+                vol_eff_peak_speed_rpm: 3500.0,
+                vol_eff_speed_drop: 0.010,
+                throttle_diameter_m: 0.078,
+                throttle_leak_area_m2: 1.0e-5,
+                injector_gain_mg_per_ms: 3.0,
+                injector_dead_time_ms: 1.0,
+                film_x_base: 0.14,
+                film_x_load: 0.26,
+                film_tau_base_s: 0.08,
+                film_tau_load_s: 0.25,
+                film_tau_speed_s: 0.15,
+                fmep_bar: [0.6, 0.12, 0.02],
+                gas_transport_s: 0.014,
+                map_error_offset: 0.01,
+                map_error_load: -0.04,
+                map_error_speed: -0.03,
+                ..default
+            },
+            "slow-sensor" => Self {
+                sensor_time_constant_s: 0.2,
+                gas_transport_s: 0.020,
+                exhaust_pipe_transport_s: 0.046,
+                ..default
+            },
+            "wet" => Self {
+                ambient_temperature_k: 283.0,
+                manifold_temperature_k: 290.0,
+                film_x_base: 0.20,
+                film_x_load: 0.30,
+                film_x_speed: 0.03,
+                film_tau_base_s: 0.10,
+                film_tau_load_s: 0.30,
+                film_tau_speed_s: 0.25,
+                fmep_bar: [0.65, 0.13, 0.025],
+                ..default
+            },
+            _ => {
+                return Err(EngineError::UnknownVariant {
+                    name: name.to_owned(),
+                    known: VARIANTS.join(", "),
+                });
+            }
+        })
+    }
+
     /// Checks every parameter against its admissible range (all finite; physical quantities
     /// positive; `0 ≤ u_min < u_max`; `0 < speed_min < speed_max`; `1 ≤ substeps`;
     /// `1 < r_c`, `1 < κ`, `0 < psi_linear_above < 1`, `1 < λ_cap`; noise deviations ≥ 0).
@@ -322,6 +469,7 @@ impl EngineConfig {
             ("film_tau_speed_s", self.film_tau_speed_s),
             ("exhaust_delay_crank_deg", self.exhaust_delay_crank_deg),
             ("gas_transport_s", self.gas_transport_s),
+            ("exhaust_pipe_transport_s", self.exhaust_pipe_transport_s),
             (
                 "lambda_efficiency_curvature",
                 self.lambda_efficiency_curvature,
@@ -549,10 +697,10 @@ pub fn cylinder_lambda(config: &EngineConfig, air_flow: f64, fuel_flow: f64) -> 
     }
 }
 
-/// Exhaust transport delay in samples, `d = round((θ_d/(6 n) + t_gas) / T_s)` with `n` clamped
-/// to the configured speed range (Guzzella & Onder 2010, §2.6: a combustion-to-exhaust crank
-/// angle plus gas transport). Default: 4 samples for n ≤ 968 rpm, 3 for 968 < n ≤ 1429, 2 for
-/// 1429 < n ≤ 2727, 1 above.
+/// Exhaust transport delay in samples, `d = round((θ_d/(6 n) + t_gas + t_pipe 1000/n) / T_s)`
+/// with `n` clamped to the configured speed range (Guzzella & Onder 2010, §2.6: a
+/// combustion-to-exhaust crank angle plus gas transport). Default: 4 samples for n ≤ 968 rpm,
+/// 3 for 968 < n ≤ 1429, 2 for 1429 < n ≤ 2727, 1 above.
 ///
 /// ```
 /// use mmnarx::plants::engine::{exhaust_delay_samples, EngineConfig};
@@ -562,7 +710,9 @@ pub fn cylinder_lambda(config: &EngineConfig, air_flow: f64, fuel_flow: f64) -> 
 /// ```
 pub fn exhaust_delay_samples(config: &EngineConfig, speed_rpm: f64) -> usize {
     let n = clamp_speed(config, speed_rpm);
-    let t = config.exhaust_delay_crank_deg / (6.0 * n) + config.gas_transport_s;
+    let t = config.exhaust_delay_crank_deg / (6.0 * n)
+        + config.gas_transport_s
+        + config.exhaust_pipe_transport_s * 1000.0 / n;
     (t / config.sampling_period_s).round() as usize
 }
 
@@ -856,13 +1006,6 @@ impl Engine {
     }
 }
 
-/// A standard normal draw by Box–Muller on two uniforms.
-fn gaussian(rng: &mut Xoshiro256PlusPlus) -> f64 {
-    let u1 = 1.0 - rng.random::<f64>(); // (0, 1]
-    let u2: f64 = rng.random();
-    (-2.0 * u1.ln()).sqrt() * (2.0 * PI * u2).cos()
-}
-
 impl Plant for Engine {
     fn signal_names(&self) -> &[String] {
         &self.names
@@ -918,73 +1061,6 @@ impl Plant for Engine {
     }
 }
 
-/// The role of a column in an identification data set.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(rename_all = "lowercase")]
-pub enum Role {
-    /// The output to model and control.
-    Output,
-    /// The control input.
-    Control,
-    /// The scheduling (partitioning) variable, also measured.
-    Schedule,
-    /// Another measured input.
-    Input,
-}
-
-/// One column of an identification data set.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct Column {
-    /// Column name in the CSV header.
-    pub name: String,
-    /// Its role.
-    pub role: Role,
-    /// Its unit.
-    pub unit: String,
-    /// What it is.
-    pub description: String,
-}
-
-/// Description of the data written by [`generate`] (`meta.json`).
-///
-/// ```
-/// use mmnarx::plants::engine::{Metadata, Role};
-/// let m = Metadata::engine(1);
-/// assert_eq!(m.columns[0].name, "u");
-/// assert_eq!(m.columns[0].role, Role::Control);
-/// let back: Metadata = serde_json::from_str(&serde_json::to_string(&m)?)?;
-/// assert_eq!(back, m);
-/// # Ok::<(), serde_json::Error>(())
-/// ```
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct Metadata {
-    /// The plant's name.
-    pub plant: String,
-    /// The columns, in CSV order.
-    pub columns: Vec<Column>,
-    /// Name of the output column.
-    pub output: String,
-    /// Name of the control column.
-    pub control: String,
-    /// Name of the scheduling column.
-    pub schedule: String,
-    /// Admissible control range `[u_min, u_max]` \[ms\].
-    pub u_range: [f64; 2],
-    /// Sampling period \[s\].
-    pub sampling_period_s: f64,
-    /// Range of the exhaust transport delay over the data's speed range, in samples: the first
-    /// response of `lambda` to `u(k)` is at `k + 1 + d`.
-    pub delay_samples: [usize; 2],
-    /// Suggested torque zone boundaries \[N·m\].
-    pub torque_zones: Vec<f64>,
-    /// Seed of the training set; the test set uses `seed + 1`.
-    pub seed: u64,
-    /// Rows of `train.csv`.
-    pub train_samples: usize,
-    /// Rows of `test.csv`.
-    pub test_samples: usize,
-}
-
 impl Metadata {
     /// The metadata of the default engine's identification data generated with `seed`.
     ///
@@ -992,24 +1068,43 @@ impl Metadata {
     /// use mmnarx::plants::engine::Metadata;
     /// let m = Metadata::engine(5);
     /// assert_eq!((m.u_range, m.delay_samples), ([0.5, 20.0], [1, 3]));
+    /// assert_eq!(m.zones, [25.0, 50.0, 100.0, 125.0, 150.0]);
     /// ```
     pub fn engine(seed: u64) -> Self {
-        let c = EngineConfig::default();
-        let column = |name: &str, role, unit: &str, description: &str| Column {
-            name: name.to_owned(),
-            role,
-            unit: unit.to_owned(),
-            description: description.to_owned(),
-        };
+        Self::engine_config("default", &EngineConfig::default(), seed)
+    }
+
+    /// The metadata of the identification data of the engine variant `variant` (one of
+    /// [`VARIANTS`]) generated with `seed`: its control range, its delay range over the random
+    /// drive cycle's speeds, and the torque zones of [`torque_zones`].
+    ///
+    /// ```
+    /// use mmnarx::plants::engine::Metadata;
+    /// let m = Metadata::engine_variant("slow-sensor", 5)?;
+    /// assert_eq!((m.variant.as_str(), m.delay_samples), ("slow-sensor", [2, 6]));
+    /// assert!(Metadata::engine_variant("turbo", 5).is_err());
+    /// # Ok::<(), mmnarx::plants::engine::EngineError>(())
+    /// ```
+    pub fn engine_variant(variant: &str, seed: u64) -> Result<Self, EngineError> {
+        Ok(Self::engine_config(
+            variant,
+            &EngineConfig::variant(variant)?,
+            seed,
+        ))
+    }
+
+    fn engine_config(variant: &str, c: &EngineConfig, seed: u64) -> Self {
+        let test_samples = DriveCycle::test_cycle(c.sampling_period_s).map_or(0, |t| t.len());
         Self {
             plant: "engine".to_owned(),
+            variant: variant.to_owned(),
             columns: vec![
-                column("u", Role::Control, "ms", "fuel injection pulse width"),
-                column("lambda", Role::Output, "-", "measured (UEGO) lambda"),
-                column("torque", Role::Schedule, "N·m", "brake torque"),
-                column("map", Role::Input, "kPa", "intake manifold pressure"),
-                column("speed", Role::Input, "rpm", "engine speed"),
-                column("throttle", Role::Input, "deg", "throttle angle"),
+                Column::new("u", Role::Control, "ms", "fuel injection pulse width"),
+                Column::new("lambda", Role::Output, "-", "measured (UEGO) lambda"),
+                Column::new("torque", Role::Schedule, "N·m", "brake torque"),
+                Column::new("map", Role::Input, "kPa", "intake manifold pressure"),
+                Column::new("speed", Role::Input, "rpm", "engine speed"),
+                Column::new("throttle", Role::Input, "deg", "throttle angle"),
             ],
             output: "lambda".to_owned(),
             control: "u".to_owned(),
@@ -1017,15 +1112,31 @@ impl Metadata {
             u_range: [c.u_min_ms, c.u_max_ms],
             sampling_period_s: c.sampling_period_s,
             delay_samples: [
-                exhaust_delay_samples(&c, super::drive_cycle::SPEED_MAX_RPM),
-                exhaust_delay_samples(&c, super::drive_cycle::SPEED_MIN_RPM),
+                exhaust_delay_samples(c, super::drive_cycle::SPEED_MAX_RPM),
+                exhaust_delay_samples(c, super::drive_cycle::SPEED_MIN_RPM),
             ],
-            torque_zones: TORQUE_ZONES.to_vec(),
+            zones: torque_zones(c),
             seed,
             train_samples: TRAIN_SAMPLES,
             test_samples: TEST_SAMPLES,
+            reference_samples: test_samples,
         }
     }
+}
+
+/// Suggested torque zone boundaries \[N·m\] for an engine: [`TORQUE_ZONES`] at equal brake
+/// mean effective pressure `bmep = 4π T_b / V_d`, i.e. scaled by `V_d / 2.0 l`.
+///
+/// ```
+/// use mmnarx::plants::engine::{torque_zones, EngineConfig, TORQUE_ZONES};
+/// assert_eq!(torque_zones(&EngineConfig::default()), TORQUE_ZONES);
+/// let large = EngineConfig::variant("large")?;
+/// assert_eq!(torque_zones(&large), [50.0, 100.0, 200.0, 250.0, 300.0]);
+/// # Ok::<(), mmnarx::plants::engine::EngineError>(())
+/// ```
+pub fn torque_zones(config: &EngineConfig) -> Vec<f64> {
+    let scale = config.displacement_m3 / 2.0e-3;
+    TORQUE_ZONES.iter().map(|z| z * scale).collect()
 }
 
 /// An open-loop identification experiment of `samples` rows on a random [`DriveCycle`] (seeded
@@ -1083,9 +1194,8 @@ pub fn identification_data(
     )?)
 }
 
-/// Writes `train.csv` ([`TRAIN_SAMPLES`] rows, `seed`), `test.csv` ([`TEST_SAMPLES`] rows,
-/// `seed + 1`) and `meta.json` ([`Metadata::engine`]) for the default engine into `dir`
-/// (created if missing), and returns the metadata.
+/// Writes the default engine's identification data into `dir`: [`generate_variant`] with
+/// `"default"`.
 ///
 /// ```no_run
 /// use mmnarx::plants::engine::generate;
@@ -1094,27 +1204,29 @@ pub fn identification_data(
 /// # Ok::<(), mmnarx::plants::engine::EngineError>(())
 /// ```
 pub fn generate(dir: &Path, seed: u64) -> Result<Metadata, EngineError> {
-    let write = |path: &Path| {
-        let path = path.to_path_buf();
-        move |source| EngineError::Write { path, source }
-    };
-    std::fs::create_dir_all(dir).map_err(write(dir))?;
-    let config = EngineConfig::default();
-    identification_data(&config, seed, TRAIN_SAMPLES)?.write_csv(&dir.join("train.csv"))?;
-    identification_data(&config, seed.wrapping_add(1), TEST_SAMPLES)?
-        .write_csv(&dir.join("test.csv"))?;
-    let meta = Metadata::engine(seed);
-    let meta_path = dir.join("meta.json");
-    std::fs::write(&meta_path, serde_json::to_string_pretty(&meta)?).map_err(write(&meta_path))?;
-    Ok(meta)
+    generate_variant(dir, "default", seed)
 }
 
-/// SplitMix64: decorrelates the seeds of the cycle, noise and perturbation streams.
-fn splitmix(mut z: u64) -> u64 {
-    z = z.wrapping_add(0x9E37_79B9_7F4A_7C15);
-    z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-    z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-    z ^ (z >> 31)
+/// Writes `train.csv` ([`TRAIN_SAMPLES`] rows of [`identification_data`], `seed`), `test.csv`
+/// ([`TEST_SAMPLES`] rows, `seed + 1`), `reference.csv` (`r = 1`, lambda regulation, for every
+/// sample of [`DriveCycle::test_cycle`], the cycle `mmnarx plant engine` runs) and `meta.json`
+/// ([`Metadata::engine_variant`]) for the engine variant `variant` (one of [`VARIANTS`]) into
+/// `dir` (created if missing), and returns the metadata.
+///
+/// ```no_run
+/// use mmnarx::plants::engine::generate_variant;
+/// let meta = generate_variant(std::path::Path::new("data/small"), "small", 1)?;
+/// assert_eq!((meta.variant.as_str(), meta.reference_samples), ("small", 3000));
+/// # Ok::<(), mmnarx::plants::engine::EngineError>(())
+/// ```
+pub fn generate_variant(dir: &Path, variant: &str, seed: u64) -> Result<Metadata, EngineError> {
+    let config = EngineConfig::variant(variant)?;
+    let train = identification_data(&config, seed, TRAIN_SAMPLES)?;
+    let test = identification_data(&config, seed.wrapping_add(1), TEST_SAMPLES)?;
+    let reference = vec![1.0; DriveCycle::test_cycle(config.sampling_period_s)?.len()];
+    let meta = Metadata::engine_config(variant, &config, seed);
+    write_data_set(dir, &train, &test, reference, &meta)?;
+    Ok(meta)
 }
 
 #[cfg(test)]
@@ -1368,7 +1480,255 @@ mod tests {
         assert_eq!(back, meta);
         let names: Vec<&str> = meta.columns.iter().map(|c| c.name.as_str()).collect();
         assert_eq!(train.names(), names.as_slice());
+        // lambda regulation over every sample of the served test cycle
+        let reference = Dataset::load(&dir.join("reference.csv")).unwrap();
+        assert_eq!(reference.names(), ["r"]);
+        assert_eq!(reference.len(), 3000);
+        assert_eq!(meta.reference_samples, 3000);
+        assert!(reference.column("r").unwrap().iter().all(|&r| r == 1.0));
+        assert_eq!(
+            (meta.variant.as_str(), meta.zones.as_slice()),
+            ("default", &TORQUE_ZONES[..])
+        );
         std::fs::remove_dir_all(&dir).unwrap();
+    }
+
+    /// The fields in which `variant` differs from the default, by name.
+    fn changed_fields(variant: &EngineConfig) -> Vec<String> {
+        let a = serde_json::to_value(EngineConfig::default()).unwrap();
+        let b = serde_json::to_value(variant).unwrap();
+        let (a, b) = (a.as_object().unwrap(), b.as_object().unwrap());
+        let mut changed: Vec<String> = a
+            .iter()
+            .filter(|(k, v)| b.get(*k) != Some(*v))
+            .map(|(k, _)| k.clone())
+            .collect();
+        changed.sort();
+        changed
+    }
+
+    #[test]
+    fn every_variant_validates_and_differs_in_its_documented_fields() {
+        let documented: [(&str, &[&str]); 5] = [
+            ("default", &[]),
+            (
+                "small",
+                &[
+                    "compression_ratio",
+                    "cylinders",
+                    "displacement_m3",
+                    "film_tau_base_s",
+                    "film_tau_load_s",
+                    "film_tau_speed_s",
+                    "film_x_base",
+                    "film_x_load",
+                    "gas_transport_s",
+                    "injector_gain_mg_per_ms",
+                    "manifold_volume_m3",
+                    "map_error_load",
+                    "map_error_offset",
+                    "map_error_speed",
+                    "throttle_diameter_m",
+                    "throttle_leak_area_m2",
+                ],
+            ),
+            (
+                "large",
+                &[
+                    "cylinders",
+                    "displacement_m3",
+                    "film_tau_base_s",
+                    "film_tau_load_s",
+                    "film_tau_speed_s",
+                    "film_x_base",
+                    "film_x_load",
+                    "fmep_bar",
+                    "gas_transport_s",
+                    "injector_dead_time_ms",
+                    "injector_gain_mg_per_ms",
+                    "manifold_volume_m3",
+                    "map_error_load",
+                    "map_error_offset",
+                    "map_error_speed",
+                    "throttle_diameter_m",
+                    "throttle_leak_area_m2",
+                    "vol_eff_peak_speed_rpm",
+                    "vol_eff_speed_drop",
+                ],
+            ),
+            (
+                "slow-sensor",
+                &[
+                    "exhaust_pipe_transport_s",
+                    "gas_transport_s",
+                    "sensor_time_constant_s",
+                ],
+            ),
+            (
+                "wet",
+                &[
+                    "ambient_temperature_k",
+                    "film_tau_base_s",
+                    "film_tau_load_s",
+                    "film_tau_speed_s",
+                    "film_x_base",
+                    "film_x_load",
+                    "film_x_speed",
+                    "fmep_bar",
+                    "manifold_temperature_k",
+                ],
+            ),
+        ];
+        assert_eq!(documented.map(|d| d.0), VARIANTS);
+        for (name, fields) in documented {
+            let c = EngineConfig::variant(name).unwrap();
+            c.validate().unwrap();
+            assert_eq!(changed_fields(&c), fields, "{name}");
+        }
+        // the directions the docs give
+        let (d, small, large, wet) = (
+            EngineConfig::default(),
+            EngineConfig::variant("small").unwrap(),
+            EngineConfig::variant("large").unwrap(),
+            EngineConfig::variant("wet").unwrap(),
+        );
+        let (x, tau) = film_parameters(&d, 95.0, 1000.0);
+        let film = |c: &EngineConfig| film_parameters(c, 95.0, 1000.0);
+        assert!(film(&small).0 < x && film(&small).1 < tau);
+        assert!(film(&large).0 > x && film(&large).1 > tau);
+        assert!(film(&wet).0 > film(&large).0 && film(&wet).1 > film(&large).1);
+        let ratio = |c: &EngineConfig| c.manifold_volume_m3 / c.displacement_m3;
+        assert!(ratio(&small) < ratio(&d) && ratio(&large) > ratio(&d));
+    }
+
+    #[test]
+    fn unknown_variant_names_the_known_ones() {
+        let err = EngineConfig::variant("Small").unwrap_err();
+        assert_eq!(
+            err.to_string(),
+            "unknown engine variant 'Small' (known variants: default, small, large, slow-sensor, wet)"
+        );
+        assert!(Metadata::engine_variant("", 1).is_err());
+        let dir = std::env::temp_dir().join(format!("mmnarx-engine-none-{}", std::process::id()));
+        assert!(matches!(
+            generate_variant(&dir, "v12", 1),
+            Err(EngineError::UnknownVariant { .. })
+        ));
+        assert!(!dir.exists(), "nothing is written for an unknown variant");
+    }
+
+    #[test]
+    fn slow_sensor_delay_is_longer_and_more_speed_dependent() {
+        let (d, slow) = (quiet(), EngineConfig::variant("slow-sensor").unwrap());
+        let mut n = 800.0;
+        while n <= 4500.0 {
+            let (a, b) = (
+                exhaust_delay_samples(&d, n),
+                exhaust_delay_samples(&slow, n),
+            );
+            assert!(b > a, "{n} rpm: slow-sensor {b} vs default {a}");
+            n += 10.0;
+        }
+        // by hand: (60/n + 0.020 + 0.046 · 1000/n) / 0.02 = 5300/n + 1
+        for (n, by_hand) in [
+            (800.0, 8),
+            (1000.0, 6),
+            (1500.0, 5),
+            (2000.0, 4),
+            (2500.0, 3),
+            (3000.0, 3),
+            (4000.0, 2),
+        ] {
+            assert_eq!(exhaust_delay_samples(&slow, n), by_hand, "{n} rpm");
+        }
+        let spread = |c: &EngineConfig| {
+            exhaust_delay_samples(c, super::super::drive_cycle::SPEED_MIN_RPM)
+                - exhaust_delay_samples(c, super::super::drive_cycle::SPEED_MAX_RPM)
+        };
+        assert!(spread(&slow) > spread(&d));
+        assert_eq!(
+            Metadata::engine_variant("slow-sensor", 1)
+                .unwrap()
+                .delay_samples,
+            [2, 6]
+        );
+        // the measured lambda really waits that long: a fuel step at 1000 rpm
+        let slow = EngineConfig {
+            noise: false,
+            ..slow
+        };
+        let p = steady_map(&slow, 8.0, 1000.0);
+        let u0 = base_fuel_map(&slow, p, 1000.0);
+        let mut u = vec![u0; 20];
+        u.extend(vec![1.1 * u0; 20]);
+        let (ys, _) = run(&slow, 8.0, 1000.0, &u);
+        let moved = (0..ys.len()).find(|&k| (ys[k][0] - ys[0][0]).abs() > 1e-9);
+        assert_eq!(moved, Some(20 + 1 + 6));
+    }
+
+    #[test]
+    fn every_variant_runs_both_cycles_in_a_physical_lambda_range() {
+        for name in VARIANTS {
+            let c = EngineConfig::variant(name).unwrap();
+            // the whole identification experiment
+            let d = identification_data(&c, 2, TRAIN_SAMPLES).unwrap();
+            let lambda = d.column("lambda").unwrap();
+            assert!(lambda.iter().all(|l| (0.3..=2.0).contains(l)), "{name}");
+            let inside = lambda.iter().filter(|l| (0.7..=1.4).contains(*l)).count();
+            assert!(
+                inside as f64 >= 0.98 * lambda.len() as f64,
+                "{name}: {inside}"
+            );
+            let u = d.column("u").unwrap();
+            assert!(
+                u.iter().all(|u| (c.u_min_ms..=c.u_max_ms).contains(u)),
+                "{name}"
+            );
+            let torque = d.column("torque").unwrap();
+            let zones = torque_zones(&c);
+            let (lo, hi) = (zones[0], zones[zones.len() - 1]);
+            assert!(
+                torque.iter().any(|&t| t < lo) && torque.iter().any(|&t| t > hi),
+                "{name}"
+            );
+            // the served test cycle, open loop on the variant's own fuel map
+            let cycle = DriveCycle::test_cycle(c.sampling_period_s).unwrap();
+            let samples = cycle.len();
+            let mut e = Engine::new(c.clone(), cycle, 1).unwrap();
+            let mut y = [0.0; 5];
+            e.initial(&mut y).unwrap();
+            for k in 0..samples {
+                e.step(base_fuel_map(&c, y[MAP], y[SPEED]), &mut y).unwrap();
+                assert!(y.iter().all(|v| v.is_finite()), "{name} {k}");
+                assert!((0.3..=2.0).contains(&y[0]), "{name} {k}: lambda {}", y[0]);
+            }
+        }
+    }
+
+    #[test]
+    fn every_variant_fuel_map_misses_stoichiometry_by_its_documented_error() {
+        for name in VARIANTS {
+            let c = EngineConfig {
+                noise: false,
+                ..EngineConfig::variant(name).unwrap()
+            };
+            for (throttle, speed) in [
+                (6.0, 1000.0),
+                (20.0, 1000.0),
+                (12.0, 3000.0),
+                (40.0, 4000.0),
+            ] {
+                let p = bisect_map(&c, throttle, speed);
+                let eps = c.map_error_offset
+                    + c.map_error_load * (p / 101.325 - 0.5)
+                    + c.map_error_speed * (speed - 2500.0) / 2000.0;
+                let u = base_fuel_map(&c, p, speed);
+                let (_, truth) = run(&c, throttle, speed, &vec![u; 400]);
+                let lambda = truth[399];
+                assert!((lambda - 1.0 / (1.0 + eps)).abs() < 1e-6, "{name}");
+                assert!((0.94..=1.06).contains(&lambda), "{name}: {lambda}");
+            }
+        }
     }
 
     #[test]

@@ -1,6 +1,10 @@
 //! Plants: the [`Plant`] interface the closed loop drives, built-in plant models and external
 //! plant processes.
 
+use std::path::Path;
+
+use rand::RngExt;
+use rand_xoshiro::Xoshiro256PlusPlus;
 use thiserror::Error;
 
 pub mod protocol;
@@ -139,13 +143,14 @@ pub trait Plant {
 
 pub mod drive_cycle;
 pub mod engine;
+pub mod metadata;
 pub mod model_plant;
 
-/// Names accepted by [`builtin`].
+/// Names accepted by [`builtin`], [`builtin_variant`] and [`generate`].
 pub const BUILTIN_PLANTS: [&str; 1] = ["engine"];
 
-/// A built-in plant by name, with measurement noise seeded by `seed`:
-/// `"engine"` is the default [`engine::Engine`] on [`drive_cycle::DriveCycle::test_cycle`].
+/// A built-in plant by name, in its default parameter set, with measurement noise seeded by
+/// `seed`: [`builtin_variant`] with the variant `"default"`.
 ///
 /// ```
 /// use mmnarx::plants::builtin;
@@ -158,18 +163,84 @@ pub const BUILTIN_PLANTS: [&str; 1] = ["engine"];
 /// # Ok::<(), mmnarx::plants::PlantError>(())
 /// ```
 pub fn builtin(name: &str, seed: u64) -> Result<Box<dyn Plant + Send>, PlantError> {
+    builtin_variant(name, "default", seed)
+}
+
+/// A built-in plant by name and variant, on its fixed test cycle (the one `mmnarx plant NAME`
+/// serves and `reference.csv` follows), with measurement noise seeded by `seed`:
+///
+/// * `"engine"`: an [`engine::Engine`] of [`engine::EngineConfig::variant`]`(variant)` on
+///   [`drive_cycle::DriveCycle::test_cycle`].
+///
+/// ```
+/// use mmnarx::plants::builtin_variant;
+/// let mut p = builtin_variant("engine", "large", 1)?;
+/// let mut y = vec![0.0; p.signal_names().len()];
+/// p.initial(&mut y)?;
+/// p.step(8.0, &mut y)?;
+/// let err = builtin_variant("engine", "rotary", 1).err().map(|e| e.to_string());
+/// assert!(err.is_some_and(|e| e.starts_with("unknown engine variant 'rotary'")));
+/// # Ok::<(), mmnarx::plants::PlantError>(())
+/// ```
+pub fn builtin_variant(
+    name: &str,
+    variant: &str,
+    seed: u64,
+) -> Result<Box<dyn Plant + Send>, PlantError> {
     match name {
         "engine" => {
-            let config = engine::EngineConfig::default();
+            let config = engine::EngineConfig::variant(variant)?;
             let cycle = drive_cycle::DriveCycle::test_cycle(config.sampling_period_s)
                 .map_err(engine::EngineError::from)?;
             Ok(Box::new(engine::Engine::new(config, cycle, seed)?))
         }
-        _ => Err(PlantError::Unknown {
-            name: name.to_owned(),
-            known: BUILTIN_PLANTS.join(", "),
-        }),
+        _ => Err(unknown(name)),
     }
+}
+
+/// Writes the identification data of the built-in plant `name` in its variant `variant`
+/// (`train.csv`, `test.csv`, `reference.csv` with one row per step of the test cycle that
+/// [`builtin_variant`] runs, and `meta.json`) into `dir`, created if missing, with the
+/// excitation and noise seeded by `seed`; returns the metadata. See [`engine::generate_variant`].
+///
+/// ```no_run
+/// use mmnarx::plants::generate;
+/// let meta = generate("engine", "small", std::path::Path::new("data/small"), 1)?;
+/// assert_eq!(meta.output, "lambda");
+/// # Ok::<(), mmnarx::plants::PlantError>(())
+/// ```
+pub fn generate(
+    name: &str,
+    variant: &str,
+    dir: &Path,
+    seed: u64,
+) -> Result<metadata::Metadata, PlantError> {
+    match name {
+        "engine" => Ok(engine::generate_variant(dir, variant, seed)?),
+        _ => Err(unknown(name)),
+    }
+}
+
+fn unknown(name: &str) -> PlantError {
+    PlantError::Unknown {
+        name: name.to_owned(),
+        known: BUILTIN_PLANTS.join(", "),
+    }
+}
+
+/// A standard normal draw by Box–Muller on two uniforms.
+pub(crate) fn gaussian(rng: &mut Xoshiro256PlusPlus) -> f64 {
+    let u1 = 1.0 - rng.random::<f64>(); // (0, 1]
+    let u2: f64 = rng.random();
+    (-2.0 * u1.ln()).sqrt() * (2.0 * std::f64::consts::PI * u2).cos()
+}
+
+/// SplitMix64: decorrelates the seeds of a plant's exogenous, noise and perturbation streams.
+pub(crate) fn splitmix(mut z: u64) -> u64 {
+    z = z.wrapping_add(0x9E37_79B9_7F4A_7C15);
+    z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+    z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+    z ^ (z >> 31)
 }
 
 /// A first-order linear plant `y(k+1) = a y(k) + b u(k)` measuring `[y, u]`, for unit tests of
