@@ -14,6 +14,8 @@ use super::output::json_line;
 pub enum PlantName {
     /// Mean-value spark-ignition engine, air-to-fuel ratio (lambda) from injection pulse width.
     Engine,
+    /// Two cascaded water tanks, lower level from pump voltage, outlet valve as disturbance.
+    Tanks,
 }
 
 impl PlantName {
@@ -21,6 +23,7 @@ impl PlantName {
     pub fn as_str(self) -> &'static str {
         match self {
             PlantName::Engine => "engine",
+            PlantName::Tanks => "tanks",
         }
     }
 }
@@ -28,8 +31,9 @@ impl PlantName {
 /// The `--variant` help: every built-in plant's variant names.
 pub fn variant_help() -> String {
     format!(
-        "The plant's parameter set (engine: {})",
-        plants::engine::VARIANTS.join(", ")
+        "The plant's parameter set (engine: {}; tanks: {})",
+        plants::engine::VARIANTS.join(", "),
+        plants::tanks::VARIANTS.join(", ")
     )
 }
 

@@ -31,6 +31,9 @@ pub enum PlantError {
     /// A built-in engine could not be made.
     #[error(transparent)]
     Engine(#[from] engine::EngineError),
+    /// The built-in tanks could not be made.
+    #[error(transparent)]
+    Tanks(#[from] tanks::TanksError),
     /// The external plant process could not be started.
     #[error("could not start the plant process `{command}`: {source}")]
     Spawn {
@@ -145,9 +148,10 @@ pub mod drive_cycle;
 pub mod engine;
 pub mod metadata;
 pub mod model_plant;
+pub mod tanks;
 
 /// Names accepted by [`builtin`], [`builtin_variant`] and [`generate`].
-pub const BUILTIN_PLANTS: [&str; 1] = ["engine"];
+pub const BUILTIN_PLANTS: [&str; 2] = ["engine", "tanks"];
 
 /// A built-in plant by name, in its default parameter set, with measurement noise seeded by
 /// `seed`: [`builtin_variant`] with the variant `"default"`.
@@ -159,7 +163,7 @@ pub const BUILTIN_PLANTS: [&str; 1] = ["engine"];
 /// p.initial(&mut y)?;
 /// p.step(5.0, &mut y)?;
 /// let err = builtin("boiler", 1).err().map(|e| e.to_string());
-/// assert_eq!(err.as_deref(), Some("unknown plant 'boiler' (known plants: engine)"));
+/// assert_eq!(err.as_deref(), Some("unknown plant 'boiler' (known plants: engine, tanks)"));
 /// # Ok::<(), mmnarx::plants::PlantError>(())
 /// ```
 pub fn builtin(name: &str, seed: u64) -> Result<Box<dyn Plant + Send>, PlantError> {
@@ -170,7 +174,9 @@ pub fn builtin(name: &str, seed: u64) -> Result<Box<dyn Plant + Send>, PlantErro
 /// serves and `reference.csv` follows), with measurement noise seeded by `seed`:
 ///
 /// * `"engine"`: an [`engine::Engine`] of [`engine::EngineConfig::variant`]`(variant)` on
-///   [`drive_cycle::DriveCycle::test_cycle`].
+///   [`drive_cycle::DriveCycle::test_cycle`];
+/// * `"tanks"`: [`tanks::Tanks`] of [`tanks::TanksConfig::variant`]`(variant)` on
+///   [`tanks::ValveCycle::test_cycle`].
 ///
 /// ```
 /// use mmnarx::plants::builtin_variant;
@@ -178,6 +184,8 @@ pub fn builtin(name: &str, seed: u64) -> Result<Box<dyn Plant + Send>, PlantErro
 /// let mut y = vec![0.0; p.signal_names().len()];
 /// p.initial(&mut y)?;
 /// p.step(8.0, &mut y)?;
+/// let tanks = builtin_variant("tanks", "default", 1)?;
+/// assert_eq!(tanks.signal_names(), ["level", "upper", "valve"]);
 /// let err = builtin_variant("engine", "rotary", 1).err().map(|e| e.to_string());
 /// assert!(err.is_some_and(|e| e.starts_with("unknown engine variant 'rotary'")));
 /// # Ok::<(), mmnarx::plants::PlantError>(())
@@ -194,6 +202,11 @@ pub fn builtin_variant(
                 .map_err(engine::EngineError::from)?;
             Ok(Box::new(engine::Engine::new(config, cycle, seed)?))
         }
+        "tanks" => {
+            let config = tanks::TanksConfig::variant(variant)?;
+            let valve = tanks::ValveCycle::test_cycle(config.sampling_period_s)?;
+            Ok(Box::new(tanks::Tanks::new(config, valve, seed)?))
+        }
         _ => Err(unknown(name)),
     }
 }
@@ -201,12 +214,13 @@ pub fn builtin_variant(
 /// Writes the identification data of the built-in plant `name` in its variant `variant`
 /// (`train.csv`, `test.csv`, `reference.csv` with one row per step of the test cycle that
 /// [`builtin_variant`] runs, and `meta.json`) into `dir`, created if missing, with the
-/// excitation and noise seeded by `seed`; returns the metadata. See [`engine::generate_variant`].
+/// excitation and noise seeded by `seed`; returns the metadata. See [`engine::generate_variant`]
+/// and [`tanks::generate_variant`].
 ///
 /// ```no_run
 /// use mmnarx::plants::generate;
-/// let meta = generate("engine", "small", std::path::Path::new("data/small"), 1)?;
-/// assert_eq!(meta.output, "lambda");
+/// let meta = generate("tanks", "default", std::path::Path::new("data/tanks"), 1)?;
+/// assert_eq!(meta.output, "level");
 /// # Ok::<(), mmnarx::plants::PlantError>(())
 /// ```
 pub fn generate(
@@ -217,6 +231,7 @@ pub fn generate(
 ) -> Result<metadata::Metadata, PlantError> {
     match name {
         "engine" => Ok(engine::generate_variant(dir, variant, seed)?),
+        "tanks" => Ok(tanks::generate_variant(dir, variant, seed)?),
         _ => Err(unknown(name)),
     }
 }
