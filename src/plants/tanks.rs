@@ -57,7 +57,7 @@ use crate::identify::data::{DataError, Dataset};
 
 /// Names of the measured signals, in the order of every measurement slice.
 pub const SIGNALS: [&str; 3] = ["level", "upper", "valve"];
-/// Samples in the training set written by [`generate`] (20 000 s at 1 s: about 400 pump levels
+/// Samples in the training set written by [`generate`] (20 000 s at 1 s: about 330 pump levels
 /// and 40 valve moves).
 pub const TRAIN_SAMPLES: usize = 20_000;
 /// Samples in the test set written by [`generate`] (5 000 s at 1 s).
@@ -414,7 +414,8 @@ impl ValveCycle {
     /// use mmnarx::plants::tanks::ValveCycle;
     /// let c = ValveCycle::test_cycle(1.0)?;
     /// assert_eq!(c.len(), 2000);
-    /// assert_eq!((c.opening(0), c.opening(125), c.opening(200)), (0.8, 0.725, 0.65));
+    /// assert_eq!((c.opening(0), c.opening(200)), (0.8, 0.65));
+    /// assert!((c.opening(125) - 0.725).abs() < 1e-12); // halfway along the 120–130 s ramp
     /// # Ok::<(), mmnarx::plants::tanks::TanksError>(())
     /// ```
     pub fn test_cycle(sampling_period: f64) -> Result<Self, TanksError> {
