@@ -84,6 +84,9 @@ pub struct ControlArgs {
     /// Desired discrete-time error poles P1,… (|p| < 1), instead of the tuned pole.
     #[arg(long, allow_hyphen_values = true)]
     poles: Option<String>,
+    /// Inversion horizon H beyond the input delay, instead of the tuned one.
+    #[arg(long)]
+    horizon: Option<usize>,
     /// Nonlinear PID gains K1,K2,K3,K4,K5 (output units), instead of the tuned gains.
     #[arg(long, allow_hyphen_values = true)]
     pid: Option<String>,
@@ -123,6 +126,9 @@ pub fn settings(args: &ControlArgs, bounds: Bounds, tuning: &Tuning) -> anyhow::
     if let Some(p) = &args.poles {
         s.poles = parse_list(p, "--poles")?;
         s.disturbance_filter = None;
+    }
+    if let Some(h) = args.horizon {
+        s.horizon = h;
     }
     if let Some(p) = &args.pid {
         let k = parse_list(p, "--pid")?;
@@ -197,6 +203,7 @@ fn check_options(args: &ControlArgs) -> anyhow::Result<()> {
                 (args.poles.is_some(), "--poles"),
                 (args.pid.is_some(), "--pid"),
                 (args.adapt.is_some(), "--adapt"),
+                (args.horizon.is_some(), "--horizon"),
                 (
                     matches!(args.switching, SwitchingArg::Hierarchical),
                     "--switching",

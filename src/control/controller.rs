@@ -83,6 +83,11 @@ pub struct Settings {
     /// Pole ρ ∈ [0, 1) of the low-pass filter on the disturbance estimate; `None` = the largest
     /// modulus among the error poles.
     pub disturbance_filter: Option<f64>,
+    /// Inversion horizon `H ≥ 0`: the control is the one that, held from `k` on, brings the
+    /// output at `k + nk + H` onto the designed error trajectory. `0` (default) is the paper's
+    /// one-step inversion (12); a longer horizon counts every input lag's effect, not only the
+    /// first, and makes the inversion gentler where the first lag's gain is small.
+    pub horizon: usize,
 }
 
 impl Settings {
@@ -121,6 +126,7 @@ impl Settings {
             adapt: None,
             min_gain: 1e-12,
             disturbance_filter: None,
+            horizon: 0,
         }
     }
 }
@@ -144,6 +150,7 @@ pub struct Controller {
     switch: Option<HierarchicalSwitch>,
     reweight: Option<Reweighting>,
     a: Vec<f64>,
+    horizon: usize,
     pid: NonlinearPid,
     anti_windup: AntiWindup,
     min_gain: f64,
@@ -166,6 +173,8 @@ pub struct Controller {
     theta: Vec<f64>,
     values: Vec<f64>,
     gains: Vec<f64>,
+    /// The designed error trajectory over the horizon (oldest first).
+    eps: Vec<f64>,
 }
 
 impl Controller {
@@ -257,7 +266,11 @@ impl Controller {
         };
         // past outputs needed: the regressors' lags and the error dynamics' z + 1 terms
         let depth = union.max_lag.max(a.len()) + 1;
-        let history = History::new(union.signals.len(), depth, union.nk.saturating_sub(1));
+        let history = History::new(
+            union.signals.len(),
+            depth,
+            union.nk.saturating_sub(1) + settings.horizon + 1,
+        );
         let d = union.regressors.len();
         let n_sched = schedule.len();
         Ok(Self {
@@ -265,6 +278,8 @@ impl Controller {
             switch,
             reweight,
             r_past: vec![0.0; a.len() + 1],
+            eps: vec![0.0; a.len() + settings.horizon + 1],
+            horizon: settings.horizon,
             a,
             pid,
             anti_windup,
@@ -365,6 +380,51 @@ impl Controller {
             }
             None => self.weights.copy_from_slice(&self.sbar),
         }
+    }
+
+    /// `(F_H, G_H, target_H)` over the horizon `H`: the output at `k + nk + H` with the control
+    /// held at `v` from `k` on, `F_H + G_H v`, from the model run at two held values (exactly
+    /// affine when no output-holding term multiplies the control or the output by itself; the
+    /// secant otherwise), and the target there: the reference plus the designed error
+    /// `ε(j+1) = Σ A_i ε(j−i)` iterated from the errors known at `k + nk − 1` and before.
+    /// The predicted outputs up to `k + nk − 1` must be in the history already.
+    fn over_horizon(&mut self, reference: &[f64], d: f64) -> (f64, f64, f64) {
+        let nk = self.union.nk;
+        let end = nk + self.horizon;
+        let b = self.anti_windup.bounds();
+        let v0 = self.last_u;
+        let dv = 0.01 * (b.max() - b.min());
+        let mut out = [0.0; 2];
+        for (o, v) in out.iter_mut().zip([v0, v0 + dv]) {
+            for h in nk..=end {
+                self.union
+                    .evaluate_held(&self.history, h, v, &mut self.values);
+                let y = self.mixed_output() + d;
+                self.history.set(0, h as isize, y);
+            }
+            *o = self.history.at(0, end as isize);
+        }
+        let g = (out[1] - out[0]) / dv;
+        let f = out[0] - g * v0;
+        // designed errors: the known ones up to k + nk − 1, then the recursion to k + nk + H
+        let r_at = |off: isize, r_past: &[f64]| -> f64 {
+            if off >= 0 {
+                let i = (off as usize).min(reference.len().saturating_sub(1));
+                reference.get(i).copied().unwrap_or(0.0)
+            } else {
+                r_past.get((-off) as usize).copied().unwrap_or(0.0)
+            }
+        };
+        let z = self.a.len();
+        for i in 0..z {
+            let off = nk as isize - z as isize + i as isize;
+            self.eps[i] = self.history.at(0, off) - r_at(off, &self.r_past);
+        }
+        for j in z..self.eps.len() {
+            self.eps[j] = (0..z).map(|i| self.a[i] * self.eps[j - 1 - i]).sum();
+        }
+        let eps_end = self.eps.last().copied().unwrap_or(0.0);
+        (f, g, r_at(end as isize, &self.r_past) + eps_end)
     }
 
     fn hold(&self) -> Control {
@@ -475,6 +535,11 @@ impl ControlLaw for Controller {
             let off = nk as isize - 1 - i as isize;
             target += a * (self.history.at(0, off) - r_at(off));
         }
+        let (f, g, target) = if self.horizon == 0 {
+            (f, g, target)
+        } else {
+            self.over_horizon(reference, d)
+        };
         let sat = match (self.last_sat, g < 0.0) {
             (Saturation::None, _) => Saturation::None,
             (s, false) => s,

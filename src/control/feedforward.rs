@@ -171,6 +171,31 @@ impl UnionModel {
     }
 }
 
+impl UnionModel {
+    /// The union regressors at time `k + h` from `history` with the control held at `v` from
+    /// `k` on (`u(k + j) = v` for `j ≥ 0`), the other inputs held at their value at `k` beyond
+    /// it, and the outputs after `k` read from the history's predictions: `θ·values` is then the
+    /// model output at `k + h` under that held control. Used for the inversion over a horizon
+    /// beyond the input delay.
+    pub fn evaluate_held(&self, history: &History, h: usize, v: f64, values: &mut [f64]) {
+        let h = h as isize;
+        for (r, out) in self.regressors.iter().zip(values.iter_mut()) {
+            *out = match *r {
+                Regressor::Autoregressive { lag } => history.at(0, h - lag as isize),
+                Regressor::Intercept => 1.0,
+                Regressor::Term { term, lag } => {
+                    let off = h - lag as isize;
+                    self.dictionary[term].eval(|s| match s {
+                        0 => history.at(0, off),
+                        1 if off >= 0 => v,
+                        _ => history.at(s, off.min(0)),
+                    })
+                }
+            };
+        }
+    }
+}
+
 /// A short window of signal values around the current instant `k`: `at(s, off)` is signal `s` at
 /// `k + off`. For `off ≤ 0` it is measured (or, for the control, sent); for `off > 0` only the
 /// output exists, as the model's own prediction.

@@ -1,6 +1,12 @@
 //! Automatic, robust tuning of the model-based controller and of the PI baseline from the
 //! identified model and a validation record alone, never from the plant under test.
 //!
+//! **Inversion horizon.** The control acts on the output at lags `nk … nk + p`; a record
+//! determines the sum of those effects far better than their split among the lags, and the
+//! paper's one-step inversion divides by the first lag's share alone, which can be small and
+//! is then wrong in proportion. So the tuner never inverts over one step only: its horizons
+//! ([`crate::control::controller::Settings::horizon`]) start at one sample beyond the delay.
+//!
 //! **Uncertainty set.** The plant is taken to be the identified mixed model with its input delay
 //! off by up to `±Δ` samples and its control gain off by a factor up to `1 + ε` either way
 //! ([`perturbed`]). `ε` is the model's relative free-run error on the record (`J / std(y)`,
@@ -16,7 +22,8 @@
 //!
 //! **Search.** For the model-based controller, coordinate by coordinate ([`tune_law`]): one
 //! real error pole `p ∈ {0} ∪ {e^{−1/τ}: τ = 1, 2, 3, 5, 8, 13, 21, 34 samples}` (the
-//! disturbance filter pole is `p` too), then the PID's proportional and integral gains in output
+//! disturbance filter pole is `p` too) at the inversion horizon `H = 1`, then `H ∈ {2, 4}`,
+//! then the PID's proportional and integral gains in output
 //! units `k_1 ∈ {0, 0.1, 0.3}`, `k_2 ∈ {0, 0.01, 0.03, 0.1}` (`k_3 = k_4 = k_5 = 0`), then, for
 //! mixing with several modes, the re-weighting (8) `α ∈ {0.5, 2} / J̄` (`J̄` the modes' median
 //! validation J) with a window of 5 samples or none, then the poles next to the one chosen
@@ -181,6 +188,9 @@ pub struct LawTuning {
     pub pid: [f64; 5],
     /// Re-weighting (8) `(α, M)`, if any.
     pub adapt: Option<(f64, usize)>,
+    /// Inversion horizon `H` beyond the input delay.
+    #[serde(default)]
+    pub horizon: usize,
     /// Robust score: worst-case mean `J` over the uncertainty set.
     pub score: f64,
     /// Mean `J` on the nominal model.
@@ -199,6 +209,7 @@ impl LawTuning {
             weighting,
             adapt: self.adapt,
             disturbance_filter: Some(self.pole),
+            horizon: self.horizon,
             ..Settings::new(bounds)
         }
     }
@@ -516,6 +527,7 @@ fn pole_grid() -> Vec<f64> {
 #[derive(Debug, Clone, Copy, PartialEq)]
 struct Candidate {
     pole: usize,
+    horizon: usize,
     k1: f64,
     k2: f64,
     adapt: Option<(f64, usize)>,
@@ -533,6 +545,7 @@ pub fn tune_law(
         pole: poles[c.pole],
         pid: [c.k1, c.k2, 0.0, 0.0, 0.0],
         adapt: c.adapt,
+        horizon: c.horizon,
         score: f64::NAN,
         nominal: f64::NAN,
         margins: Margins {
@@ -556,6 +569,7 @@ pub fn tune_law(
 
     let mut best = Candidate {
         pole: 0,
+        horizon: 0,
         k1: 0.0,
         k2: 0.0,
         adapt: None,
@@ -574,10 +588,17 @@ pub fn tune_law(
         }
         Ok(())
     };
-    // 1. the error pole, without PID or re-weighting
+    // 1. the error pole, without PID or re-weighting, at the shortest horizon
+    best.horizon = 1;
     let stage: Vec<Candidate> = (0..poles.len())
         .rev()
         .map(|pole| Candidate { pole, ..best })
+        .collect();
+    consider(stage, &mut best, &mut best_score)?;
+    // 1b. longer horizons
+    let stage = [2, 4]
+        .into_iter()
+        .map(|horizon| Candidate { horizon, ..best })
         .collect();
     consider(stage, &mut best, &mut best_score)?;
     // 2. the PID's proportional and integral gains
