@@ -180,9 +180,10 @@ fn linear_plant_is_tracked_and_reported() {
     assert_eq!(v["u_max_seen"].as_f64().unwrap(), hi);
     assert!(lo >= -5.0 && hi <= 5.0);
     // the model is the plant: the loop settles at each level; the control there is the plant's
-    // steady control u = (0.5 r − 0.2)/0.8 (independent of the controller; at k = 39 the
-    // control already previews the step at 40)
-    for (k, r) in [(38, 1.0), (78, 2.0)] {
+    // steady control u = (0.5 r − 0.2)/0.8 (independent of the controller; the self-tuned
+    // controller inverts over a horizon of up to 4 samples beyond nk = 1, so from k = 35 on it
+    // may already preview the step at 40)
+    for (k, r) in [(34, 1.0), (74, 2.0)] {
         assert!((rows[k][2] - r).abs() < 1e-2, "y({k}) = {}", rows[k][2]);
         let steady = (0.5 * r - 0.2) / 0.8;
         assert!(

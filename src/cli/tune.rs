@@ -68,8 +68,9 @@ pub fn describe(name: &str, t: &LawTuning) -> String {
     };
     let m = &t.margins;
     format!(
-        "{name}: error pole {:.4}, PID k1 {} k2 {}, {adapt}; robust J {:.6} (nominal {:.6}); margins: delay {:+}..{:+} samples, gain ×{:.2}..×{:.2}",
+        "{name}: error pole {:.4}, horizon {}, PID k1 {} k2 {}, {adapt}; robust J {:.6} (nominal {:.6}); margins: delay {:+}..{:+} samples, gain ×{:.2}..×{:.2}",
         t.pole,
+        t.horizon,
         t.pid[0],
         t.pid[1],
         t.score,

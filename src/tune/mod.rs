@@ -3,9 +3,10 @@
 //!
 //! **Inversion horizon.** The control acts on the output at lags `nk … nk + p`; a record
 //! determines the sum of those effects far better than their split among the lags, and the
-//! paper's one-step inversion divides by the first lag's share alone, which can be small and
-//! is then wrong in proportion. So the tuner never inverts over one step only: its horizons
-//! ([`crate::control::controller::Settings::horizon`]) start at one sample beyond the delay.
+//! paper's one-step inversion divides by the first lag's share alone, which can be small, and
+//! where local models are mixed it can nearly vanish between two modes. Inverting over a
+//! longer horizon ([`crate::control::controller::Settings::horizon`]) counts the later lags too;
+//! the tuner tries the one-step inversion and three longer horizons.
 //!
 //! **Uncertainty set.** The plant is taken to be the identified mixed model with its input delay
 //! off by up to `±Δ` samples and its control gain off by a factor up to `1 + ε` either way
@@ -22,8 +23,8 @@
 //!
 //! **Search.** For the model-based controller, coordinate by coordinate ([`tune_law`]): one
 //! real error pole `p ∈ {0} ∪ {e^{−1/τ}: τ = 1, 2, 3, 5, 8, 13, 21, 34 samples}` (the
-//! disturbance filter pole is `p` too) at the inversion horizon `H = 1`, then `H ∈ {2, 4}`,
-//! then the PID's proportional and integral gains in output
+//! disturbance filter pole is `p` too) with the one-step inversion (`H = 0`), then the
+//! inversion horizons `H ∈ {1, 2, 4}`, then the PID's proportional and integral gains in output
 //! units `k_1 ∈ {0, 0.1, 0.3}`, `k_2 ∈ {0, 0.01, 0.03, 0.1}` (`k_3 = k_4 = k_5 = 0`), then, for
 //! mixing with several modes, the re-weighting (8) `α ∈ {0.5, 2} / J̄` (`J̄` the modes' median
 //! validation J) with a window of 5 samples or none, then the poles next to the one chosen
@@ -588,15 +589,15 @@ pub fn tune_law(
         }
         Ok(())
     };
-    // 1. the error pole, without PID or re-weighting, at the shortest horizon
-    best.horizon = 1;
+    // 1. the error pole, without PID or re-weighting, with the paper's one-step inversion
+    best.horizon = 0;
     let stage: Vec<Candidate> = (0..poles.len())
         .rev()
         .map(|pole| Candidate { pole, ..best })
         .collect();
     consider(stage, &mut best, &mut best_score)?;
     // 1b. longer horizons
-    let stage = [2, 4]
+    let stage = [1, 2, 4]
         .into_iter()
         .map(|horizon| Candidate { horizon, ..best })
         .collect();
