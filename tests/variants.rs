@@ -31,6 +31,7 @@ use common::cli::{json_ok, run as cli, tmp};
 struct Loop {
     j: f64,
     e_m: f64,
+    j_u: f64,
     pinned: usize,
     y_range: (f64, f64),
 }
@@ -51,6 +52,7 @@ fn close(law: &mut dyn ControlLaw, plant: &str, variant: &str, r: &[f64], b: Bou
     Loop {
         j: s.j,
         e_m: s.e_max,
+        j_u: s.j_u,
         pinned,
         y_range,
     }
@@ -126,6 +128,16 @@ fn prove(
     ]
 }
 
+/// One table row per law on stderr (seen with `--nocapture`).
+fn report(plant: &str, loops: [&Loop; 3]) {
+    for (name, l) in ["mixing", "hierarchical", "PI + map"].iter().zip(loops) {
+        eprintln!(
+            "| {plant} | {name} | {:.4} | {:.4} | {:.2} |",
+            l.j, l.e_m, l.j_u
+        );
+    }
+}
+
 fn reference(path: &Path) -> Vec<f64> {
     Dataset::load(path).unwrap().column("r").unwrap().to_vec()
 }
@@ -160,10 +172,7 @@ fn engine(variant: &str, peak: bool) {
     let b = Bounds::new(config.u_min_ms, config.u_max_ms).unwrap();
     let map = mmnarx::demo::fuel_map(&config);
     let [mix, hier, pi] = prove("engine", variant, &ENGINE_RECIPE, b, Some(&map));
-    eprintln!(
-        "engine {variant}: mixing J {:.4} e_m {:.4}; hierarchical J {:.4} e_m {:.4}; PI + fuel map J {:.4} e_m {:.4}",
-        mix.j, mix.e_m, hier.j, hier.e_m, pi.j, pi.e_m
-    );
+    report(&format!("engine {variant}"), [&mix, &hier, &pi]);
     for (name, l) in [("mixing", &mix), ("hierarchical", &hier)] {
         // never diverges: lambda inside its physical range, no bound held for half a second
         assert!(
@@ -243,10 +252,7 @@ fn cascaded_tanks() {
         "--intercept",
     ];
     let [mix, hier, pi] = prove("tanks", "default", &recipe, b, None);
-    eprintln!(
-        "tanks: mixing J {:.4} e_m {:.4}; hierarchical J {:.4} e_m {:.4}; PI + map J {:.4} e_m {:.4}",
-        mix.j, mix.e_m, hier.j, hier.e_m, pi.j, pi.e_m
-    );
+    report("tanks", [&mix, &hier, &pi]);
     for (name, l) in [("mixing", &mix), ("hierarchical", &hier)] {
         assert!(
             l.y_range.0 >= -0.5 && l.y_range.1 <= 25.5,
