@@ -71,6 +71,13 @@ fn fit_plain(out: &str) -> PathBuf {
 }
 
 fn control(model: &str, extra: &[&str]) -> std::process::Output {
+    let mut args = vec!["--json"];
+    args.extend_from_slice(extra);
+    control_text(model, &args)
+}
+
+/// `mmnarx control` of `model` against the served engine, with `extra` options only.
+fn control_text(model: &str, extra: &[&str]) -> std::process::Output {
     let (_, reference) = engine_data();
     let plant = format!("{} plant engine --seed 7", env!("CARGO_BIN_EXE_mmnarx"));
     let mut args = vec![
@@ -85,7 +92,6 @@ fn control(model: &str, extra: &[&str]) -> std::process::Output {
         "0.5",
         "--u-max",
         "20",
-        "--json",
     ];
     args.extend_from_slice(extra);
     run(&args)
@@ -99,23 +105,7 @@ fn the_default_loop_on_a_plain_fit_does_not_run_away() {
     let (j, e_m) = (v["J"].as_f64().unwrap(), v["e_max"].as_f64().unwrap());
     assert!(j < 0.05 && e_m < 0.6, "J {j}, e_m {e_m}");
     // without --json the summary says that it tuned itself
-    let out = {
-        let (_, reference) = engine_data();
-        let plant = format!("{} plant engine --seed 7", env!("CARGO_BIN_EXE_mmnarx"));
-        run(&[
-            "control",
-            "--model",
-            m.to_str().unwrap(),
-            "--plant-cmd",
-            plant.as_str(),
-            "--reference",
-            reference.to_str().unwrap(),
-            "--u-min",
-            "0.5",
-            "--u-max",
-            "20",
-        ])
-    };
+    let out = control_text(m.to_str().unwrap(), &[]);
     let text = String::from_utf8_lossy(&out.stdout);
     assert!(text.contains("tuned itself on the model file"), "{text}");
 }

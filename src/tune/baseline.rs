@@ -47,19 +47,7 @@ impl SteadyMap {
     pub fn new(model: &MultiModel) -> Result<Self, ControlError> {
         let union = UnionModel::new(model.modes())?;
         let partition = model.partition().cloned();
-        let schedule = match &partition {
-            Some(p) => p
-                .columns()
-                .map(|c| {
-                    union
-                        .signals
-                        .iter()
-                        .position(|s| s.name == c)
-                        .ok_or_else(|| ControlError::Model(format!("no signal '{c}'")))
-                })
-                .collect::<Result<Vec<_>, _>>()?,
-            None => Vec::new(),
-        };
+        let schedule = super::perturbed::schedule_signals(&union, partition.as_ref())?;
         Ok(Self {
             union,
             partition,

@@ -18,6 +18,30 @@ use crate::plants::{Plant, PlantError};
 use crate::schedule::mixing::MultiModel;
 use crate::schedule::partition::Partition;
 
+/// Per schedule axis of `partition`, the model signal it reads (0: the output); empty without a
+/// partition.
+pub(crate) fn schedule_signals(
+    union: &UnionModel,
+    partition: Option<&Partition>,
+) -> Result<Vec<usize>, ControlError> {
+    let Some(p) = partition else {
+        return Ok(Vec::new());
+    };
+    p.columns()
+        .map(|c| {
+            union
+                .signals
+                .iter()
+                .position(|s| s.name == c)
+                .ok_or_else(|| {
+                    ControlError::Model(format!(
+                        "the schedule column '{c}' is not a signal of the model"
+                    ))
+                })
+        })
+        .collect()
+}
+
 /// One member of the uncertainty set: input delay `nk + delay`, control gain × `gain`.
 ///
 /// ```
@@ -158,23 +182,7 @@ impl PerturbedModel {
             })
             .collect();
         let partition = model.partition().cloned();
-        let schedule = match &partition {
-            Some(part) => part
-                .columns()
-                .map(|c| {
-                    union
-                        .signals
-                        .iter()
-                        .position(|s| s.name == c)
-                        .ok_or_else(|| {
-                            ControlError::Model(format!(
-                                "the schedule column '{c}' is not a signal of the model"
-                            ))
-                        })
-                })
-                .collect::<Result<Vec<_>, _>>()?,
-            None => Vec::new(),
-        };
+        let schedule = schedule_signals(&union, partition.as_ref())?;
         let pre = union.max_lag + p.delay.unsigned_abs() + 2;
         let len = pre + steps + 1;
         let mut columns = vec![vec![exogenous.y0; len], vec![exogenous.u0; len]];

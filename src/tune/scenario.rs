@@ -212,15 +212,9 @@ pub fn free_run_error(model: &MultiModel, data: &Dataset) -> Result<Vec<f64>, Tu
 
 /// The record's output, the model's free run on it and the row the run starts at.
 fn free_run(model: &MultiModel, data: &Dataset) -> Result<(Vec<f64>, Vec<f64>, usize), TuneError> {
-    let names: Vec<&str> = model.modes()[0]
-        .signals
-        .iter()
-        .map(|s| s.name.as_str())
-        .collect();
-    let cols: Vec<&[f64]> = names
-        .iter()
-        .map(|n| data.column(n).map_err(TuneError::Data))
-        .collect::<Result<_, _>>()?;
+    let cols = model.modes()[0]
+        .columns(data)
+        .map_err(|e| TuneError::Model(e.to_string()))?;
     let start = model.max_lag();
     let sim = model
         .simulate(&cols, start, Switching::Mixing, None)
