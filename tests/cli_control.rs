@@ -152,6 +152,7 @@ fn linear_plant_is_tracked_and_reported() {
         "u_min_seen",
         "u_max_seen",
         "nonfinite_measurements",
+        "tuning",
     ];
     let mut got: Vec<&str> = v.as_object().unwrap().keys().map(String::as_str).collect();
     got.sort_unstable();

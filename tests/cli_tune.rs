@@ -227,3 +227,77 @@ fn options_the_law_would_ignore_are_refused() {
         "--adapt",
     );
 }
+
+#[test]
+fn hostile_settings_and_files_are_refused_in_one_line() {
+    let (_, reference) = engine_data();
+    let m = fit_plain("hostile.json");
+    let ms = m.to_str().unwrap();
+    let t = tmp("hostile-tuning.json");
+    let tune = |extra: &[&str]| {
+        let mut args = vec![
+            "tune", "--model", ms, "--u-min", "0.5", "--u-max", "20", "--out",
+        ];
+        args.push(t.to_str().unwrap());
+        args.extend_from_slice(extra);
+        run(&args)
+    };
+    // an uncertainty set too wide to simulate is an error, not a run out of memory
+    fails_with(&tune(&["--delay-spread", "1000000000"]), "delay spread");
+    fails_with(&tune(&["--runs", "0"]), "at least 1");
+    let v = json_ok(&tune(&["--json"]));
+    assert_eq!(v["tuning"]["source"], "model");
+    // a hand-edited tuning file with a pole outside the unit circle or a huge horizon
+    let text = std::fs::read_to_string(&t).unwrap();
+    let json: serde_json::Value = serde_json::from_str(&text).unwrap();
+    for (field, value) in [
+        ("pole", serde_json::json!(1.5)),
+        ("horizon", serde_json::json!(1_000_000_000u64)),
+    ] {
+        let mut edited = json.clone();
+        edited["mixing"][field] = value;
+        let p = tmp(&format!("edited-{field}.json"));
+        std::fs::write(&p, edited.to_string()).unwrap();
+        fails_with(
+            &control(ms, &["--tuning", p.to_str().unwrap()]),
+            "invalid mixing setting",
+        );
+    }
+    // the model file given as the tuning file
+    fails_with(&control(ms, &["--tuning", ms]), "a model file");
+    // the log would overwrite the tuning file
+    let ts = t.to_str().unwrap();
+    fails_with(
+        &control(ms, &["--tuning", ts, "--out", ts]),
+        "--tuning file",
+    );
+    assert!(
+        std::fs::read_to_string(&t)
+            .unwrap()
+            .contains("mmnarx-tuning")
+    );
+    // re-weighting with hierarchical switching would be ignored
+    fails_with(
+        &control(ms, &["--switching", "hierarchical", "--adapt", "20,5"]),
+        "--adapt",
+    );
+    // the JSON line says where the settings came from
+    let v = json_ok(&control(ms, &["--tuning", ts]));
+    assert_eq!(v["tuning"], "file");
+    let plant = format!("{} plant engine --seed 7", env!("CARGO_BIN_EXE_mmnarx"));
+    let v = json_ok(&run(&[
+        "control",
+        "--model",
+        ms,
+        "--plant-cmd",
+        plant.as_str(),
+        "--reference",
+        reference.to_str().unwrap(),
+        "--u-min",
+        "0.5",
+        "--u-max",
+        "20",
+        "--json",
+    ]));
+    assert_eq!(v["tuning"], "self-tuned on the model file");
+}

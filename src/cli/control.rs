@@ -190,6 +190,10 @@ fn check_options(args: &ControlArgs) -> anyhow::Result<()> {
     match args.controller {
         LawArg::Model => {
             anyhow::ensure!(
+                args.adapt.is_none() || matches!(args.switching, SwitchingArg::Mixing),
+                "--adapt re-weights mixed models; hierarchical switching uses one model at a time"
+            );
+            anyhow::ensure!(
                 args.pi.is_none(),
                 "--pi sets the gains of --controller pi; the model controller takes --poles, --pid, --adapt"
             );
@@ -199,6 +203,14 @@ fn check_options(args: &ControlArgs) -> anyhow::Result<()> {
             );
         }
         LawArg::Pi => {
+            anyhow::ensure!(
+                args.pi.is_none() || args.tuning.is_none(),
+                "--pi KP,KI fixes the PI's gains; --tuning would give them: pass one of the two"
+            );
+            anyhow::ensure!(
+                args.y.is_none() || args.model.is_none(),
+                "--y names the output of a PI without a model (--pi KP,KI); with --model the PI tracks the model's output"
+            );
             for (given, flag) in [
                 (args.poles.is_some(), "--poles"),
                 (args.pid.is_some(), "--pid"),
@@ -220,9 +232,10 @@ fn check_options(args: &ControlArgs) -> anyhow::Result<()> {
 }
 
 /// Prints a closed-loop summary (or its JSON line).
-pub fn report(summary: &Summary, json: bool, nonfinite: usize, label: &str) {
+pub fn report(summary: &Summary, json: bool, nonfinite: usize, label: &str, tuning: &str) {
     if json {
         json_line(&json!({
+            "tuning": tuning,
             "J": summary.j, "e_max": summary.e_max, "J_u": summary.j_u, "steps": summary.steps,
             "u_min_seen": summary.u_min_seen, "u_max_seen": summary.u_max_seen,
             "nonfinite_measurements": summary.nonfinite_measurements.max(nonfinite),
@@ -248,6 +261,7 @@ pub fn run_cmd(args: ControlArgs) -> anyhow::Result<()> {
             &[
                 ("--reference", Some(&args.reference)),
                 ("--model", args.model.as_deref()),
+                ("--tuning", args.tuning.as_deref()),
             ],
         )?;
     }
@@ -265,6 +279,8 @@ pub fn run_cmd(args: ControlArgs) -> anyhow::Result<()> {
         None => None,
     };
     if let Some(m) = &model {
+        // a model the controller cannot use is an error before any warning
+        mmnarx::control::feedforward::UnionModel::new(m.modes())?;
         for w in mmnarx::tune::preflight::warnings(m, bounds, &r) {
             eprintln!("warning: {w}");
         }
@@ -339,6 +355,11 @@ pub fn run_cmd(args: ControlArgs) -> anyhow::Result<()> {
         None => anyhow::Error::new(e),
     })?;
     plant.finish()?;
-    report(&summary, args.json, 0, "closed loop");
+    let source = match (&tuning, &args.tuning) {
+        (None, _) => "none",
+        (Some(_), Some(_)) => "file",
+        (Some(_), None) => "self-tuned on the model file",
+    };
+    report(&summary, args.json, 0, "closed loop", source);
     Ok(())
 }

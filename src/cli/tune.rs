@@ -85,13 +85,12 @@ pub fn describe(name: &str, t: &LawTuning) -> String {
 /// The human summary of a tuning.
 pub fn print_summary(t: &Tuning) {
     println!(
-        "tuned on the {} ({}), uncertainty: delay ±{} samples, gain ×/÷ {:.3}",
+        "tuned on the {}, uncertainty: delay ±{} samples, gain ×/÷ {:.3}",
         if t.source == "record" {
             "validation record"
         } else {
             "model file alone"
         },
-        t.source,
         t.uncertainty.delay,
         1.0 + t.uncertainty.gain
     );
@@ -129,6 +128,12 @@ pub fn run(args: TuneArgs) -> anyhow::Result<()> {
         None => None,
     };
     let r = args.reference.as_deref().map(reference).transpose()?;
+    mmnarx::control::feedforward::UnionModel::new(model.modes())?;
+    if let Some(r) = &r {
+        for w in mmnarx::tune::preflight::warnings(&model, bounds, r) {
+            eprintln!("warning: {w}");
+        }
+    }
     anyhow::ensure!(args.run_length >= 1, "--run-length takes a positive number");
     let options = TuneOptions {
         delay_spread: args.delay_spread,

@@ -24,11 +24,12 @@
 //!    the integrator does not integrate while the control sits at a bound in the direction the
 //!    error pushes.
 //!
-//! Measured inputs other than the control are held to the range the models were trained on
-//! before they enter the regressors (the schedule's saliences saturate at the outer zones by
-//! themselves): outside it the polynomial would be extrapolated, so the controller leans on the
-//! disturbance estimate and the feedback instead, and the clamp lets go continuously when the
-//! signal comes back (bumpless).
+//! The measured output and inputs are held to the range the models were trained on before they
+//! enter the regressors, the error dynamics and the disturbance estimate, and so is the target
+//! of the inversion (the schedule's saliences saturate at the outer zones by themselves):
+//! outside it the polynomial would be extrapolated, so the controller aims at the edge of what
+//! the model knows and leans on the feedback (the PID reads the output as measured), and the
+//! clamp lets go continuously when the signal comes back (bumpless).
 //!
 //! `step` allocates nothing and always returns a finite control within the bounds; a non-finite
 //! measurement holds the last control and is counted (the signal's history keeps its last finite
@@ -55,6 +56,11 @@ pub enum Weighting {
     /// The mode of largest salience, with hysteresis: the paper's baseline.
     Hierarchical,
 }
+
+/// The longest inversion horizon [`Controller::new`] accepts, in samples.
+pub const MAX_HORIZON: usize = 1000;
+/// The longest re-weighting window [`Controller::new`] accepts, in samples.
+pub const MAX_WINDOW: usize = 100_000;
 
 /// Every setting of the controller; [`Settings::new`] gives documented defaults.
 #[derive(Debug, Clone, PartialEq)]
@@ -220,7 +226,7 @@ impl Controller {
             Some(p) => p.columns().map(find).collect::<Result<Vec<_>, _>>()?,
             None => Vec::new(),
         };
-        let range = (0..union.signals.len())
+        let range: Vec<(f64, f64)> = (0..union.signals.len())
             .map(|s| {
                 let (lo, hi) = models
                     .iter()
@@ -235,6 +241,22 @@ impl Controller {
                 }
             })
             .collect();
+        if settings.horizon > MAX_HORIZON {
+            return Err(ControlError::InvalidParameter {
+                name: "inversion horizon",
+                value: settings.horizon as f64,
+                requirement: "must be at most 1000 samples",
+            });
+        }
+        if let Some((_, window)) = settings.adapt
+            && window > MAX_WINDOW
+        {
+            return Err(ControlError::InvalidParameter {
+                name: "re-weighting window",
+                value: window as f64,
+                requirement: "must be at most 100000 samples",
+            });
+        }
         let a = error_dynamics(&settings.poles)?;
         let rho = settings
             .disturbance_filter
@@ -463,13 +485,9 @@ impl ControlLaw for Controller {
             if s == 1 {
                 continue;
             }
-            // inputs held to their trained range; the output is used as measured
-            let value = if s == 0 {
-                measurements[pos]
-            } else {
-                let (lo, hi) = self.inputs.range[s];
-                measurements[pos].clamp(lo, hi)
-            };
+            // every signal the model reads held to its trained range
+            let (lo, hi) = self.inputs.range[s];
+            let value = measurements[pos].clamp(lo, hi);
             if !self.started {
                 self.history.fill(s, value);
             } else if finite(pos) {
@@ -485,6 +503,8 @@ impl ControlLaw for Controller {
             return self.hold();
         }
         self.r_past[0] = r_now;
+        // the measured output for the PID; the model's regressors read it held to its range
+        let y_measured = measurements[self.inputs.signal[0]];
         let y = self.history.at(0, 0);
         if !self.started {
             self.compute_weights(measurements);
@@ -546,8 +566,12 @@ impl ControlLaw for Controller {
             (Saturation::Upper, true) => Saturation::Lower,
             (Saturation::Lower, true) => Saturation::Upper,
         };
-        let fb = self.pid.step(r_now - y, sat);
-        let target = target + fb;
+        let fb = self.pid.step(r_now - y_measured, sat);
+        // the target held to the output range the model knows: beyond it the inversion would
+        // extrapolate (an output pinned outside, at a fuel cut say, would ask for a slow decay
+        // the model can only reach by pushing further out)
+        let (lo, hi) = self.inputs.range[0];
+        let target = (target + fb).clamp(lo, hi);
         // 6. inversion with anti-windup
         let invertible = g.abs() > self.min_gain && f.is_finite() && target.is_finite();
         if !invertible {

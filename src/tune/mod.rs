@@ -85,7 +85,7 @@ pub enum TuneError {
     },
     /// No setting kept the loop from diverging on the uncertainty set.
     #[error(
-        "no {law} setting keeps the loop stable on the model with its uncertainty (delay ±{delay}, gain ×/÷ {gain:.2}); the model may be too poor to control: check its free-run validation"
+        "no {law} setting keeps the loop stable on the model with its uncertainty (delay ±{delay}, gain ×/÷ {gain:.2}): check that the bounds can reach the reference, that the uncertainty is not wider than the plant's, and the model's free-run validation"
     )]
     NoStableSetting {
         /// Which controller.
@@ -201,6 +201,30 @@ pub struct LawTuning {
 }
 
 impl LawTuning {
+    /// Checks what a hand-edited file could get wrong: a pole in `[0, 1)`, a horizon of at most
+    /// [`crate::control::controller::MAX_HORIZON`], finite PID gains `≥ 0`, a re-weighting with
+    /// `α > 0` and a window of 1 to [`crate::control::controller::MAX_WINDOW`] samples.
+    pub fn validate(&self) -> Result<(), String> {
+        use crate::control::controller::{MAX_HORIZON, MAX_WINDOW};
+        if !(0.0..1.0).contains(&self.pole) {
+            return Err(format!("error pole {} (must be in [0, 1))", self.pole));
+        }
+        if self.horizon > MAX_HORIZON {
+            return Err(format!("horizon {} (at most {MAX_HORIZON})", self.horizon));
+        }
+        if self.pid.iter().any(|k| !(k.is_finite() && *k >= 0.0)) {
+            return Err(format!("PID gains {:?} (must be finite and ≥ 0)", self.pid));
+        }
+        if let Some((alpha, window)) = self.adapt
+            && !(alpha.is_finite() && alpha > 0.0 && (1..=MAX_WINDOW).contains(&window))
+        {
+            return Err(format!(
+                "re-weighting α {alpha}, M {window} (α > 0, 1 ≤ M ≤ {MAX_WINDOW})"
+            ));
+        }
+        Ok(())
+    }
+
     /// Controller settings for `bounds` and `weighting`.
     pub fn settings(&self, bounds: Bounds, weighting: Weighting) -> Settings {
         let [k1, k2, k3, k4, k5] = self.pid;
@@ -279,6 +303,19 @@ impl Tuning {
                 self.format, self.version
             )));
         }
+        for (name, law) in std::iter::once(("mixing", &self.mixing))
+            .chain(self.hierarchical.iter().map(|h| ("hierarchical", h)))
+        {
+            law.validate()
+                .map_err(|e| TuneError::Mismatch(format!("has an invalid {name} setting: {e}")))?;
+        }
+        let pi = &self.pi;
+        let gains_ok = pi.kp.is_finite() && pi.kp >= 0.0 && pi.ki.is_finite() && pi.ki >= 0.0;
+        if !(gains_ok && pi.gain.is_finite() && pi.gain != 0.0) {
+            return Err(TuneError::Mismatch(
+                "has an invalid PI setting: the loop gains must be finite and ≥ 0, the steady gain finite and non-zero".into(),
+            ));
+        }
         if self.model != fingerprint(model) {
             return Err(TuneError::Mismatch(
                 "was made for another model (its fingerprint differs): run `mmnarx tune` on this model"
@@ -326,10 +363,31 @@ pub fn load(path: &std::path::Path) -> Result<Tuning, TuneError> {
         path: path.to_path_buf(),
         message: format!("cannot read: {e}"),
     })?;
-    serde_json::from_str(&text).map_err(|e| TuneError::File {
+    let fail = |message: String| TuneError::File {
         path: path.to_path_buf(),
-        message: format!("not a tuning file: {e}"),
-    })
+        message,
+    };
+    let value: serde_json::Value =
+        serde_json::from_str(&text).map_err(|e| fail(format!("not a tuning file: {e}")))?;
+    match value.get("format").and_then(|f| f.as_str()) {
+        Some(FORMAT) => {}
+        Some(other) => {
+            return Err(fail(format!(
+                "not a tuning file (its format is '{other}'{})",
+                if other == "mmnarx-model" {
+                    ": a model file, give it to --model"
+                } else {
+                    ""
+                }
+            )));
+        }
+        None => {
+            return Err(fail(
+                "not a tuning file (no \"format\": \"mmnarx-tuning\")".into(),
+            ));
+        }
+    }
+    serde_json::from_value(value).map_err(|e| fail(format!("not a tuning file: {e}")))
 }
 
 /// A 64-bit FNV-1a hash of the model's JSON form, in hex: what ties a tuning to its model.
@@ -818,6 +876,9 @@ pub fn tune(model: &MultiModel, input: &TuneInput<'_>) -> Result<Tuning, TuneErr
     })
 }
 
+/// The largest delay spread [`tune_from`] accepts, in samples.
+pub const MAX_DELAY_SPREAD: usize = 20;
+
 /// The default delay spread `Δ` of a model: its modes' largest input-lag count `p`, held to
 /// `[2, 6]` samples (module documentation).
 pub fn delay_spread(model: &MultiModel) -> usize {
@@ -866,13 +927,29 @@ pub fn tune_from(
     options: TuneOptions,
     map: Option<&MapBuilder<'_>>,
 ) -> Result<Tuning, TuneError> {
+    if let Some(d) = options.delay_spread
+        && d > MAX_DELAY_SPREAD
+    {
+        return Err(TuneError::Control(ControlError::InvalidParameter {
+            name: "delay spread",
+            value: d as f64,
+            requirement: "must be at most 20 samples",
+        }));
+    }
+    if options.runs == 0 || options.run_length == 0 {
+        return Err(TuneError::Control(ControlError::InvalidParameter {
+            name: "tuning runs and run length",
+            value: 0.0,
+            requirement: "must be at least 1",
+        }));
+    }
     if let Some(e) = options.gain_spread
-        && !(e.is_finite() && e >= 0.0)
+        && !(e.is_finite() && (0.0..=10.0).contains(&e))
     {
         return Err(TuneError::Control(ControlError::InvalidParameter {
             name: "gain spread",
             value: e,
-            requirement: "must be finite and ≥ 0",
+            requirement: "must be in [0, 10]",
         }));
     }
     let (scenarios, nrmse, source) = match record {

@@ -61,7 +61,7 @@ pub fn warnings(model: &MultiModel, bounds: Bounds, reference: &[f64]) -> Vec<St
             .fold(0.0, f64::max);
         if zero >= 1.0 {
             out.push(format!(
-                "local model {} is not invertible at mid-range inputs (a control zero of modulus {zero:.3} ≥ 1): its inverse is unstable there; fit with --invertible",
+                "local model {} has a control zero of modulus {zero:.3} ≥ 1 at the mid-range of every input: its inverse is unstable there (fit --invertible checks each mode inside its own zone only)",
                 m + 1
             ));
         }
