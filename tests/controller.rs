@@ -215,3 +215,35 @@ proptest! {
         }
     }
 }
+
+/// The inversion over a horizon, by hand, for `y(k) = 0.5 y(k−1) + u(k−1)` with one error pole
+/// 0.5 and an unfiltered disturbance estimate. At rest at y = 1 (u = 0.5), reference 3: held
+/// from k, u gives `y(k+2) = 0.25 y(k) + 1.5 u`, and the designed error there is
+/// `0.5² (1 − 3) = −0.5`, so `0.25 + 1.5 u = 2.5`: u = 1.5 (the one-step inversion,
+/// `0.5 + u = 3 + 0.5 (1 − 3)`, gives 1.5 too). Then y jumps to 2.6 where the model predicted
+/// 2 (d = 0.6) and the reference steps to 4 at k + 2: one step aims `1.3 + u + 0.6` at
+/// `3 + 0.5 (2.6 − 3) = 2.8`, u = 0.9; the horizon aims `y(k+2) = 0.25·2.6 + 1.5 u + 1.5·0.6`
+/// at `4 + 0.25 (2.6 − 3) = 3.9`, u = 2.35 / 1.5.
+#[test]
+fn the_inversion_over_a_horizon_matches_the_hand_calculation() {
+    let model = common::model(1, 0, 1, 1, false, vec![0.5, 1.0]);
+    let controller = |horizon| {
+        let settings = Settings {
+            poles: vec![0.5],
+            disturbance_filter: Some(0.0),
+            horizon,
+            ..no_pid(Bounds::new(-10.0, 10.0).unwrap())
+        };
+        Controller::new(std::slice::from_ref(&model), None, settings, &names()).unwrap()
+    };
+    let (mut one, mut two) = (controller(0), controller(1));
+    for ctl in [&mut one, &mut two] {
+        let u = ctl.step(&[1.0, 0.0], &[3.0; 4]).u;
+        assert!((u - 1.5).abs() < 1e-9, "{u}");
+    }
+    let r = [3.0, 3.0, 4.0, 4.0];
+    let a = one.step(&[2.6, 0.0], &r).u;
+    let b = two.step(&[2.6, 0.0], &r).u;
+    assert!((a - 0.9).abs() < 1e-9, "one step: {a}");
+    assert!((b - 2.35 / 1.5).abs() < 1e-9, "horizon 1: {b}");
+}

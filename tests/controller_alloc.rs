@@ -60,7 +60,7 @@ fn the_counter_sees_allocations() {
 /// forth (so hierarchical switching switches and mixing blends every pair of neighbours), a
 /// reference with steps, saturating stretches, and one NaN measurement; returns the allocations
 /// made by `step`, the first step (which starts the history) included.
-fn allocations_in_steps(weighting: Weighting, solver: Solver, nk: usize) -> usize {
+fn allocations_in_steps(weighting: Weighting, solver: Solver, nk: usize, horizon: usize) -> usize {
     let (models, partition) = common::five_modes(nk);
     let n = 600;
     let x1: Vec<f64> = (0..n)
@@ -73,6 +73,7 @@ fn allocations_in_steps(weighting: Weighting, solver: Solver, nk: usize) -> usiz
         weighting,
         solver,
         adapt: Some((2500.0, 5)),
+        horizon,
         ..Settings::new(bounds)
     };
     let mut ctl = Controller::new(
@@ -116,11 +117,11 @@ fn step_allocates_nothing() {
     let gamma = Solver::ProjectedGradient { gamma: 0.05 };
     for weighting in [Weighting::Mixing, Weighting::Hierarchical] {
         for solver in [Solver::Newton, gamma] {
-            for nk in [1, 3] {
-                let n = allocations_in_steps(weighting, solver, nk);
+            for (nk, horizon) in [(1, 0), (3, 0), (1, 2), (3, 4)] {
+                let n = allocations_in_steps(weighting, solver, nk, horizon);
                 assert_eq!(
                     n, 0,
-                    "{weighting:?}, {solver:?}, nk = {nk}: {n} allocations"
+                    "{weighting:?}, {solver:?}, nk = {nk}, horizon {horizon}: {n} allocations"
                 );
             }
         }

@@ -37,7 +37,7 @@ pub struct TuneArgs {
     delay_spread: Option<usize>,
     /// Gain uncertainty ε (the gain ranges over [1/(1+ε), 1+ε]); default: the model's
     /// free-run NRMSE on the record, held to [0.1, 0.5].
-    #[arg(long, value_name = "EPS")]
+    #[arg(long, value_name = "EPS", allow_hyphen_values = true)]
     gain_spread: Option<f64>,
     /// Samples per tuning run taken from the record.
     #[arg(long, default_value_t = 2000)]
