@@ -218,6 +218,7 @@ fn options_the_law_would_ignore_are_refused() {
     let m = fit_plain("opts.json");
     let m = m.to_str().unwrap();
     fails_with(&control(m, &["--pi", "1,0.1"]), "--pi");
+    fails_with(&control(m, &["--pid", "-1,0,0,0,0"]), "≥ 0");
     fails_with(
         &control(m, &["--controller", "pi", "--poles", "0.9"]),
         "--poles",

@@ -133,6 +133,10 @@ pub fn settings(args: &ControlArgs, bounds: Bounds, tuning: &Tuning) -> anyhow::
     if let Some(p) = &args.pid {
         let k = parse_list(p, "--pid")?;
         anyhow::ensure!(k.len() == 5, "--pid takes five gains K1,K2,K3,K4,K5");
+        anyhow::ensure!(
+            k.iter().all(|v| *v >= 0.0),
+            "--pid gains must be ≥ 0 (they act in output units on e = r − y; a negative gain is positive feedback)"
+        );
         s.pid = PidGains {
             k1: k[0],
             k2: k[1],
