@@ -490,15 +490,8 @@ impl EngineConfig {
                 requirement,
             })
         };
-        for (name, value) in positive {
-            if !(value.is_finite() && value > 0.0) {
-                return err(name, value, "finite and > 0");
-            }
-        }
-        for (name, value) in non_negative {
-            if !(value.is_finite() && value >= 0.0) {
-                return err(name, value, "finite and >= 0");
-            }
+        if let Some((name, value, requirement)) = super::out_of_range(&positive, &non_negative) {
+            return err(name, value, requirement);
         }
         for (name, value) in [
             ("film_x_base", self.film_x_base),

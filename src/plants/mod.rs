@@ -236,6 +236,21 @@ pub fn generate(
     }
 }
 
+/// The first parameter out of its range: `positive` ones must be finite and > 0, `non_negative`
+/// ones finite and ≥ 0. Returns its name, value and the requirement, for a plant's own error.
+pub(crate) fn out_of_range(
+    positive: &[(&'static str, f64)],
+    non_negative: &[(&'static str, f64)],
+) -> Option<(&'static str, f64, &'static str)> {
+    let bad = |list: &[(&'static str, f64)], ok: fn(f64) -> bool, requirement| {
+        list.iter()
+            .find(|(_, v)| !(v.is_finite() && ok(*v)))
+            .map(|&(name, value)| (name, value, requirement))
+    };
+    bad(positive, |v| v > 0.0, "finite and > 0")
+        .or_else(|| bad(non_negative, |v| v >= 0.0, "finite and >= 0"))
+}
+
 fn unknown(name: &str) -> PlantError {
     PlantError::Unknown {
         name: name.to_owned(),
@@ -260,6 +275,24 @@ pub(crate) fn splitmix(mut z: u64) -> u64 {
 
 /// A first-order linear plant `y(k+1) = a y(k) + b u(k)` measuring `[y, u]`, for unit tests of
 /// the closed loop and the protocol; it can fail or drop measurements at given steps.
+#[cfg(test)]
+mod range_tests {
+    use super::out_of_range;
+
+    #[test]
+    fn the_first_parameter_out_of_range_is_named() {
+        assert_eq!(out_of_range(&[("a", 1.0)], &[("b", 0.0)]), None);
+        assert_eq!(
+            out_of_range(&[("a", 0.0)], &[("b", -1.0)]),
+            Some(("a", 0.0, "finite and > 0"))
+        );
+        assert_eq!(
+            out_of_range(&[("a", 1.0)], &[("b", f64::INFINITY)]),
+            Some(("b", f64::INFINITY, "finite and >= 0"))
+        );
+    }
+}
+
 #[cfg(test)]
 pub(crate) mod test_plant {
     use super::{Plant, PlantError};

@@ -273,15 +273,8 @@ impl TanksConfig {
                 requirement,
             })
         };
-        for (name, value) in positive {
-            if !(value.is_finite() && value > 0.0) {
-                return err(name, value, "finite and > 0");
-            }
-        }
-        for (name, value) in non_negative {
-            if !(value.is_finite() && value >= 0.0) {
-                return err(name, value, "finite and >= 0");
-            }
+        if let Some((name, value, requirement)) = super::out_of_range(&positive, &non_negative) {
+            return err(name, value, requirement);
         }
         if self.substeps == 0 {
             return err("substeps", 0.0, ">= 1");
