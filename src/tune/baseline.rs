@@ -29,7 +29,7 @@ use crate::schedule::partition::Partition;
 ///     theta: vec![0.5, 2.0], indices: Default::default(),
 ///     ranges: vec![Range { min: -1.0, max: 1.0 }; 2] };
 /// let map = SteadyMap::new(&MultiModel::single(model))?;
-/// let mut w = [0.0];
+/// let mut w = map.scratch();
 /// assert!((map.control(&[], 2.0, &mut w).unwrap() - 0.5).abs() < 1e-12);
 /// assert!((map.gain(&[], 2.0, 0.5, &mut w).unwrap() - 4.0).abs() < 1e-6);
 /// # Ok::<(), mmnarx::control::ControlError>(())
@@ -55,23 +55,30 @@ impl SteadyMap {
         })
     }
 
-    /// Number of local models (the length of the weight scratch the methods take).
-    pub fn modes(&self) -> usize {
-        self.union.thetas.len()
+    /// The working memory the methods take (allocated here once, so a map evaluated every sample
+    /// allocates nothing).
+    pub fn scratch(&self) -> Scratch {
+        Scratch {
+            weights: vec![0.0; self.union.thetas.len()],
+            sched: vec![0.0; self.schedule.len()],
+        }
     }
 
     /// `(A, G)` of `f(y, u) = A + G u` with every signal held: `inputs[i]` is model signal
-    /// `i + 2`; `weights` is scratch of [`SteadyMap::modes`] entries.
-    fn affine(&self, inputs: &[f64], y: f64, weights: &mut [f64]) -> Option<(f64, f64)> {
+    /// `i + 2`.
+    fn affine(&self, inputs: &[f64], y: f64, scratch: &mut Scratch) -> Option<(f64, f64)> {
         let value = |s: usize| match s {
             0 => y,
             1 => 1.0,
             s => inputs.get(s - 2).copied().unwrap_or(f64::NAN),
         };
+        let Scratch { weights, sched } = scratch;
         match &self.partition {
             Some(p) => {
-                let sched: Vec<f64> = self.schedule.iter().map(|&s| value(s)).collect();
-                p.salience(&sched, weights).ok()?;
+                for (v, &s) in sched.iter_mut().zip(&self.schedule) {
+                    *v = value(s);
+                }
+                p.salience(sched, weights).ok()?;
             }
             None => weights.iter_mut().for_each(|w| *w = 1.0),
         }
@@ -101,25 +108,33 @@ impl SteadyMap {
 
     /// The steady control that holds the output at `y` with the inputs held at `inputs`
     /// (`None` where the model's control gain vanishes there or a value is not finite).
-    pub fn control(&self, inputs: &[f64], y: f64, weights: &mut [f64]) -> Option<f64> {
-        let (a, g) = self.affine(inputs, y, weights)?;
+    pub fn control(&self, inputs: &[f64], y: f64, scratch: &mut Scratch) -> Option<f64> {
+        let (a, g) = self.affine(inputs, y, scratch)?;
         let u = (y - a) / g;
         (g != 0.0 && u.is_finite()).then_some(u)
     }
 
     /// The steady gain `dy/du` at output `y` and control `u` (see the type's documentation).
-    pub fn gain(&self, inputs: &[f64], y: f64, u: f64, weights: &mut [f64]) -> Option<f64> {
+    pub fn gain(&self, inputs: &[f64], y: f64, u: f64, scratch: &mut Scratch) -> Option<f64> {
         let h = 1e-6 * (1.0 + y.abs());
-        let f = |yy: f64, w: &mut [f64]| self.affine(inputs, yy, w).map(|(a, g)| a + g * u);
-        let (_, g) = self.affine(inputs, y, weights)?;
-        let fy = (f(y + h, weights)? - f(y - h, weights)?) / (2.0 * h);
+        let f = |yy: f64, w: &mut Scratch| self.affine(inputs, yy, w).map(|(a, g)| a + g * u);
+        let (_, g) = self.affine(inputs, y, scratch)?;
+        let fy = (f(y + h, scratch)? - f(y - h, scratch)?) / (2.0 * h);
         let gain = g / (1.0 - fy);
         gain.is_finite().then_some(gain)
     }
 }
 
-/// Where the map of a [`MapPi`] comes from.
-pub type StaticMap = Box<dyn Fn(&[f64], f64) -> f64 + Send + Sync>;
+/// Working memory of [`SteadyMap`]'s methods ([`SteadyMap::scratch`]).
+#[derive(Debug, Clone)]
+pub struct Scratch {
+    weights: Vec<f64>,
+    sched: Vec<f64>,
+}
+
+/// The static map of a [`MapPi`]: the control for the measurements and the reference (it may
+/// keep working memory of its own).
+pub type StaticMap = Box<dyn FnMut(&[f64], f64) -> f64 + Send>;
 
 /// The baseline: a static map plus a PI in output units scaled by the model's steady gain,
 /// `u(k) = P[map(y(k), r(k)) + (k_p e(k) + k_i Σ e) / Ĝ]`, `e = r − y`, `P` the projection onto
@@ -271,7 +286,7 @@ mod tests {
     #[test]
     fn steady_control_and_gain_by_hand() {
         let map = SteadyMap::new(&MultiModel::single(model())).unwrap();
-        let mut w = [0.0];
+        let mut w = map.scratch();
         // y = 0.5 y + u x at rest: u = 0.5 y / x; y = 2, x = 4: u = 0.25; dy/du = x / 0.5 = 8
         let u = map.control(&[4.0], 2.0, &mut w).unwrap();
         assert!((u - 0.25).abs() < 1e-12);

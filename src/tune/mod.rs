@@ -318,8 +318,7 @@ impl Tuning {
         }
         if self.model != fingerprint(model) {
             return Err(TuneError::Mismatch(
-                "was made for another model (its fingerprint differs): run `mmnarx tune` on this model"
-                    .into(),
+                "was made for another model (its fingerprint differs): tune this model".into(),
             ));
         }
         if self.u_min != bounds.min() || self.u_max != bounds.max() {
@@ -375,7 +374,7 @@ pub fn load(path: &std::path::Path) -> Result<Tuning, TuneError> {
             return Err(fail(format!(
                 "not a tuning file (its format is '{other}'{})",
                 if other == "mmnarx-model" {
-                    ": a model file, give it to --model"
+                    ": a model file"
                 } else {
                     ""
                 }
@@ -516,9 +515,9 @@ fn bounded_score(
 }
 
 /// Margins of a law (module documentation): delays from `1 − nk` to `+8`, gain factors to 4.
-pub fn margins(bench: &Bench<'_>, law: &LawBuilder<'_>) -> Result<Margins, TuneError> {
+/// `robust` is the law's robust [`score`] on `bench`.
+pub fn margins(bench: &Bench<'_>, law: &LawBuilder<'_>, robust: f64) -> Result<Margins, TuneError> {
     let nk = bench.model.modes()[0].structure.nk as isize;
-    let robust = score(bench, law)?.0;
     let kept = |p: Perturbation| -> Result<bool, TuneError> {
         let j = score(
             &Bench {
@@ -706,7 +705,7 @@ pub fn tune_law(
             gain: bench.cases.iter().map(|c| c.gain).fold(1.0, f64::max),
         });
     }
-    let margins = margins(bench, &builder(best))?;
+    let margins = margins(bench, &builder(best), best_score.0)?;
     Ok(LawTuning {
         score: best_score.0,
         nominal: best_score.1,
@@ -738,11 +737,16 @@ pub fn model_map(
                 })
             })
             .collect::<Result<_, _>>()?;
-        let modes = map.modes();
+        let mut scratch = map.scratch();
+        let mut x = vec![0.0; positions.len()];
         Ok(Box::new(move |y: &[f64], r: f64| {
-            let x: Vec<f64> = positions.iter().map(|&p| y[p]).collect();
-            let mut w = vec![0.0; modes];
-            bounds.clamp(map.control(&x, r, &mut w).unwrap_or(bounds.midpoint()))
+            for (v, &p) in x.iter_mut().zip(&positions) {
+                *v = y[p];
+            }
+            bounds.clamp(
+                map.control(&x, r, &mut scratch)
+                    .unwrap_or(bounds.midpoint()),
+            )
         }) as StaticMap)
     }
 }
@@ -762,7 +766,7 @@ pub fn steady_gain(model: &MultiModel, scenario: &Scenario) -> Result<f64, TuneE
         .first()
         .copied()
         .unwrap_or(scenario.exogenous.y0);
-    let mut w = vec![0.0; map.modes()];
+    let mut w = map.scratch();
     let u = map.control(&x, y, &mut w).ok_or_else(|| {
         TuneError::Model("the model has no steady control at the first operating point".into())
     })?;
@@ -841,7 +845,7 @@ pub fn tune(model: &MultiModel, input: &TuneInput<'_>) -> Result<Tuning, TuneErr
     for s in &mut scenarios {
         if !s.exogenous.u0.is_finite() {
             let x: Vec<f64> = s.exogenous.inputs.iter().map(|c| c[0]).collect();
-            let mut w = vec![0.0; start.modes()];
+            let mut w = start.scratch();
             s.exogenous.u0 = input.bounds.clamp(
                 start
                     .control(&x, s.exogenous.y0, &mut w)

@@ -61,13 +61,13 @@ pub fn warnings(model: &MultiModel, bounds: Bounds, reference: &[f64]) -> Vec<St
             .fold(0.0, f64::max);
         if zero >= 1.0 {
             out.push(format!(
-                "local model {} has a control zero of modulus {zero:.3} ≥ 1 at the mid-range of every input: its inverse is unstable there (fit --invertible checks each mode inside its own zone only)",
+                "local model {} has a control zero of modulus {zero:.3} ≥ 1 at the mid-range of every input: its inverse is unstable there (an invertible search checks each mode inside its own zone only)",
                 m + 1
             ));
         }
     }
     if let Ok(map) = SteadyMap::new(model) {
-        let mut w = vec![0.0; map.modes()];
+        let mut w = map.scratch();
         let inputs = &mid[2.min(mid.len())..];
         let (lo, hi) = reference
             .iter()
