@@ -101,7 +101,7 @@ fn control_text(model: &str, extra: &[&str]) -> std::process::Output {
 fn the_default_loop_on_a_plain_fit_does_not_run_away() {
     let m = fit_plain("plain.json");
     let v = json_ok(&control(m.to_str().unwrap(), &[]));
-    // before self-tuning: J 1.40, e_m 4.0 (lambda pinned at the lean limit)
+    // a runaway pins lambda at the lean limit: J above 1, e_m about 4
     let (j, e_m) = (v["J"].as_f64().unwrap(), v["e_max"].as_f64().unwrap());
     assert!(j < 0.05 && e_m < 0.6, "J {j}, e_m {e_m}");
     // without --json the summary says that it tuned itself

@@ -51,9 +51,8 @@ fn demo_writes_the_report_and_the_model_based_loops_win() {
             .collect()
     };
     let (hier, mix, pi) = (row("hierarchical"), row("mixing"), row("PI + fuel map"));
-    // measured with seed 1, every setting from the tuner: both model-based controllers beat the
-    // PI on the fuel map on RMS and maximum error (mixing 0.0296 / 0.362, hierarchical
-    // 0.0280 / 0.348, PI 0.0347 / 0.398), with a mean error under 2 %
+    // every setting from the tuner: both model-based controllers beat the PI on the fuel map on
+    // RMS and maximum error, with a mean error under 2 %
     for (name, law) in [("mixing", &mix), ("hierarchical", &hier)] {
         assert!(
             law[0] < pi[0] && law[1] < pi[1],

@@ -108,7 +108,7 @@ fn the_self_tuned_loop_stays_stable_when_the_delay_is_off_by_two() {
         );
         assert!(e.iter().all(|v| v.abs() < 2.0), "delay {delay:+}");
     }
-    // the test has teeth: dead-beat error dynamics (the old default's kind) do not survive the
+    // the test has teeth: dead-beat error dynamics do not survive the
     // two extra samples
     let deadbeat = Settings {
         poles: vec![0.0],

@@ -197,9 +197,8 @@ fn engine(variant: &str, peak: bool) {
 }
 
 /// The default engine with this plain recipe is the one miss: mixing wins on J but not on the
-/// maximum error (measured: 0.556 against 0.416), a lean spike at the sharpest tip-out of the
-/// test cycle, where the three-mode least-squares model cuts the fuel to the lower bound while
-/// the wall film still evaporates.
+/// maximum error, a lean spike at the sharpest tip-out of the test cycle, where the three-mode
+/// least-squares model cuts the fuel to the lower bound while the wall film still evaporates.
 #[test]
 fn engine_default() {
     engine("default", false);

@@ -10,7 +10,6 @@ use mmnarx::closed_loop::{ControlLaw, CsvLog, LogSink, MemoryLog, PiController, 
 use mmnarx::control::anti_windup::Bounds;
 use mmnarx::control::controller::{Controller, Settings, Weighting};
 use mmnarx::control::pid::PidGains;
-use mmnarx::identify::data::Dataset;
 use mmnarx::model_file;
 use mmnarx::plants::Plant;
 use mmnarx::plants::protocol::{DEFAULT_TIMEOUT, ProcessPlant};
@@ -271,8 +270,7 @@ pub fn run_cmd(args: ControlArgs) -> anyhow::Result<()> {
     }
     check_options(&args)?;
     let bounds = Bounds::new(args.u_min, args.u_max)?;
-    let reference = Dataset::load_selected(&args.reference, Some(&["r"]))?;
-    let r = reference.column("r")?.to_vec();
+    let r = tune_cmd::reference(&args.reference)?;
     anyhow::ensure!(
         args.plant_timeout.is_finite() && args.plant_timeout > 0.0,
         "--plant-timeout takes a positive number of seconds (got {})",

@@ -134,7 +134,6 @@ pub fn run(args: TuneArgs) -> anyhow::Result<()> {
             eprintln!("warning: {w}");
         }
     }
-    anyhow::ensure!(args.run_length >= 1, "--run-length takes a positive number");
     let options = TuneOptions {
         delay_spread: args.delay_spread,
         gain_spread: args.gain_spread,
