@@ -68,6 +68,12 @@ pub trait ControlLaw {
     fn weights(&self) -> &[f64] {
         &[]
     }
+
+    /// Samples at which a fallback feedback replaced the law's own control (where its model was
+    /// not to be trusted); 0 for laws without one.
+    fn fallback_steps(&self) -> usize {
+        0
+    }
 }
 
 /// One row of the closed-loop log, borrowed for writing: `k, r, y, u, u_ff, u_fb, w_1..w_N`.

@@ -369,14 +369,16 @@ pub fn run(opts: &DemoOptions, progress: &mut dyn FnMut(&str)) -> Result<DemoRes
             "hierarchical",
             Box::new(model_controller(
                 &model,
-                hierarchical.settings(bounds, Weighting::Hierarchical),
+                hierarchical.settings(bounds, Weighting::Hierarchical, tuning.pi.fallback()),
             )?),
         ),
         (
             "mixing",
             Box::new(model_controller(
                 &model,
-                tuning.mixing.settings(bounds, Weighting::Mixing),
+                tuning
+                    .mixing
+                    .settings(bounds, Weighting::Mixing, tuning.pi.fallback()),
             )?),
         ),
         (

@@ -153,6 +153,7 @@ fn linear_plant_is_tracked_and_reported() {
         "u_max_seen",
         "nonfinite_measurements",
         "tuning",
+        "fallback_steps",
     ];
     let mut got: Vec<&str> = v.as_object().unwrap().keys().map(String::as_str).collect();
     got.sort_unstable();
@@ -161,6 +162,7 @@ fn linear_plant_is_tracked_and_reported() {
     assert_eq!(got, want);
     assert_eq!(v["steps"], 80);
     assert_eq!(v["nonfinite_measurements"], 0);
+    assert_eq!(v["fallback_steps"], 0);
     let rows = log_rows(&log, "k,r,y,u,u_ff,u_fb,w_1");
     assert_eq!(rows.len(), 80);
     assert!(rows.iter().enumerate().all(|(k, r)| r[0] == k as f64));

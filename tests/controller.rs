@@ -247,3 +247,55 @@ fn the_inversion_over_a_horizon_matches_the_hand_calculation() {
     assert!((a - 0.9).abs() < 1e-9, "one step: {a}");
     assert!((b - 2.35 / 1.5).abs() < 1e-9, "horizon 1: {b}");
 }
+
+/// Where the model's control gain has the wrong sign at the edge of its trained output range
+/// (here `1 − 2x` at `x = 0.8`, the plant's gain being +1), the inversion drives the output out
+/// of that range and, seeing only the clamped output, keeps the control at a bound: a lock-up.
+/// The fallback PI takes over while the output is outside and the inversion does not bring it
+/// back, so the excursion stays bounded and the control does not sit at a bound.
+#[test]
+fn the_fallback_pi_ends_a_lock_up_outside_the_trained_range() {
+    use mmnarx::control::controller::Fallback;
+    use mmnarx::identify::model::Range;
+    // the controller's model: y(k) = 0.5 y(k−1) + (1 − 2 x) u(k−1), trained for y in [0, 1]
+    let mut model = common::model(1, 0, 1, 3, false, vec![0.5, 1.0, 0.0, -2.0]);
+    model.ranges[0] = Range { min: 0.0, max: 1.0 };
+    // the plant: y(k) = 0.5 y(k−1) + u(k−1), steady y = 2u
+    let truth = common::model(1, 0, 1, 1, false, vec![0.5, 1.0]);
+    let n = 300;
+    let bounds = Bounds::new(-5.0, 5.0).unwrap();
+    let reference = vec![0.5; n];
+    let close = |fallback: Option<Fallback>| {
+        let mut plant = ModelPlant::new(truth.clone(), vec![vec![0.8; n]], 0.5, 0.25).unwrap();
+        let settings = Settings {
+            fallback,
+            ..Settings::new(bounds)
+        };
+        let mut ctl =
+            Controller::new(std::slice::from_ref(&model), None, settings, &names()).unwrap();
+        let mut log = MemoryLog::default();
+        run(&mut plant, &mut ctl, &reference, 0, &mut log).unwrap();
+        let rows = log.rows();
+        let worst = rows[50..]
+            .iter()
+            .map(|r| (r.y - r.r).abs())
+            .fold(0.0, f64::max);
+        let pinned = rows[50..]
+            .iter()
+            .filter(|r| r.control.u.abs() >= 4.9)
+            .count();
+        (worst, pinned, ctl.fallback_steps())
+    };
+    let (worst, pinned, steps) = close(None);
+    assert!(
+        worst > 5.0 && pinned > 200,
+        "no lock-up without the fallback: {worst} {pinned}"
+    );
+    assert_eq!(steps, 0);
+    let (worst, pinned, steps) = close(Some(Fallback::new(0.5, 0.2).unwrap()));
+    assert!(steps > 0);
+    assert!(
+        worst < 2.0 && pinned < 25,
+        "with the fallback: |y − r| ≤ {worst}, {pinned} at a bound"
+    );
+}

@@ -94,7 +94,9 @@ fn the_self_tuned_loop_stays_stable_when_the_delay_is_off_by_two() {
     let model = MultiModel::single(plant_model(3, 1.0));
     let r = steps(n);
     let tuning = self_tuned(&model, &r);
-    let settings = tuning.mixing.settings(bounds(), Weighting::Mixing);
+    let settings = tuning
+        .mixing
+        .settings(bounds(), Weighting::Mixing, tuning.pi.fallback());
     let law = |s: Settings| Controller::new(model.modes(), None, s, &names()).unwrap();
     for delay in [-2, 0, 2] {
         let p = Perturbation { delay, gain: 1.0 };
@@ -130,7 +132,9 @@ fn a_measurement_far_outside_the_trained_range_leaves_u_finite_and_the_loop_reco
     let model = MultiModel::single(plant_model(2, 1.0));
     let r = vec![3.0; n];
     let tuning = self_tuned(&model, &r);
-    let settings = tuning.mixing.settings(bounds(), Weighting::Mixing);
+    let settings = tuning
+        .mixing
+        .settings(bounds(), Weighting::Mixing, tuning.pi.fallback());
     let mut ctl = Controller::new(model.modes(), None, settings, &names()).unwrap();
     // x jumps to 40 (trained on [0, 1]) for 30 samples from k = 300
     let mut x = vec![0.5; n];

@@ -100,7 +100,7 @@ fn prove(
         Controller::new(
             model.modes(),
             model.partition().cloned(),
-            law.settings(b, w),
+            law.settings(b, w, tuning.pi.fallback()),
             &names,
         )
         .unwrap()

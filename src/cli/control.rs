@@ -121,7 +121,7 @@ pub fn settings(args: &ControlArgs, bounds: Bounds, tuning: &Tuning) -> anyhow::
         Weighting::Hierarchical => tuning.hierarchical.as_ref().unwrap_or(&tuning.mixing),
         Weighting::Mixing => &tuning.mixing,
     };
-    let mut s = law.settings(bounds, weighting);
+    let mut s = law.settings(bounds, weighting, tuning.pi.fallback());
     if let Some(p) = &args.poles {
         s.poles = parse_list(p, "--poles")?;
         s.disturbance_filter = None;
@@ -235,10 +235,17 @@ fn check_options(args: &ControlArgs) -> anyhow::Result<()> {
 }
 
 /// Prints a closed-loop summary (or its JSON line).
-pub fn report(summary: &Summary, json: bool, nonfinite: usize, label: &str, tuning: &str) {
+pub fn report(
+    summary: &Summary,
+    json: bool,
+    nonfinite: usize,
+    label: &str,
+    tuning: &str,
+    fallback: usize,
+) {
     if json {
         json_line(&json!({
-            "tuning": tuning,
+            "tuning": tuning, "fallback_steps": fallback,
             "J": summary.j, "e_max": summary.e_max, "J_u": summary.j_u, "steps": summary.steps,
             "u_min_seen": summary.u_min_seen, "u_max_seen": summary.u_max_seen,
             "nonfinite_measurements": summary.nonfinite_measurements.max(nonfinite),
@@ -254,6 +261,11 @@ pub fn report(summary: &Summary, json: bool, nonfinite: usize, label: &str, tuni
             summary.u_max_seen,
             summary.nonfinite_measurements.max(nonfinite)
         );
+        if fallback > 0 {
+            println!(
+                "{fallback} steps on the fallback PI (the output outside the trained range with the inversion not bringing it back, or a gain too small to invert)"
+            );
+        }
     }
 }
 
@@ -362,6 +374,13 @@ pub fn run_cmd(args: ControlArgs) -> anyhow::Result<()> {
         (Some(_), Some(_)) => "file",
         (Some(_), None) => "self-tuned on the model file",
     };
-    report(&summary, args.json, 0, "closed loop", source);
+    report(
+        &summary,
+        args.json,
+        0,
+        "closed loop",
+        source,
+        law.fallback_steps(),
+    );
     Ok(())
 }

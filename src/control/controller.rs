@@ -29,7 +29,10 @@
 //! of the inversion (the schedule's saliences saturate at the outer zones by themselves):
 //! outside it the polynomial would be extrapolated, so the controller aims at the edge of what
 //! the model knows and leans on the feedback (the PID reads the output as measured), and the
-//! clamp lets go continuously when the signal comes back (bumpless).
+//! clamp lets go continuously when the signal comes back (bumpless). With a [`Fallback`] set,
+//! a PI on the measured error takes over from the last control while the output is outside its
+//! trained range and the inversion does not move the control the way that brings it back (or
+//! sits at the bound in that direction already), and where the gain is too small to invert.
 //!
 //! `step` allocates nothing and always returns a finite control within the bounds; a non-finite
 //! measurement holds the last control and is counted (the signal's history keeps its last finite
@@ -94,6 +97,69 @@ pub struct Settings {
     /// one-step inversion (12); a longer horizon counts every input lag's effect, not only the
     /// first, and makes the inversion gentler where the first lag's gain is small.
     pub horizon: usize,
+    /// The feedback that takes over where the model cannot be trusted to be inverted (see
+    /// [`Fallback`]). `None` (default): the control is held where the gain is too small, and the
+    /// inversion runs everywhere else.
+    pub fallback: Option<Fallback>,
+}
+
+/// The feedback that replaces the inversion while the measured output is outside the range the
+/// models were trained on and the inversion does not move the control the way that brings it
+/// back (the regressors are clamped there, so the model cannot see how far out the plant is, and
+/// a mode whose gain has the wrong sign out there would hold the control at a bound for good),
+/// and where the inversion gain is too small to invert: an incremental PI on the measured error,
+/// from the last control sent,
+///
+/// `u(k) = P[u(k−1) + k_p (e(k) − e(k−1)) + k_i e(k)]`, `e = r − y` (measured),
+///
+/// `P` the projection onto the bounds; the inversion takes over again at the first sample where
+/// it corrects (or the output is back inside the range). The nonlinear PID does not integrate
+/// meanwhile. The gains are in control units per output unit, so their sign is the plant
+/// gain's (the direction the inversion is checked against).
+///
+/// ```
+/// use mmnarx::control::controller::Fallback;
+/// let f = Fallback::new(-0.5, -0.05).unwrap();
+/// assert_eq!(f.increment(0.2, 0.1), -0.5 * 0.1 - 0.05 * 0.2);
+/// assert!(Fallback::new(0.5, -0.05).is_err()); // gains of opposite signs
+/// assert!(Fallback::new(0.0, 0.0).is_err()); // no sign
+/// ```
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Fallback {
+    kp: f64,
+    ki: f64,
+}
+
+impl Fallback {
+    /// Gains `k_p`, `k_i`: finite, `k_i ≠ 0`, `k_p` zero or of the sign of `k_i`.
+    pub fn new(kp: f64, ki: f64) -> Result<Self, ControlError> {
+        if !(ki.is_finite() && ki != 0.0) {
+            return Err(ControlError::InvalidParameter {
+                name: "fallback integral gain",
+                value: ki,
+                requirement: "must be finite and non-zero (its sign is the plant gain's)",
+            });
+        }
+        if !(kp.is_finite() && kp * ki >= 0.0) {
+            return Err(ControlError::InvalidParameter {
+                name: "fallback proportional gain",
+                value: kp,
+                requirement: "must be finite, zero or of the integral gain's sign",
+            });
+        }
+        Ok(Self { kp, ki })
+    }
+
+    /// The change of control `k_p (e(k) − e(k−1)) + k_i e(k)` for the error `e` at `k` and its
+    /// change `de`.
+    pub fn increment(&self, e: f64, de: f64) -> f64 {
+        self.kp * de + self.ki * e
+    }
+
+    /// The sign of the plant gain these gains assume (`+1` or `−1`).
+    fn sign(&self) -> f64 {
+        self.ki.signum()
+    }
 }
 
 impl Settings {
@@ -133,6 +199,7 @@ impl Settings {
             min_gain: 1e-12,
             disturbance_filter: None,
             horizon: 0,
+            fallback: None,
         }
     }
 }
@@ -161,6 +228,7 @@ pub struct Controller {
     anti_windup: AntiWindup,
     min_gain: f64,
     rho: f64,
+    fallback: Option<Fallback>,
     inputs: Inputs,
     // state
     history: History,
@@ -169,8 +237,10 @@ pub struct Controller {
     last_u: f64,
     last_sat: Saturation,
     disturbance: f64,
+    last_error: f64,
     nonfinite: usize,
     weak_gain: usize,
+    fallback_steps: usize,
     // scratch (allocated once)
     sched: Vec<f64>,
     sbar: Vec<f64>,
@@ -307,6 +377,7 @@ impl Controller {
             anti_windup,
             min_gain: settings.min_gain,
             rho,
+            fallback: settings.fallback,
             inputs: Inputs {
                 signal,
                 schedule,
@@ -317,8 +388,10 @@ impl Controller {
             last_u: settings.bounds.midpoint(),
             last_sat: Saturation::None,
             disturbance: 0.0,
+            last_error: 0.0,
             nonfinite: 0,
             weak_gain: 0,
+            fallback_steps: 0,
             sched: vec![0.0; n_sched],
             sbar: vec![0.0; modes],
             weights: vec![if modes == 1 { 1.0 } else { 0.0 }; modes],
@@ -449,6 +522,20 @@ impl Controller {
         (f, g, r_at(end as isize, &self.r_past) + eps_end)
     }
 
+    /// One step of the [`Fallback`]: the last control changed by `increment`, held to the bounds.
+    fn fall_back(&mut self, increment: f64) -> Control {
+        self.fallback_steps += 1;
+        let held = self.last_u;
+        let u = self.anti_windup.bounds().clamp(held + increment);
+        self.last_sat = Saturation::None;
+        self.last_u = u;
+        Control {
+            u,
+            u_ff: held,
+            u_fb: u - held,
+        }
+    }
+
     fn hold(&self) -> Control {
         Control {
             u: self.last_u,
@@ -511,6 +598,7 @@ impl ControlLaw for Controller {
             self.union.mix(&self.weights, &mut self.theta);
             self.last_u = self.steady_control();
             self.r_past.iter_mut().for_each(|r| *r = r_now);
+            self.last_error = r_now - y_measured;
             self.started = true;
         }
         // 2. one-step predictions of y(k) by every mode, re-weighting (8), weights, mixing (11)
@@ -560,20 +648,43 @@ impl ControlLaw for Controller {
         } else {
             self.over_horizon(reference, d)
         };
+        let e = r_now - y_measured;
+        let de = e - self.last_error;
+        self.last_error = e;
+        let invertible = g.abs() > self.min_gain && f.is_finite() && target.is_finite();
+        if let Some(fallback) = self.fallback {
+            let (lo, hi) = self.inputs.range[0];
+            // out of range, the inversion only sees the clamped output: it keeps control as long
+            // as its control moves the way that brings the output back
+            // (or already sits at the bound in that direction)
+            let toward = e * fallback.sign();
+            let b = self.anti_windup.bounds();
+            let u_inv = b.clamp((target - f) / g);
+            let at_limit = if toward > 0.0 {
+                u_inv >= b.max()
+            } else {
+                u_inv <= b.min()
+            };
+            let outside = (y_measured > hi || y_measured < lo)
+                && (u_inv - self.last_u) * toward <= 0.0
+                && !at_limit;
+            if outside || !invertible {
+                return self.fall_back(fallback.increment(e, de));
+            }
+        }
         let sat = match (self.last_sat, g < 0.0) {
             (Saturation::None, _) => Saturation::None,
             (s, false) => s,
             (Saturation::Upper, true) => Saturation::Lower,
             (Saturation::Lower, true) => Saturation::Upper,
         };
-        let fb = self.pid.step(r_now - y_measured, sat);
+        let fb = self.pid.step(e, sat);
         // the target held to the output range the model knows: beyond it the inversion would
         // extrapolate (an output pinned outside, at a fuel cut say, would ask for a slow decay
         // the model can only reach by pushing further out)
         let (lo, hi) = self.inputs.range[0];
         let target = (target + fb).clamp(lo, hi);
         // 6. inversion with anti-windup
-        let invertible = g.abs() > self.min_gain && f.is_finite() && target.is_finite();
         if !invertible {
             self.weak_gain += 1;
             return self.hold();
@@ -600,6 +711,11 @@ impl ControlLaw for Controller {
 
     fn weights(&self) -> &[f64] {
         &self.weights
+    }
+
+    /// Samples at which the [`Fallback`] replaced the inversion.
+    fn fallback_steps(&self) -> usize {
+        self.fallback_steps
     }
 }
 

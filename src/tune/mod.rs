@@ -47,7 +47,7 @@ use thiserror::Error;
 use crate::closed_loop::ControlLaw;
 use crate::control::ControlError;
 use crate::control::anti_windup::Bounds;
-use crate::control::controller::{Controller, Settings, Weighting};
+use crate::control::controller::{Controller, Fallback, Settings, Weighting};
 use crate::control::pid::PidGains;
 use crate::identify::data::DataError;
 use crate::plants::Plant;
@@ -225,8 +225,14 @@ impl LawTuning {
         Ok(())
     }
 
-    /// Controller settings for `bounds` and `weighting`.
-    pub fn settings(&self, bounds: Bounds, weighting: Weighting) -> Settings {
+    /// Controller settings for `bounds` and `weighting`, with `fallback` where the model is not
+    /// valid (the tuned PI's gains, [`PiTuning::fallback`]).
+    pub fn settings(
+        &self,
+        bounds: Bounds,
+        weighting: Weighting,
+        fallback: Option<Fallback>,
+    ) -> Settings {
         let [k1, k2, k3, k4, k5] = self.pid;
         Settings {
             poles: vec![self.pole],
@@ -235,6 +241,7 @@ impl LawTuning {
             adapt: self.adapt,
             disturbance_filter: Some(self.pole),
             horizon: self.horizon,
+            fallback,
             ..Settings::new(bounds)
         }
     }
@@ -263,6 +270,19 @@ impl PiTuning {
     /// ```
     pub fn gains(&self) -> (f64, f64) {
         (self.kp / self.gain, self.ki / self.gain)
+    }
+
+    /// The same gains as the model-based controller's [`Fallback`] (`None` if they are not a
+    /// valid one: `k_i = 0` or a non-finite gain).
+    ///
+    /// ```
+    /// use mmnarx::tune::PiTuning;
+    /// let t = PiTuning { kp: 0.2, ki: 0.05, gain: -0.5, score: 0.0 };
+    /// assert_eq!(t.fallback().unwrap().increment(1.0, 0.0), -0.1);
+    /// ```
+    pub fn fallback(&self) -> Option<Fallback> {
+        let (kp, ki) = self.gains();
+        Fallback::new(kp, ki).ok()
     }
 }
 
@@ -596,6 +616,7 @@ pub fn tune_law(
     bench: &Bench<'_>,
     bounds: Bounds,
     weighting: Weighting,
+    fallback: Option<Fallback>,
 ) -> Result<LawTuning, TuneError> {
     let poles = pole_grid();
     let model = bench.model;
@@ -614,7 +635,7 @@ pub fn tune_law(
         },
     };
     let builder = |c: Candidate| {
-        let settings = to_settings(&c).settings(bounds, weighting);
+        let settings = to_settings(&c).settings(bounds, weighting, fallback);
         move |names: &[String]| -> Result<Box<dyn ControlLaw + Send>, TuneError> {
             Ok(Box::new(Controller::new(
                 model.modes(),
@@ -858,14 +879,20 @@ pub fn tune(model: &MultiModel, input: &TuneInput<'_>) -> Result<Tuning, TuneErr
         scenarios: &scenarios,
         cases: &cases,
     };
-    let mixing = tune_law(&bench, input.bounds, Weighting::Mixing)?;
+    let own = model_map(model, input.bounds);
+    let pi = tune_pi(&bench, input.bounds, input.map.unwrap_or(&own))?;
+    let fallback = pi.fallback();
+    let mixing = tune_law(&bench, input.bounds, Weighting::Mixing, fallback)?;
     let hierarchical = if model.modes().len() > 1 {
-        Some(tune_law(&bench, input.bounds, Weighting::Hierarchical)?)
+        Some(tune_law(
+            &bench,
+            input.bounds,
+            Weighting::Hierarchical,
+            fallback,
+        )?)
     } else {
         None
     };
-    let own = model_map(model, input.bounds);
-    let pi = tune_pi(&bench, input.bounds, input.map.unwrap_or(&own))?;
     Ok(Tuning {
         format: FORMAT.into(),
         version: 1,
