@@ -10,6 +10,8 @@
 //!   re-weighting (8), the mixed output (9) and hierarchical switching;
 //! * [`control`]: parameter mixing (11), feedforward inversion (12), the nonlinear PID (13) and
 //!   the penalty + projected-gradient anti-windup (14)–(18);
+//! * [`compare`]: a model against a record — fit indices, residual whiteness and
+//!   cross-correlation tests, parameter standard errors;
 //! * [`plants`] and [`closed_loop`]: plant models (an engine air-to-fuel-ratio model first), the
 //!   closed-loop runner and the index J_u (19).
 //!
@@ -17,6 +19,7 @@
 //! errors, and the `mmnarx` binary formats them.
 
 pub mod closed_loop;
+pub mod compare;
 pub mod control;
 pub mod demo;
 pub mod identify;

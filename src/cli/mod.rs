@@ -1,5 +1,6 @@
 //! Argument parsing (clap) and dispatch.
 
+mod compare;
 mod control;
 mod demo;
 mod fit;
@@ -29,6 +30,9 @@ enum Command {
     Simulate(simulate::SimArgs),
     /// One-step-ahead prediction of a model on a CSV log.
     Predict(simulate::SimArgs),
+    /// A model against a record: free-run and one-step fit, residual whiteness and
+    /// cross-correlation tests, parameter standard errors; an HTML report with --out.
+    Compare(compare::CompareArgs),
     /// Write identification data (train, test, metadata) from a built-in plant.
     Generate(generate::GenerateArgs),
     /// Run a built-in plant as a process speaking the controller protocol on stdin/stdout.
@@ -67,6 +71,7 @@ pub fn run() -> anyhow::Result<()> {
         Command::Fit(a) => fit::run(*a),
         Command::Simulate(a) => simulate::run(a, mmnarx::identify::model::ErrorKind::Simulation),
         Command::Predict(a) => simulate::run(a, mmnarx::identify::model::ErrorKind::Prediction),
+        Command::Compare(a) => compare::run(a),
         Command::Generate(a) => generate::run(a),
         Command::Plant(a) => plant::run(a),
         Command::Tune(a) => tune::run(a),

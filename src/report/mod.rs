@@ -36,6 +36,7 @@
 
 use std::path::PathBuf;
 
+pub mod compare;
 pub mod html;
 pub mod plot;
 pub mod table;
