@@ -24,4 +24,5 @@ pub mod model_file;
 pub mod plants;
 pub mod report;
 pub mod schedule;
+pub mod text;
 pub mod tune;

@@ -19,7 +19,11 @@ fn main() -> ExitCode {
                 }
             }
             eprintln!("{line}");
-            ExitCode::FAILURE
+            // a plant ended by SIGINT/SIGTERM/SIGHUP: the status a shell expects of that signal
+            match mmnarx::plants::protocol::interrupting_signal() {
+                Some(signal) => ExitCode::from(u8::try_from(128 + signal).unwrap_or(1)),
+                None => ExitCode::FAILURE,
+            }
         }
     }
 }

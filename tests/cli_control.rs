@@ -7,7 +7,7 @@ use std::io::{BufRead, BufReader, Write};
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output, Stdio};
 
-use common::cli::{fails_with_all as fails_with, fit, json_ok as ok, run, tmp, write};
+use common::cli::{fails_with_all as fails_with, fit, json_ok as ok, run, run_bounded, tmp, write};
 
 /// The true plant: y(k) = 0.5 y(k−1) + 0.8 u(k−1) + 0.2 (nk = 1, steady gain 1.6).
 fn true_step(y: f64, u: f64) -> f64 {
@@ -391,4 +391,135 @@ fn plant_engine_ends_cleanly_when_its_input_closes() {
     assert!(out.status.success());
     let text = String::from_utf8_lossy(&out.stdout);
     assert_eq!(text.lines().count(), 2, "{text}");
+}
+
+/// A reference of `n` samples of 1, for the tests that need a long run.
+fn long_reference(n: usize) -> PathBuf {
+    write(&format!("ref-{n}.csv"), &format!("r\n{}", "1\n".repeat(n)))
+}
+
+/// A PI loop (`--pi 1,0.1`, no model) against `plant_cmd`, on [`long_reference`]`(20 000)`.
+fn pi_args(plant_cmd: &str, reference: &Path, extra: &[&str]) -> Vec<String> {
+    let mut args: Vec<String> = [
+        "control",
+        "--controller",
+        "pi",
+        "--pi",
+        "1,0.1",
+        "--plant-cmd",
+        plant_cmd,
+        "--reference",
+        reference.to_str().unwrap(),
+        "--u-min=-5",
+        "--u-max=5",
+    ]
+    .map(String::from)
+    .to_vec();
+    args.extend(extra.iter().map(|s| s.to_string()));
+    args
+}
+
+#[test]
+fn a_plant_that_floods_its_output_is_an_error_in_bounded_memory() {
+    let r = long_reference(20_000);
+    let args = pi_args("echo y; echo 1; exec yes 1", &r, &[]);
+    let args: Vec<&str> = args.iter().map(String::as_str).collect();
+    let out = run_bounded(&args, Stdio::null(), 1024, 10);
+    fails_with(&out, &["before it was sent the control of step 1"]);
+}
+
+#[test]
+fn plant_engine_bounds_an_endless_input_line() {
+    let zero = std::fs::File::open("/dev/zero").unwrap();
+    let out = run_bounded(&["plant", "engine"], zero.into(), 1024, 10);
+    fails_with(&out, &["control input line 1 is longer than 65536 bytes"]);
+}
+
+#[test]
+fn a_huge_plant_timeout_is_refused() {
+    let r = reference();
+    for timeout in ["1e20", "86401", "0", "nan"] {
+        let args = pi_args("true", &r, &["--plant-timeout", timeout]);
+        let args: Vec<&str> = args.iter().map(String::as_str).collect();
+        let out = run(&args);
+        fails_with(
+            &out,
+            &["--plant-timeout takes a positive number of seconds up to 86400"],
+        );
+        if timeout == "1e20" {
+            fails_with(&out, &["not 1e20"]);
+        }
+    }
+}
+
+#[test]
+fn controller_pi_without_gains_or_model_names_both() {
+    let r = reference();
+    let mut args = pi_args("true", &r, &[]);
+    args.drain(3..5); // --pi 1,0.1
+    let args: Vec<&str> = args.iter().map(String::as_str).collect();
+    fails_with(
+        &run(&args),
+        &["--controller pi needs --pi KP,KI, or --model"],
+    );
+    let args = [
+        "control",
+        "--plant-cmd",
+        "true",
+        "--reference",
+        "r.csv",
+        "--u-min=0",
+        "--u-max=1",
+    ];
+    fails_with(
+        &run(&args),
+        &["--controller model (the default) needs --model"],
+    );
+}
+
+/// SIGTERM (or a terminal's SIGINT) to `control` ends the plant's whole process group, a
+/// program the plant started included, and the run stops as on a plant error, with the
+/// signal's exit status.
+#[cfg(target_os = "linux")]
+#[test]
+fn a_termination_signal_ends_the_plants_process_group() {
+    use common::{alive, gone_within_5_s};
+    use std::time::{Duration, Instant};
+    let pidfile = tmp("signal-grandchild.pid");
+    let _ = std::fs::remove_file(&pidfile);
+    let script = format!(
+        "echo y; echo 0; sh -c 'echo $$ > {}; exec sleep 60' & read u; exec sleep 60",
+        pidfile.display()
+    );
+    let r = reference();
+    let log = tmp("signal-log.csv");
+    let args = pi_args(&script, &r, &["--out", log.to_str().unwrap()]);
+    let child = Command::new(env!("CARGO_BIN_EXE_mmnarx"))
+        .args(&args)
+        .stdout(Stdio::null())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let deadline = Instant::now() + Duration::from_secs(5);
+    let pid = loop {
+        match std::fs::read_to_string(&pidfile) {
+            Ok(p) if p.ends_with('\n') => break p.trim().to_string(),
+            _ if Instant::now() < deadline => std::thread::sleep(Duration::from_millis(10)),
+            _ => panic!("the plant did not start its program"),
+        }
+    };
+    std::thread::sleep(Duration::from_millis(200)); // control waits for the first answer
+    assert!(alive(&pid));
+    let kill = Command::new("kill")
+        .args(["-TERM", &child.id().to_string()])
+        .status()
+        .unwrap();
+    assert!(kill.success());
+    let out = common::within(5, move || child.wait_with_output().unwrap());
+    assert!(gone_within_5_s(&pid), "the plant's program {pid} survived");
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(128 + 15), "{err}");
+    assert!(err.contains("interrupted by signal 15"), "{err}");
+    // the log so far (the header and k = 0) is in place, not in a temporary file
+    assert_eq!(std::fs::read_to_string(&log).unwrap().lines().count(), 2);
 }

@@ -5,6 +5,12 @@ use mmnarx::control::anti_windup::Bounds;
 use mmnarx::plants::PlantError;
 use mmnarx::plants::protocol::ProcessPlant;
 
+mod common;
+
+use common::within;
+#[cfg(unix)]
+use common::{alive, gone_within_5_s};
+
 /// `y(k+1) = 0.8 y(k) + 0.2 u(k)` in sh (awk only evaluates), exiting with status 3 on its
 /// `die_at`-th control line (never for 0).
 fn plant_script(die_at: usize) -> String {
@@ -113,38 +119,6 @@ fn a_killed_plant_leaves_no_grandchild_behind() {
     assert!(gone_within_5_s(&pid), "grandchild {pid} survived the plant");
 }
 
-/// Whether process `pid` runs: exists (`kill -0`) and, on Linux, is not a zombie. A killed
-/// orphan is re-parented to init and stays a zombie until init reaps it, which a container's
-/// init may do seconds later (measured here: 1–3 s), so `kill -0` alone would call it alive.
-#[cfg(unix)]
-fn alive(pid: &str) -> bool {
-    #[cfg(target_os = "linux")]
-    if let Ok(stat) = std::fs::read_to_string(format!("/proc/{pid}/stat")) {
-        // "pid (comm) S …": the state follows the last ')'
-        let state = stat
-            .rsplit(')')
-            .next()
-            .and_then(|s| s.trim_start().chars().next());
-        return state.is_some_and(|c| c != 'Z');
-    }
-    std::process::Command::new("kill")
-        .args(["-0", pid])
-        .stderr(std::process::Stdio::null())
-        .status()
-        .is_ok_and(|s| s.success())
-}
-
-/// Whether process `pid` is gone within 5 s (a killed process takes a moment to be reaped).
-#[cfg(unix)]
-fn gone_within_5_s(pid: &str) -> bool {
-    use std::time::{Duration, Instant};
-    let deadline = Instant::now() + Duration::from_secs(5);
-    while alive(pid) && Instant::now() < deadline {
-        std::thread::sleep(Duration::from_millis(20));
-    }
-    !alive(pid)
-}
-
 /// A plant script that exits leaving a program of its own running: when the plant's end is
 /// noticed (its output closes; or it falls silent and is dropped), that program is killed too
 /// (Linux: it is killed before the exited shell is reaped).
@@ -200,4 +174,79 @@ fn a_plant_command_that_cannot_run_says_why() {
             other => panic!("{command}: {other:?}"),
         }
     }
+}
+
+/// A plant that floods its output and never reads its input (`yes`) is out of step at once:
+/// an error, neither a deadlock once its input pipe is full nor lines queued without limit.
+#[test]
+fn a_plant_that_floods_and_never_reads_is_out_of_step() {
+    use mmnarx::plants::Plant;
+    let err = within(5, || {
+        let mut plant = ProcessPlant::spawn("echo y; echo 1; exec yes 1").unwrap();
+        let mut out = [0.0];
+        (0..20_000)
+            .find_map(|_| plant.step(0.5, &mut out).err())
+            .map(|e| e.to_string())
+    });
+    let err = err.expect("20 000 steps against a flooding plant");
+    assert!(err.contains("before it was sent the control"), "{err}");
+}
+
+/// A line that does not end: past the protocol's limit it is an error at once (not memory
+/// without bound); shorter, the timeout says a line was begun (not "sent nothing").
+#[test]
+fn a_line_without_its_newline_is_bounded_and_named() {
+    use mmnarx::plants::Plant;
+    use mmnarx::plants::protocol::MAX_LINE;
+    use std::time::Duration;
+    let endless = "echo y; echo 0; read u; head -c 1000000 /dev/zero | tr '\\0' 1; exec sleep 5";
+    let err = within(5, move || {
+        let mut plant = ProcessPlant::spawn_with_timeout(endless, Duration::from_secs(3)).unwrap();
+        plant.step(0.0, &mut [0.0]).unwrap_err()
+    });
+    assert!(
+        matches!(
+            err,
+            PlantError::LineTooLong {
+                step: 1,
+                limit: MAX_LINE
+            }
+        ),
+        "{err:?}"
+    );
+    let unended = "echo y; echo 0; read u; printf 12; exec sleep 5";
+    let mut plant = ProcessPlant::spawn_with_timeout(unended, Duration::from_millis(300)).unwrap();
+    let err = plant.step(0.0, &mut [0.0]).unwrap_err();
+    assert!(
+        matches!(
+            err,
+            PlantError::Unterminated {
+                step: 1,
+                bytes: 2,
+                ..
+            }
+        ),
+        "{err:?}"
+    );
+}
+
+/// The plant side reads its controls with the same bound: an endless line is an error naming
+/// it, read no further than the limit.
+#[test]
+fn serve_bounds_an_endless_control_line() {
+    use std::io::Read;
+    let mut plant = mmnarx::plants::builtin("engine", 1).unwrap();
+    let endless = std::io::BufReader::new(std::io::repeat(b'1'));
+    let err = within(5, move || {
+        mmnarx::plants::protocol::serve(plant.as_mut(), endless, std::io::sink()).unwrap_err()
+    });
+    assert!(
+        matches!(err, PlantError::InputTooLong { line_number: 1, .. }),
+        "{err:?}"
+    );
+    // a last line without a newline is still a line
+    let mut plant = mmnarx::plants::builtin("engine", 1).unwrap();
+    let mut out = Vec::new();
+    mmnarx::plants::protocol::serve(plant.as_mut(), "5\n5".as_bytes().take(3), &mut out).unwrap();
+    assert_eq!(String::from_utf8(out).unwrap().lines().count(), 4);
 }

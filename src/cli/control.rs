@@ -12,13 +12,17 @@ use mmnarx::control::controller::{Controller, Settings, Weighting};
 use mmnarx::control::pid::PidGains;
 use mmnarx::model_file;
 use mmnarx::plants::Plant;
-use mmnarx::plants::protocol::{DEFAULT_TIMEOUT, ProcessPlant};
+use mmnarx::plants::protocol::{DEFAULT_TIMEOUT, ProcessPlant, end_plants_on_signals};
 use mmnarx::schedule::mixing::MultiModel;
+use mmnarx::text::Short;
 use mmnarx::tune::baseline::MapPi;
 use mmnarx::tune::{TuneOptions, Tuning, model_map, tune_from};
 
 use super::output::{self, json_line, parse_list};
 use super::tune as tune_cmd;
+
+/// The longest `--plant-timeout`, in seconds.
+const MAX_PLANT_TIMEOUT_S: f64 = 86_400.0;
 
 /// How the local models are combined in the loop.
 #[derive(Debug, Clone, Copy, ValueEnum)]
@@ -41,7 +45,7 @@ pub enum LawArg {
 #[derive(Debug, Args)]
 pub struct ControlArgs {
     /// Model file written by `mmnarx fit` (not needed with --controller pi --pi KP,KI).
-    #[arg(long, required_unless_present = "pi")]
+    #[arg(long)]
     model: Option<PathBuf>,
     /// Tuning file written by `mmnarx tune` for this model and these bounds; without it the
     /// controller tunes itself on the model file alone (and says so).
@@ -50,8 +54,9 @@ pub struct ControlArgs {
     /// Plant command, run with `sh -c`.
     #[arg(long)]
     plant_cmd: String,
-    /// Seconds to wait for each line of the plant (header, initial values, every answer) before
-    /// stopping with an error: a plant that hangs without dying.
+    /// Seconds to wait for each line of the plant (header, initial values, every answer, each
+    /// control taken) before stopping with an error: a plant that hangs without dying. At most
+    /// 86400 (one day).
     #[arg(long, value_name = "SECONDS", default_value_t = DEFAULT_TIMEOUT.as_secs_f64())]
     plant_timeout: f64,
     /// Reference: CSV with a column `r`; the loop runs for its length.
@@ -190,8 +195,19 @@ pub fn tuning_for(
 
 /// Refuses options that the chosen control law would ignore.
 fn check_options(args: &ControlArgs) -> anyhow::Result<()> {
+    anyhow::ensure!(
+        args.plant_timeout.is_finite()
+            && args.plant_timeout > 0.0
+            && args.plant_timeout <= MAX_PLANT_TIMEOUT_S,
+        "--plant-timeout takes a positive number of seconds up to {MAX_PLANT_TIMEOUT_S} (one day), not {}",
+        Short(args.plant_timeout)
+    );
     match args.controller {
         LawArg::Model => {
+            anyhow::ensure!(
+                args.model.is_some(),
+                "--controller model (the default) needs --model; --controller pi --pi KP,KI runs without one"
+            );
             anyhow::ensure!(
                 args.adapt.is_none() || matches!(args.switching, SwitchingArg::Mixing),
                 "--adapt re-weights mixed models; hierarchical switching uses one model at a time"
@@ -206,6 +222,10 @@ fn check_options(args: &ControlArgs) -> anyhow::Result<()> {
             );
         }
         LawArg::Pi => {
+            anyhow::ensure!(
+                args.pi.is_some() || args.model.is_some(),
+                "--controller pi needs --pi KP,KI, or --model to tune it"
+            );
             anyhow::ensure!(
                 args.pi.is_none() || args.tuning.is_none(),
                 "--pi KP,KI fixes the PI's gains; --tuning would give them: pass one of the two"
@@ -271,11 +291,6 @@ pub fn run_cmd(args: ControlArgs) -> anyhow::Result<()> {
     check_options(&args)?;
     let bounds = Bounds::new(args.u_min, args.u_max)?;
     let r = tune_cmd::reference(&args.reference)?;
-    anyhow::ensure!(
-        args.plant_timeout.is_finite() && args.plant_timeout > 0.0,
-        "--plant-timeout takes a positive number of seconds (got {})",
-        args.plant_timeout
-    );
     let model = match &args.model {
         Some(p) => Some(model_file::load(p)?.into_multi()),
         None => None,
@@ -299,6 +314,7 @@ pub fn run_cmd(args: ControlArgs) -> anyhow::Result<()> {
         _ => None,
     };
     let timeout = Duration::from_secs_f64(args.plant_timeout);
+    end_plants_on_signals();
     let mut plant = ProcessPlant::spawn_with_timeout(&args.plant_cmd, timeout)?;
     let names: Vec<String> = plant.signal_names().to_vec();
     let (mut law, output): (Box<dyn ControlLaw>, usize) = match (args.controller, &model, &tuning) {

@@ -63,6 +63,53 @@ pub enum PlantError {
         /// How long it was waited for.
         waited: std::time::Duration,
     },
+    /// The plant process is alive but began a line it did not end within the timeout.
+    #[error(
+        "the plant process sent {bytes} bytes without ending the line in {waited:?} while the measurements of step {step} were due (each line must end with a newline)"
+    )]
+    Unterminated {
+        /// The sample index of the measurements being read (0: header and initial values).
+        step: usize,
+        /// How long it was waited for.
+        waited: std::time::Duration,
+        /// The bytes of the line so far.
+        bytes: usize,
+    },
+    /// The plant process is alive but did not take the control within the timeout (its input
+    /// is full: it does not read it).
+    #[error(
+        "the plant process did not read its input for {waited:?}: the control of step {step} could not be sent (a plant must read one control line per answer)"
+    )]
+    NotReading {
+        /// The sample index of the measurements the control was for.
+        step: usize,
+        /// How long it was waited for.
+        waited: std::time::Duration,
+    },
+    /// The plant process sent a line before it was sent the control it answers.
+    #[error(
+        "the plant process sent a line before it was sent the control of step {step}: it must answer each control line with exactly one line"
+    )]
+    Unsolicited {
+        /// The sample index of the measurements due next.
+        step: usize,
+    },
+    /// A line from the plant longer than the protocol allows.
+    #[error("the plant process sent a line longer than {limit} bytes at step {step}")]
+    LineTooLong {
+        /// The sample index of the measurements being read.
+        step: usize,
+        /// The longest line accepted, in bytes.
+        limit: usize,
+    },
+    /// A termination signal ended the plant process.
+    #[error("interrupted by signal {signal} at step {step}: the plant process was ended")]
+    Interrupted {
+        /// The sample index of the measurements being read.
+        step: usize,
+        /// The signal's number (2: SIGINT, 15: SIGTERM).
+        signal: i32,
+    },
     /// A line from the plant that is not comma-separated numbers (NaN allowed).
     #[error("malformed measurement line from the plant at step {step}: {line:?}")]
     Malformed {
@@ -120,6 +167,14 @@ pub enum PlantError {
     ExitStatus {
         /// The exit status, or why it was killed.
         status: String,
+    },
+    /// A control line sent to a served plant that is longer than the protocol allows.
+    #[error("control input line {line_number} is longer than {limit} bytes")]
+    InputTooLong {
+        /// The line number, from 1.
+        line_number: usize,
+        /// The longest line accepted, in bytes.
+        limit: usize,
     },
     /// A control line sent to a served plant that is not one finite number.
     #[error("malformed control on input line {line_number}: {line:?} (expected one finite number)")]

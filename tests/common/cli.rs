@@ -57,3 +57,39 @@ pub fn fails_with_all(out: &Output, needles: &[&str]) {
 pub fn fails_with(out: &Output, needle: &str) {
     fails_with_all(out, &[needle]);
 }
+
+/// Runs `mmnarx ARGS` with its address space limited to `megabytes` (`ulimit -v`), `stdin` as
+/// its input and its stdout discarded, killing it if it runs longer than `seconds`: the guard of
+/// the tests whose failure on a broken build is a hang or memory without bound.
+pub fn run_bounded(
+    args: &[&str],
+    stdin: std::process::Stdio,
+    megabytes: u64,
+    seconds: u64,
+) -> Output {
+    use std::process::Stdio;
+    use std::time::{Duration, Instant};
+    let mut child = Command::new("sh")
+        .arg("-c")
+        .arg(format!(
+            "ulimit -v {}; exec \"$0\" \"$@\"",
+            megabytes * 1024
+        ))
+        .arg(env!("CARGO_BIN_EXE_mmnarx"))
+        .args(args)
+        .stdin(stdin)
+        .stdout(Stdio::null())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let deadline = Instant::now() + Duration::from_secs(seconds);
+    while child.try_wait().unwrap().is_none() {
+        if Instant::now() > deadline {
+            child.kill().unwrap();
+            let _ = child.wait();
+            panic!("mmnarx {args:?} still ran after {seconds} s");
+        }
+        std::thread::sleep(Duration::from_millis(10));
+    }
+    child.wait_with_output().unwrap()
+}

@@ -1,10 +1,54 @@
-//! Shared helpers for the controller tests: small hand-made models.
+//! Shared helpers of the tests: small hand-made models, a wall-clock guard, process checks.
 #![allow(dead_code)]
 
 pub mod cli;
 
 use mmnarx::identify::model::{Indices, LocalModel, Range};
 use mmnarx::identify::regressors::{Monomial, Role, Signal, Structure, dictionary};
+
+/// Runs `f` on a thread and returns its result, or panics if it takes longer than `seconds`:
+/// the guard of the tests whose failure on a broken build is a hang.
+pub fn within<T: Send + 'static>(seconds: u64, f: impl FnOnce() -> T + Send + 'static) -> T {
+    let (send, receive) = std::sync::mpsc::channel();
+    std::thread::spawn(move || {
+        let _ = send.send(f());
+    });
+    receive
+        .recv_timeout(std::time::Duration::from_secs(seconds))
+        .unwrap_or_else(|_| panic!("no result within {seconds} s: a hang"))
+}
+
+/// Whether process `pid` runs: exists (`kill -0`) and, on Linux, is not a zombie. A killed
+/// orphan is re-parented to init and stays a zombie until init reaps it, which a container's
+/// init may do seconds later (measured here: 1–3 s), so `kill -0` alone would call it alive.
+#[cfg(unix)]
+pub fn alive(pid: &str) -> bool {
+    #[cfg(target_os = "linux")]
+    if let Ok(stat) = std::fs::read_to_string(format!("/proc/{pid}/stat")) {
+        // "pid (comm) S …": the state follows the last ')'
+        let state = stat
+            .rsplit(')')
+            .next()
+            .and_then(|s| s.trim_start().chars().next());
+        return state.is_some_and(|c| c != 'Z');
+    }
+    std::process::Command::new("kill")
+        .args(["-0", pid])
+        .stderr(std::process::Stdio::null())
+        .status()
+        .is_ok_and(|s| s.success())
+}
+
+/// Whether process `pid` is gone within 5 s (a killed process takes a moment to be reaped).
+#[cfg(unix)]
+pub fn gone_within_5_s(pid: &str) -> bool {
+    use std::time::{Duration, Instant};
+    let deadline = Instant::now() + Duration::from_secs(5);
+    while alive(pid) && Instant::now() < deadline {
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    !alive(pid)
+}
 
 /// A local model over signals y, u, x with the dictionary u, x, u·x, x² (s_max 2).
 pub fn model(

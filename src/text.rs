@@ -1,0 +1,50 @@
+//! Text for messages: values from files or processes cut to a readable length, and numbers in a
+//! short form whatever their magnitude.
+
+use std::fmt;
+
+/// The longest excerpt of a value that a message quotes, in characters.
+pub const EXCERPT_CHARS: usize = 80;
+
+/// `text` cut to [`EXCERPT_CHARS`] characters, with `…` when something was cut.
+///
+/// ```
+/// use mmnarx::text::excerpt;
+/// assert_eq!(excerpt("abc"), "abc");
+/// let long = "x".repeat(1000);
+/// assert_eq!(excerpt(&long).chars().count(), 81);
+/// assert!(excerpt(&long).ends_with('…'));
+/// ```
+pub fn excerpt(text: &str) -> String {
+    let mut out: String = text.chars().take(EXCERPT_CHARS).collect();
+    if text.chars().nth(EXCERPT_CHARS).is_some() {
+        out.push('…');
+    }
+    out
+}
+
+/// A number for a message: Rust's shortest round-trip `{}` form for magnitudes in
+/// [1e-4, 1e6) and zero, the `{:e}` form (`1e300`, `-2.5e-9`) otherwise, so that no value
+/// prints as hundreds of digits; `inf`, `-inf` and `NaN` as they are.
+///
+/// ```
+/// use mmnarx::text::Short;
+/// assert_eq!(Short(0.25).to_string(), "0.25");
+/// assert_eq!(Short(1e300).to_string(), "1e300");
+/// assert_eq!(Short(-2.5e-9).to_string(), "-2.5e-9");
+/// assert_eq!(Short(f64::INFINITY).to_string(), "inf");
+/// ```
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Short(pub f64);
+
+impl fmt::Display for Short {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        let v = self.0;
+        let magnitude = v.abs();
+        if v == 0.0 || !v.is_finite() || (1e-4..1e6).contains(&magnitude) {
+            write!(f, "{v}")
+        } else {
+            write!(f, "{v:e}")
+        }
+    }
+}
