@@ -568,3 +568,74 @@ fn a_later_option_overrides_an_earlier_one() {
     assert_eq!(v["n"], 1);
     assert_eq!(v["candidates"], 1, "{v}");
 }
+
+/// A closed stdout (`mmnarx … | true`) drops the summary, never panics: every command still
+/// does its work and exits 0 with nothing on stderr.
+#[test]
+fn a_closed_stdout_is_not_a_panic() {
+    let data = synthetic_csv("closed-stdout.csv");
+    let model = tmp("closed-stdout.json");
+    let dir = tmp("closed-stdout-gen");
+    let sim = tmp("closed-stdout-sim.csv");
+    let plant = format!("{} plant tanks", env!("CARGO_BIN_EXE_mmnarx"));
+    let reference = dir.join("reference.csv");
+    let commands: [Vec<&str>; 6] = [
+        vec![
+            "fit",
+            "--data",
+            s(&data),
+            "--y",
+            "y",
+            "--u",
+            "u",
+            "--out",
+            s(&model),
+        ],
+        vec![
+            "simulate",
+            "--model",
+            s(&model),
+            "--data",
+            s(&data),
+            "--out",
+            s(&sim),
+        ],
+        vec!["generate", "tanks", "--out", s(&dir)],
+        vec![
+            "control",
+            "--controller",
+            "pi",
+            "--pi",
+            "0.1,0.1",
+            "--y",
+            "level",
+            "--plant-cmd",
+            &plant,
+            "--reference",
+            s(&reference),
+            "--u-min",
+            "0",
+            "--u-max",
+            "10",
+        ],
+        vec![
+            "fit",
+            "--data",
+            s(&data),
+            "--y",
+            "y",
+            "--u",
+            "u",
+            "--out",
+            s(&model),
+            "--json",
+        ],
+        vec!["--help"],
+    ];
+    for args in &commands {
+        let out = common::cli::run_to_closed_stdout(args);
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert!(out.status.success() && err.is_empty(), "{args:?}: {err}");
+    }
+    assert!(model.exists() && sim.exists() && reference.exists());
+}

@@ -18,6 +18,7 @@ use mmnarx::text::Short;
 use mmnarx::tune::baseline::MapPi;
 use mmnarx::tune::{TuneOptions, Tuning, model_map, tune_from};
 
+use super::output::say;
 use super::output::{self, json_line, parse_list};
 use super::tune as tune_cmd;
 
@@ -183,10 +184,10 @@ pub fn tuning_for(
         None => {
             let t = tune_from(model, None, Some(r), bounds, TuneOptions::default(), None)?;
             if !json {
-                println!(
+                say!(
                     "no --tuning: the controller tuned itself on the model file alone (mmnarx tune --data VAL.csv tunes on a validation record)"
-                );
-                tune_cmd::print_summary(&t);
+                )?;
+                tune_cmd::print_summary(&t)?;
             }
             Ok(t)
         }
@@ -255,16 +256,22 @@ fn check_options(args: &ControlArgs) -> anyhow::Result<()> {
 }
 
 /// Prints a closed-loop summary (or its JSON line).
-pub fn report(summary: &Summary, json: bool, nonfinite: usize, label: &str, tuning: &str) {
+pub fn report(
+    summary: &Summary,
+    json: bool,
+    nonfinite: usize,
+    label: &str,
+    tuning: &str,
+) -> anyhow::Result<()> {
     if json {
         json_line(&json!({
             "tuning": tuning,
             "J": summary.j, "e_max": summary.e_max, "J_u": summary.j_u, "steps": summary.steps,
             "u_min_seen": summary.u_min_seen, "u_max_seen": summary.u_max_seen,
             "nonfinite_measurements": summary.nonfinite_measurements.max(nonfinite),
-        }));
+        }))
     } else {
-        println!(
+        say!(
             "{label}: {} steps, J = {:.6}, e_m = {:.6}, J_u = {:.6}, u in [{:.4}, {:.4}], {} non-finite measurements",
             summary.steps,
             summary.j,
@@ -273,7 +280,7 @@ pub fn report(summary: &Summary, json: bool, nonfinite: usize, label: &str, tuni
             summary.u_min_seen,
             summary.u_max_seen,
             summary.nonfinite_measurements.max(nonfinite)
-        );
+        )
     }
 }
 
@@ -378,6 +385,6 @@ pub fn run_cmd(args: ControlArgs) -> anyhow::Result<()> {
         (Some(_), Some(_)) => "file",
         (Some(_), None) => "self-tuned on the model file",
     };
-    report(&summary, args.json, 0, "closed loop", source);
+    report(&summary, args.json, 0, "closed loop", source)?;
     Ok(())
 }

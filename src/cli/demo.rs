@@ -1,6 +1,7 @@
 //! `mmnarx demo`: the whole method on the built-in engine, with the paper's two tables and an
 //! HTML report.
 
+use super::output::say;
 use std::io::IsTerminal;
 use std::path::PathBuf;
 use std::time::Instant;
@@ -42,19 +43,19 @@ pub fn run(args: DemoArgs) -> anyhow::Result<()> {
     let result = demo::run(&opts, &mut |msg| bar.set_message(msg.to_owned()));
     bar.finish_and_clear();
     let result = result?;
-    println!(
+    say!(
         "{}",
         demo::table1(&result.identification, result.chosen).to_text()
-    );
-    println!("{}", demo::table2(&result.control).to_text());
-    println!(
+    )?;
+    say!("{}", demo::table2(&result.control).to_text())?;
+    say!(
         "Every controller was tuned on the identified model and the validation part of the training record (never on the engine):"
-    );
-    super::tune::print_summary(&result.tuning);
-    println!(
+    )?;
+    super::tune::print_summary(&result.tuning)?;
+    say!(
         "report: {}  (data, models and logs beside it; {:.1} s)",
         result.report.display(),
         start.elapsed().as_secs_f64()
-    );
+    )?;
     Ok(())
 }

@@ -17,6 +17,7 @@ use mmnarx::schedule::output_error::{self, OutputError, Start};
 use mmnarx::schedule::select::{RollingOrigin, rolling_origin};
 use mmnarx::schedule::split::SPLIT_CANDIDATES;
 
+use super::output::say;
 use super::output::{self, LateProgress, json_line, parse_list};
 
 /// Simulation or prediction errors.
@@ -395,7 +396,7 @@ pub fn run(args: FitArgs) -> anyhow::Result<()> {
             "error": ix.error, "scored_samples": ix.samples,
             "candidates": result.leaderboard.len(), "refitted": result.refitted,
             "seconds": seconds, "model": args.out,
-        }));
+        }))?;
         return Ok(());
     }
     let scored_on = match validation {
@@ -403,7 +404,7 @@ pub fn run(args: FitArgs) -> anyhow::Result<()> {
         Validation::Data(_) => "the validation file".to_owned(),
         Validation::InSample => "the training data (in-sample)".to_owned(),
     };
-    println!(
+    say!(
         "best of {} {} in {seconds:.2} s: n = {}, p = {}, nk = {}, l = {}{}",
         result.leaderboard.len(),
         if greedy.is_some() {
@@ -416,26 +417,39 @@ pub fn run(args: FitArgs) -> anyhow::Result<()> {
         s.nk,
         s.l,
         if s.intercept { ", with intercept" } else { "" }
-    );
-    println!(
+    )?;
+    say!(
         "  {:?} errors on {scored_on} ({} samples): J = {:.6}, e_m = {:.6}, eta = {:.4}, kappa = {:.4}",
-        ix.error, ix.samples, ix.j, ix.e_m, ix.eta, ix.kappa
-    );
+        ix.error,
+        ix.samples,
+        ix.j,
+        ix.e_m,
+        ix.eta,
+        ix.kappa
+    )?;
     if result.refitted {
-        println!(
+        say!(
             "  parameters refitted on the whole record (eta = {:.4})",
             model.eta()
-        );
+        )?;
     }
-    println!("  y(k) =");
+    say!("  y(k) =")?;
     for (name, theta) in terms.iter().zip(&model.theta) {
-        println!("    {theta:+.6e} * {name}");
+        say!("    {theta:+.6e} * {name}")?;
     }
-    println!("\n  top candidates:");
-    println!(
+    say!("\n  top candidates:")?;
+    say!(
         "    {:>3} {:>3} {:>3} {:>3} {:>6} {:>12} {:>12} {:>12} {:>10}",
-        "n", "p", "nk", "l", "params", "kappa", "J", "e_m", "eta"
-    );
+        "n",
+        "p",
+        "nk",
+        "l",
+        "params",
+        "kappa",
+        "J",
+        "e_m",
+        "eta"
+    )?;
     for e in result.leaderboard.iter().take(10) {
         let st = e.structure;
         let mut note = match &e.status {
@@ -445,12 +459,20 @@ pub fn run(args: FitArgs) -> anyhow::Result<()> {
         if let Some(t) = &e.terms {
             note = format!("  [{}]{note}", t.join(", "));
         }
-        println!(
+        say!(
             "    {:>3} {:>3} {:>3} {:>3} {:>6} {:>12.4} {:>12.6} {:>12.6} {:>10.4}{note}",
-            st.n, st.p, st.nk, st.l, e.params, e.kappa, e.j, e.e_m, e.eta
-        );
+            st.n,
+            st.p,
+            st.nk,
+            st.l,
+            e.params,
+            e.kappa,
+            e.j,
+            e.e_m,
+            e.eta
+        )?;
     }
-    println!("\nmodel written to {}", args.out.display());
+    say!("\nmodel written to {}", args.out.display())?;
     Ok(())
 }
 
@@ -556,22 +578,32 @@ fn run_multi(
             "refitted": result.refitted, "seconds": seconds, "model": args.out,
             "cv_J": cv.map(|c| c.j), "cv_e_m": cv.map(|c| c.e_m),
             "cv_samples": cv.map(|c| c.samples),
-        }));
+        }))?;
         return Ok(());
     }
-    println!(
+    say!(
         "{} modes in {seconds:.2} s; zones {:?}, buffers {:?}",
         modes.len(),
         result.boundaries,
         result.buffers
-    );
-    println!(
+    )?;
+    say!(
         "  {:>4} {:<28} {:>9} {:>3} {:>3} {:>3} {:>3} {:>10} {:>10} {:>10} {:>8}",
-        "mode", "range", "samples", "n", "p", "nk", "l", "kappa", "J", "e_m", "eta"
-    );
+        "mode",
+        "range",
+        "samples",
+        "n",
+        "p",
+        "nk",
+        "l",
+        "kappa",
+        "J",
+        "e_m",
+        "eta"
+    )?;
     for (i, (m, r)) in result.model.modes().iter().zip(&result.modes).enumerate() {
         let s = m.structure;
-        println!(
+        say!(
             "  {:>4} {:<28} {:>9.1} {:>3} {:>3} {:>3} {:>3} {:>10.4} {:>10.6} {:>10.6} {:>8.4}",
             i + 1,
             r.description,
@@ -584,23 +616,27 @@ fn run_multi(
             m.indices.j,
             m.indices.e_m,
             m.eta()
-        );
+        )?;
     }
-    println!(
+    say!(
         "  mixed free-run validation ({} samples): J = {:.6}, e_m = {:.6}",
-        result.samples, result.j, result.e_m
-    );
+        result.samples,
+        result.j,
+        result.e_m
+    )?;
     if let Some(c) = cv {
         let how = if multi.output_error.is_some() {
             "blocked cross-validation of the free run"
         } else {
             "rolling-origin free-run validation"
         };
-        println!(
+        say!(
             "  {how} ({} samples): J_cv = {:.6}, e_m = {:.6}",
-            c.samples, c.j, c.e_m
-        );
+            c.samples,
+            c.j,
+            c.e_m
+        )?;
     }
-    println!("\nmodel written to {}", args.out.display());
+    say!("\nmodel written to {}", args.out.display())?;
     Ok(())
 }

@@ -8,6 +8,7 @@ use serde_json::json;
 use mmnarx::plants;
 
 use super::output::json_line;
+use super::output::say;
 
 /// Built-in plants that can generate identification data and be served.
 #[derive(Debug, Clone, Copy, ValueEnum)]
@@ -59,14 +60,14 @@ pub fn run(args: GenerateArgs) -> anyhow::Result<()> {
     let name = args.plant.as_str();
     let meta = plants::generate(name, &args.variant, &args.out, args.seed)?;
     if args.json {
-        json_line(&json!({ "dir": args.out, "meta": meta }));
+        json_line(&json!({ "dir": args.out, "meta": meta }))?;
     } else {
-        println!(
+        say!(
             "{name} (variant {}) identification data (seed {}) written to {}: train.csv, test.csv, reference.csv, meta.json",
             args.variant,
             args.seed,
             args.out.display()
-        );
+        )?;
     }
     Ok(())
 }

@@ -44,9 +44,11 @@ pub fn run() -> anyhow::Result<()> {
     let cli = match Cli::try_parse() {
         Ok(cli) => cli,
         Err(e) if !e.use_stderr() => {
-            // --help, --version
-            e.print()?;
-            return Ok(());
+            // --help, --version; a closed stdout as for any output (output::say)
+            return match e.print() {
+                Err(e) if e.kind() != std::io::ErrorKind::BrokenPipe => Err(e.into()),
+                _ => Ok(()),
+            };
         }
         Err(e) => {
             // clap's message spans lines; keep its sentences, drop the usage block

@@ -1,16 +1,37 @@
 //! Printing helpers shared by the commands: the human summary or, with `--json`, one JSON
 //! object as the last stdout line.
 
-use std::io::IsTerminal;
+use std::io::{IsTerminal, Write};
 use std::path::Path;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Instant;
 
 use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
 
+/// Prints one line on stdout, with `println!`'s arguments. A stdout whose reader is gone
+/// (`mmnarx fit … | head -1`) is not an error: the line is dropped and the command goes on to
+/// finish its work; any other failure to write is.
+macro_rules! say {
+    ($($arg:tt)*) => {
+        $crate::cli::output::print_line(format_args!($($arg)*))
+    };
+}
+pub(crate) use say;
+
+/// Writes `line` and a newline to stdout (see [`say!`]).
+pub fn print_line(line: std::fmt::Arguments<'_>) -> anyhow::Result<()> {
+    let mut out = std::io::stdout().lock();
+    match writeln!(out, "{line}") {
+        Err(e) if e.kind() != std::io::ErrorKind::BrokenPipe => {
+            Err(anyhow::anyhow!("cannot write to stdout: {e}"))
+        }
+        _ => Ok(()),
+    }
+}
+
 /// Prints `value` as one line of JSON on stdout.
-pub fn json_line(value: &serde_json::Value) {
-    println!("{value}");
+pub fn json_line(value: &serde_json::Value) -> anyhow::Result<()> {
+    say!("{value}")
 }
 
 /// A progress bar on stderr that appears only when stderr is a terminal and the work has taken

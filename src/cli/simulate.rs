@@ -12,6 +12,7 @@ use mmnarx::identify::model::{ErrorKind, LocalModel};
 use mmnarx::model_file;
 use mmnarx::schedule::mixing::{Adapt, Switching};
 
+use super::output::say;
 use super::output::{self, json_line};
 
 /// How the local models of a multiple model are combined.
@@ -177,17 +178,17 @@ pub fn run(args: SimArgs, kind: ErrorKind) -> anyhow::Result<()> {
         json_line(&json!({
             "rmse": rmse, "max_abs_error": max_abs, "nrmse": nrmse, "samples": errors.len(),
             "skip": start, "error": kind,
-        }));
+        }))?;
     } else {
-        println!(
+        say!(
             "{what} of '{}' on {} ({} scored samples after {start} initial rows):",
             model.signals[0].name,
             args.data.display(),
             errors.len()
-        );
-        println!("  RMSE = {rmse:.6}   max |e| = {max_abs:.6}   NRMSE = {nrmse:.4}");
+        )?;
+        say!("  RMSE = {rmse:.6}   max |e| = {max_abs:.6}   NRMSE = {nrmse:.4}")?;
         if let Some(out) = &args.out {
-            println!("  outputs written to {}", out.display());
+            say!("  outputs written to {}", out.display())?;
         }
     }
     Ok(())

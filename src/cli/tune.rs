@@ -10,6 +10,7 @@ use mmnarx::identify::data::Dataset;
 use mmnarx::model_file;
 use mmnarx::tune::{LawTuning, TuneOptions, Tuning, tune_from};
 
+use super::output::say;
 use super::output::{self, json_line};
 
 #[derive(Debug, Args)]
@@ -83,8 +84,8 @@ pub fn describe(name: &str, t: &LawTuning) -> String {
 }
 
 /// The human summary of a tuning.
-pub fn print_summary(t: &Tuning) {
-    println!(
+pub fn print_summary(t: &Tuning) -> anyhow::Result<()> {
+    say!(
         "tuned on the {}, uncertainty: delay ±{} samples, gain ×/÷ {:.3}",
         if t.source == "record" {
             "validation record"
@@ -93,16 +94,19 @@ pub fn print_summary(t: &Tuning) {
         },
         t.uncertainty.delay,
         1.0 + t.uncertainty.gain
-    );
-    println!("  {}", describe("mixing", &t.mixing));
+    )?;
+    say!("  {}", describe("mixing", &t.mixing))?;
     if let Some(h) = &t.hierarchical {
-        println!("  {}", describe("hierarchical", h));
+        say!("  {}", describe("hierarchical", h))?;
     }
     let (kp, ki) = t.pi.gains();
-    println!(
+    say!(
         "  PI + map: KP {kp:.6}, KI {ki:.6} (loop gains {} / {} over the model's steady gain {:.6}); robust J {:.6}",
-        t.pi.kp, t.pi.ki, t.pi.gain, t.pi.score
-    );
+        t.pi.kp,
+        t.pi.ki,
+        t.pi.gain,
+        t.pi.score
+    )
 }
 
 pub fn run(args: TuneArgs) -> anyhow::Result<()> {
@@ -143,10 +147,10 @@ pub fn run(args: TuneArgs) -> anyhow::Result<()> {
     let tuning = tune_from(&model, data.as_ref(), r.as_deref(), bounds, options, None)?;
     mmnarx::tune::save(&args.out, &tuning)?;
     if args.json {
-        json_line(&json!({ "out": args.out, "tuning": tuning }));
+        json_line(&json!({ "out": args.out, "tuning": tuning }))?;
     } else {
-        print_summary(&tuning);
-        println!("tuning written to {}", args.out.display());
+        print_summary(&tuning)?;
+        say!("tuning written to {}", args.out.display())?;
     }
     Ok(())
 }

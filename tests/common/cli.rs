@@ -93,3 +93,15 @@ pub fn run_bounded(
     }
     child.wait_with_output().unwrap()
 }
+
+/// Runs `mmnarx ARGS` with its stdout a pipe whose reader is gone (`mmnarx … | true`).
+pub fn run_to_closed_stdout(args: &[&str]) -> Output {
+    let mut child = Command::new(env!("CARGO_BIN_EXE_mmnarx"))
+        .args(args)
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    drop(child.stdout.take());
+    child.wait_with_output().unwrap()
+}
