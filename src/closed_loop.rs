@@ -15,8 +15,7 @@
 //!
 //! So the plant is stepped `N − 1` times and every logged control's response is logged too.
 
-use std::fs::File;
-use std::io::{self, BufWriter, Write};
+use std::io::{self, Write};
 use std::path::Path;
 
 use thiserror::Error;
@@ -24,6 +23,7 @@ use thiserror::Error;
 use crate::control::ControlError;
 use crate::control::anti_windup::Bounds;
 use crate::identify::metrics::{control_energy, max_abs, rmse};
+use crate::output_file::OutputFile;
 use crate::plants::{Plant, PlantError};
 
 /// The control computed at one sample: `u` is what is applied, `u_ff` and `u_fb` its feedforward
@@ -163,8 +163,10 @@ impl LogSink for MemoryLog {
 }
 
 /// A CSV log file with header `k,r,y,u,u_ff,u_fb,<weight names>`; each row is written and flushed
-/// as it comes (values in shortest round-trip `{}` format), so what was logged before a failure is
-/// on disk.
+/// as it comes (values in shortest round-trip `{}` format) into a temporary file beside the
+/// target ([`crate::output_file`]), which takes the target's place when the log is
+/// [`finish`](CsvLog::finish)ed or dropped: what was logged before the loop stopped is kept. A
+/// row that could not be written (a full disk) discards the log, and the target keeps what it held.
 ///
 /// ```
 /// use mmnarx::closed_loop::{Control, CsvLog, LogRow, LogSink};
@@ -172,18 +174,20 @@ impl LogSink for MemoryLog {
 /// let mut log = CsvLog::create(&path, &["w_1", "w_2"]).unwrap();
 /// let c = Control { u: 0.5, u_ff: 0.25, u_fb: 0.25 };
 /// log.record(&LogRow { k: 0, r: 1.0, y: 0.0, control: c, weights: &[0.3, 0.7] }).unwrap();
+/// log.finish().unwrap();
 /// let text = std::fs::read_to_string(&path).unwrap();
 /// assert_eq!(text, "k,r,y,u,u_ff,u_fb,w_1,w_2\n0,1,0,0.5,0.25,0.25,0.3,0.7\n");
 /// # std::fs::remove_file(&path).unwrap();
 /// ```
 #[derive(Debug)]
 pub struct CsvLog {
-    out: BufWriter<File>,
+    /// The file; `None` once finished, or discarded after a failed write.
+    out: Option<OutputFile>,
     n_weights: usize,
 }
 
 impl CsvLog {
-    /// Creates (truncates) the file and writes the header; `weight_names` name the weight columns,
+    /// Starts the log of `path` and writes the header; `weight_names` name the weight columns,
     /// and every row must then carry that many weights.
     ///
     /// ```
@@ -191,7 +195,7 @@ impl CsvLog {
     /// assert!(CsvLog::create("/nonexistent-dir/log.csv", &[]).is_err());
     /// ```
     pub fn create(path: impl AsRef<Path>, weight_names: &[&str]) -> io::Result<Self> {
-        let mut out = BufWriter::new(File::create(path)?);
+        let mut out = OutputFile::create(path.as_ref())?;
         write!(out, "k,r,y,u,u_ff,u_fb")?;
         for name in weight_names {
             write!(out, ",{name}")?;
@@ -199,9 +203,29 @@ impl CsvLog {
         writeln!(out)?;
         out.flush()?;
         Ok(CsvLog {
-            out,
+            out: Some(out),
             n_weights: weight_names.len(),
         })
+    }
+
+    /// Puts the log in place of its target.
+    pub fn finish(mut self) -> io::Result<()> {
+        self.out.take().map_or(Ok(()), OutputFile::commit)
+    }
+
+    /// Writes one row and flushes it.
+    fn write_row(out: &mut OutputFile, row: &LogRow<'_>) -> io::Result<()> {
+        let c = row.control;
+        write!(
+            out,
+            "{},{},{},{},{},{}",
+            row.k, row.r, row.y, c.u, c.u_ff, c.u_fb
+        )?;
+        for w in row.weights {
+            write!(out, ",{w}")?;
+        }
+        writeln!(out)?;
+        out.flush()
     }
 }
 
@@ -218,17 +242,23 @@ impl LogSink for CsvLog {
                 ),
             ));
         }
-        let c = row.control;
-        write!(
-            self.out,
-            "{},{},{},{},{},{}",
-            row.k, row.r, row.y, c.u, c.u_ff, c.u_fb
-        )?;
-        for w in row.weights {
-            write!(self.out, ",{w}")?;
+        let out = self
+            .out
+            .as_mut()
+            .ok_or_else(|| io::Error::other("the log was discarded after a failed write"))?;
+        let written = Self::write_row(out, row);
+        if written.is_err() {
+            self.out = None; // dropped uncommitted: the target keeps what it held
         }
-        writeln!(self.out)?;
-        self.out.flush()
+        written
+    }
+}
+
+impl Drop for CsvLog {
+    fn drop(&mut self) {
+        if let Some(out) = self.out.take() {
+            let _ = out.commit();
+        }
     }
 }
 
@@ -652,6 +682,7 @@ mod tests {
             )
             .is_err()
         );
+        drop(csv); // the log so far takes the target's place
         let text = std::fs::read_to_string(&path).unwrap();
         std::fs::remove_file(&path).unwrap();
         assert_eq!(text.lines().count(), 4, "{text}");
@@ -711,6 +742,7 @@ mod tests {
             &mut csv,
         )
         .unwrap();
+        csv.finish().unwrap();
         let text = std::fs::read_to_string(&path).unwrap();
         std::fs::remove_file(&path).unwrap();
         assert_eq!(
@@ -730,6 +762,7 @@ mod tests {
             &mut csv,
         )
         .unwrap_err();
+        drop(csv);
         std::fs::remove_file(&path).unwrap();
         assert!(matches!(err, ClosedLoopError::Log { step: 0, .. }));
     }

@@ -21,6 +21,7 @@ pub mod control;
 pub mod demo;
 pub mod identify;
 pub mod model_file;
+pub mod output_file;
 pub mod plants;
 pub mod report;
 pub mod schedule;

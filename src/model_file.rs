@@ -109,8 +109,7 @@ struct Envelope {
     body: serde_json::Value,
 }
 
-/// Writes `body` to `path` as JSON (atomically: temporary file, then rename; a symlink is
-/// written through, a device or pipe such as `/dev/null` written to directly).
+/// Writes `body` to `path` as JSON, whole or not at all ([`crate::output_file`]).
 ///
 /// ```
 /// # use mmnarx::identify::{data::Dataset, search::{search, SearchSpec, Validation}};
@@ -140,28 +139,11 @@ pub fn save(path: &Path, body: &ModelBody) -> Result<(), IdentifyError> {
     };
     let text =
         serde_json::to_string_pretty(&envelope).map_err(|e| err(format!("cannot encode: {e}")))?;
-    // through a symlink to its target (the link stays); into a device or a pipe (/dev/null,
-    // /dev/stdout) directly, as a rename would put a regular file in its place
-    let target = std::fs::canonicalize(path).unwrap_or_else(|_| path.to_path_buf());
-    if std::fs::metadata(&target).is_ok_and(|m| !m.is_file() && !m.is_dir()) {
-        return std::fs::write(&target, text + "\n").map_err(|e| err(format!("cannot write: {e}")));
-    }
-    let file_name = target
-        .file_name()
-        .map(|n| n.to_string_lossy().into_owned())
-        .unwrap_or_else(|| "model".into());
-    let tmp = target.with_file_name(format!(".{file_name}.tmp{}", std::process::id()));
-    let write = || -> std::io::Result<()> {
-        let mut f = std::fs::File::create(&tmp)?;
-        f.write_all(text.as_bytes())?;
-        f.write_all(b"\n")?;
-        f.sync_all()?;
-        std::fs::rename(&tmp, &target)
-    };
-    write().map_err(|e| {
-        std::fs::remove_file(&tmp).ok();
-        err(format!("cannot write: {e}"))
+    crate::output_file::write(path, |out| {
+        out.write_all(text.as_bytes())?;
+        out.write_all(b"\n")
     })
+    .map_err(|e| err(format!("cannot write: {e}")))
 }
 
 /// Reads and validates a model file. A missing file, text that is not a model file, an unknown

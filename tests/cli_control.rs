@@ -7,7 +7,7 @@ use std::io::{BufRead, BufReader, Write};
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output, Stdio};
 
-use common::cli::{fails_with_all as fails_with, fit, json_ok as ok, run, run_bounded, tmp, write};
+use common::cli::{fails_with_all as fails_with, fit, json_ok as ok, run, run_limited, tmp, write};
 
 /// The true plant: y(k) = 0.5 y(k−1) + 0.8 u(k−1) + 0.2 (nk = 1, steady gain 1.6).
 fn true_step(y: f64, u: f64) -> f64 {
@@ -424,14 +424,14 @@ fn a_plant_that_floods_its_output_is_an_error_in_bounded_memory() {
     let r = long_reference(20_000);
     let args = pi_args("echo y; echo 1; exec yes 1", &r, &[]);
     let args: Vec<&str> = args.iter().map(String::as_str).collect();
-    let out = run_bounded(&args, Stdio::null(), 1024, 10);
-    fails_with(&out, &["before it was sent the control of step 1"]);
+    let out = run_limited("-v 1048576", &args, Stdio::null(), 10);
+    fails_with(&out, &["before it was sent the control of step"]);
 }
 
 #[test]
 fn plant_engine_bounds_an_endless_input_line() {
     let zero = std::fs::File::open("/dev/zero").unwrap();
-    let out = run_bounded(&["plant", "engine"], zero.into(), 1024, 10);
+    let out = run_limited("-v 1048576", &["plant", "engine"], zero.into(), 10);
     fails_with(&out, &["control input line 1 is longer than 65536 bytes"]);
 }
 

@@ -639,3 +639,81 @@ fn a_closed_stdout_is_not_a_panic() {
     }
     assert!(model.exists() && sim.exists() && reference.exists());
 }
+
+/// An output that is a hard link (or a symlink) to an input is the input: refused, the input
+/// kept (the paths differ, the file is the same).
+#[cfg(unix)]
+#[test]
+fn an_output_linked_to_an_input_is_refused() {
+    let (data, model) = fitted("linked");
+    let text = std::fs::read_to_string(&data).unwrap();
+    let hard = tmp("linked-hard.csv");
+    let soft = tmp("linked-soft.csv");
+    let _ = std::fs::remove_file(&hard);
+    let _ = std::fs::remove_file(&soft);
+    std::fs::hard_link(&data, &hard).unwrap();
+    std::os::unix::fs::symlink(&data, &soft).unwrap();
+    for out in [&hard, &soft] {
+        let args = [
+            "simulate",
+            "--model",
+            s(&model),
+            "--data",
+            s(&data),
+            "--out",
+            s(out),
+        ];
+        fails_with(&run(&args), "is the --data file");
+        assert_eq!(std::fs::read_to_string(&data).unwrap(), text);
+    }
+}
+
+/// Output files are written whole or not at all: killed mid-write (here by the file-size
+/// limit, as a full disk would stop it), `simulate --out` and `generate --force` leave the
+/// files that were there untouched.
+#[cfg(unix)]
+#[test]
+fn an_output_cut_mid_write_leaves_the_old_file() {
+    use common::cli::run_limited;
+    use std::process::Stdio;
+    let (data, model) = fitted("cut");
+    let sim = write("cut-sim.csv", "precious\n");
+    let args = [
+        "simulate",
+        "--model",
+        s(&model),
+        "--data",
+        s(&data),
+        "--out",
+        s(&sim),
+    ];
+    let out = run_limited("-f 8", &args, Stdio::null(), 10);
+    assert!(!out.status.success());
+    assert_eq!(std::fs::read_to_string(&sim).unwrap(), "precious\n");
+    let dir = tmp("cut-gen");
+    std::fs::create_dir_all(&dir).unwrap();
+    let train = dir.join("train.csv");
+    std::fs::write(&train, "precious\n").unwrap();
+    let args = ["generate", "tanks", "--out", s(&dir), "--force"];
+    let out = run_limited("-f 8", &args, Stdio::null(), 10);
+    assert!(!out.status.success());
+    assert_eq!(std::fs::read_to_string(&train).unwrap(), "precious\n");
+}
+
+/// `generate` into a directory that holds its files already refuses, naming them, and writes
+/// nothing; `--force` replaces them.
+#[test]
+fn generate_refuses_to_overwrite_without_force() {
+    let dir = tmp("regenerate");
+    let args = ["generate", "tanks", "--out", s(&dir)];
+    assert!(run(&args).status.success());
+    let meta = dir.join("meta.json");
+    std::fs::write(&meta, "mine").unwrap();
+    fails_with(
+        &run(&args),
+        "already holds train.csv, test.csv, reference.csv, meta.json: pass --force",
+    );
+    assert_eq!(std::fs::read_to_string(&meta).unwrap(), "mine");
+    assert!(run(&[&args[..], &["--force"]].concat()).status.success());
+    assert_ne!(std::fs::read_to_string(&meta).unwrap(), "mine");
+}

@@ -32,6 +32,7 @@ fn pi_tracks_an_external_plant() {
     let mut log = CsvLog::create(&path, &[]).unwrap();
     let summary = run(&mut plant, &mut pi, &[1.0; 60], y, &mut log).unwrap();
     plant.finish().unwrap();
+    log.finish().unwrap();
     let text = std::fs::read_to_string(&path).unwrap();
     std::fs::remove_file(&path).unwrap();
     assert_eq!(text.lines().count(), 61);

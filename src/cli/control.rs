@@ -6,7 +6,9 @@ use std::time::Duration;
 use clap::{Args, ValueEnum};
 use serde_json::json;
 
-use mmnarx::closed_loop::{ControlLaw, CsvLog, LogSink, MemoryLog, PiController, Summary, run};
+use mmnarx::closed_loop::{
+    ClosedLoopError, ControlLaw, CsvLog, LogSink, MemoryLog, PiController, Summary, run,
+};
 use mmnarx::control::anti_windup::Bounds;
 use mmnarx::control::controller::{Controller, Settings, Weighting};
 use mmnarx::control::pid::PidGains;
@@ -361,25 +363,32 @@ pub fn run_cmd(args: ControlArgs) -> anyhow::Result<()> {
         .map(|i| format!("w_{i}"))
         .collect();
     let weight_refs: Vec<&str> = weight_names.iter().map(String::as_str).collect();
+    let cannot_write =
+        |p: &std::path::Path, e| anyhow::anyhow!("{}: cannot write the log: {e}", p.display());
     let mut memory = MemoryLog::default();
-    let mut csv;
-    let sink: &mut dyn LogSink = match &args.out {
-        Some(p) => {
-            csv = CsvLog::create(p, &weight_refs)
-                .map_err(|e| anyhow::anyhow!("{}: cannot write the log: {e}", p.display()))?;
-            &mut csv
-        }
+    let mut csv = match &args.out {
+        Some(p) => Some(CsvLog::create(p, &weight_refs).map_err(|e| cannot_write(p, e))?),
+        None => None,
+    };
+    let sink: &mut dyn LogSink = match csv.as_mut() {
+        Some(log) => log,
         None => &mut memory,
     };
-    // keep the error's chain (the plant's own reason), and say where the partial log is
+    // keep the error's chain (the plant's own reason), and say where the partial log is (a log
+    // that could not be written leaves the file as it was)
     let summary = run(&mut plant, law.as_mut(), &r, output, sink).map_err(|e| match &args.out {
-        Some(p) => anyhow::Error::new(e).context(format!(
-            "the closed loop stopped (the log so far is in {})",
-            p.display()
-        )),
-        None => anyhow::Error::new(e),
+        Some(p) if !matches!(e, ClosedLoopError::Log { .. }) => {
+            anyhow::Error::new(e).context(format!(
+                "the closed loop stopped (the log so far is in {})",
+                p.display()
+            ))
+        }
+        _ => anyhow::Error::new(e),
     })?;
     plant.finish()?;
+    if let (Some(log), Some(p)) = (csv, &args.out) {
+        log.finish().map_err(|e| cannot_write(p, e))?;
+    }
     let source = match (&tuning, &args.tuning) {
         (None, _) => "none",
         (Some(_), Some(_)) => "file",

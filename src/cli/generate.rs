@@ -48,6 +48,10 @@ pub struct GenerateArgs {
     /// Directory for train.csv, test.csv, reference.csv and meta.json (created if missing).
     #[arg(long)]
     out: PathBuf,
+    /// Replace train.csv, test.csv, reference.csv and meta.json if --out already holds them
+    /// (without it, existing files are an error and nothing is written).
+    #[arg(long)]
+    force: bool,
     /// Seed of the excitation and the measurement noise.
     #[arg(long, default_value_t = 1)]
     seed: u64,
@@ -58,6 +62,13 @@ pub struct GenerateArgs {
 
 pub fn run(args: GenerateArgs) -> anyhow::Result<()> {
     let name = args.plant.as_str();
+    let existing = plants::metadata::existing_files(&args.out);
+    anyhow::ensure!(
+        args.force || existing.is_empty(),
+        "--out {} already holds {}: pass --force to replace them",
+        args.out.display(),
+        existing.join(", ")
+    );
     let meta = plants::generate(name, &args.variant, &args.out, args.seed)?;
     if args.json {
         json_line(&json!({ "dir": args.out, "meta": meta }))?;

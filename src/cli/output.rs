@@ -92,14 +92,15 @@ pub fn parse_list(text: &str, what: &str) -> anyhow::Result<Vec<f64>> {
 
 /// Refuses an output path that names one of the command's input files (`inputs`: the option
 /// and its path), which writing would destroy: `fit --data log.csv --out log.csv`. Paths that
-/// do not exist yet cannot be an input; the others are compared as the files they resolve to.
+/// do not exist yet cannot be an input; the others are compared as the files they are (on Unix
+/// by device and inode, so that a hard link or a symlink to an input is the input).
 pub fn ensure_not_an_input(out: &Path, inputs: &[(&str, Option<&Path>)]) -> anyhow::Result<()> {
-    let Ok(target) = std::fs::canonicalize(out) else {
+    let Some(target) = file_identity(out) else {
         return Ok(());
     };
     for (option, path) in inputs {
         if let Some(path) = path
-            && std::fs::canonicalize(path).is_ok_and(|p| p == target)
+            && file_identity(path).is_some_and(|p| p == target)
         {
             anyhow::bail!(
                 "--out {} is the {option} file: writing it would destroy that input (choose another output path)",
@@ -108,4 +109,19 @@ pub fn ensure_not_an_input(out: &Path, inputs: &[(&str, Option<&Path>)]) -> anyh
         }
     }
     Ok(())
+}
+
+/// What tells a file apart from every other, following symlinks: its device and inode (Unix),
+/// else its canonical path; `None` when it does not exist.
+#[cfg(unix)]
+fn file_identity(path: &Path) -> Option<(u64, u64)> {
+    use std::os::unix::fs::MetadataExt;
+    std::fs::metadata(path).ok().map(|m| (m.dev(), m.ino()))
+}
+
+/// What tells a file apart from every other, following symlinks: its device and inode (Unix),
+/// else its canonical path; `None` when it does not exist.
+#[cfg(not(unix))]
+fn file_identity(path: &Path) -> Option<std::path::PathBuf> {
+    std::fs::canonicalize(path).ok()
 }

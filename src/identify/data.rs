@@ -391,15 +391,15 @@ impl Dataset {
         }
     }
 
-    /// Writes the dataset as CSV with a header row (shortest round-trip decimal form).
+    /// Writes the dataset as CSV with a header row (shortest round-trip decimal form), whole or
+    /// not at all ([`crate::output_file`]).
     pub fn write_csv(&self, path: &Path) -> Result<(), DataError> {
-        let werr = |source| DataError::Write {
-            path: path.to_path_buf(),
-            source,
-        };
-        let mut out = std::io::BufWriter::new(File::create(path).map_err(werr)?);
-        self.write_csv_to(&mut out).map_err(werr)?;
-        out.flush().map_err(werr)
+        crate::output_file::write(path, |out| self.write_csv_to(out)).map_err(|source| {
+            DataError::Write {
+                path: path.to_path_buf(),
+                source,
+            }
+        })
     }
 
     /// Writes the dataset as CSV text to any writer.

@@ -2,6 +2,7 @@
 //! `meta.json` (a [`Metadata`]: the columns' roles and units, the control range, the sampling
 //! period, the delay, suggested zones of the schedule column).
 
+use std::io::Write;
 use std::path::{Path, PathBuf};
 
 use serde::{Deserialize, Serialize};
@@ -126,8 +127,29 @@ fn default_variant() -> String {
     "default".to_owned()
 }
 
+/// The files [`write_data_set`] (and so [`crate::plants::generate`]) writes into its directory.
+pub const FILES: [&str; 4] = ["train.csv", "test.csv", "reference.csv", "meta.json"];
+
+/// Which of [`FILES`] exist in `dir` already (writing the data set there would replace them).
+///
+/// ```
+/// use mmnarx::plants::metadata::existing_files;
+/// let dir = std::env::temp_dir().join(format!("mmnarx-doc-existing-{}", std::process::id()));
+/// std::fs::create_dir_all(&dir)?;
+/// std::fs::write(dir.join("meta.json"), "{}")?;
+/// assert_eq!(existing_files(&dir), ["meta.json"]);
+/// # std::fs::remove_dir_all(&dir)?;
+/// # Ok::<(), std::io::Error>(())
+/// ```
+pub fn existing_files(dir: &Path) -> Vec<&'static str> {
+    FILES
+        .into_iter()
+        .filter(|f| std::fs::symlink_metadata(dir.join(f)).is_ok())
+        .collect()
+}
+
 /// Writes `train.csv`, `test.csv`, `reference.csv` (one column `r`, the values of `reference`)
-/// and `meta.json` into `dir`, creating it if missing.
+/// and `meta.json` ([`FILES`]) into `dir`, creating it if missing, each file whole or not at all.
 pub(crate) fn write_data_set(
     dir: &Path,
     train: &Dataset,
@@ -140,11 +162,14 @@ pub(crate) fn write_data_set(
         move |source| WriteError::Io { path, source }
     };
     std::fs::create_dir_all(dir).map_err(io(dir))?;
-    train.write_csv(&dir.join("train.csv"))?;
-    test.write_csv(&dir.join("test.csv"))?;
+    let [train_csv, test_csv, reference_csv, meta_json] = FILES;
+    train.write_csv(&dir.join(train_csv))?;
+    test.write_csv(&dir.join(test_csv))?;
     Dataset::new("reference", vec!["r".into()], vec![reference])?
-        .write_csv(&dir.join("reference.csv"))?;
-    let meta_path = dir.join("meta.json");
-    std::fs::write(&meta_path, serde_json::to_string_pretty(meta)?).map_err(io(&meta_path))?;
+        .write_csv(&dir.join(reference_csv))?;
+    let meta_path = dir.join(meta_json);
+    let text = serde_json::to_string_pretty(meta)?;
+    crate::output_file::write(&meta_path, |out| out.write_all(text.as_bytes()))
+        .map_err(io(&meta_path))?;
     Ok(())
 }

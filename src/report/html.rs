@@ -7,6 +7,7 @@
 
 use std::collections::HashSet;
 use std::fmt::Write as _;
+use std::io::Write as _;
 use std::path::{Path, PathBuf};
 
 use super::ReportError;
@@ -262,11 +263,14 @@ impl Report {
             std::fs::create_dir_all(&figures).map_err(io(&figures))?;
             for (svg, stem) in self.figures() {
                 let path = figures.join(format!("{stem}.svg"));
-                std::fs::write(&path, svg).map_err(io(&path))?;
+                crate::output_file::write(&path, |out| out.write_all(svg.as_bytes()))
+                    .map_err(io(&path))?;
             }
         }
         let page = dir.join("report.html");
-        std::fs::write(&page, self.to_html()).map_err(io(&page))?;
+        let html = self.to_html();
+        crate::output_file::write(&page, |out| out.write_all(html.as_bytes()))
+            .map_err(io(&page))?;
         Ok(page)
     }
 

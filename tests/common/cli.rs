@@ -58,23 +58,16 @@ pub fn fails_with(out: &Output, needle: &str) {
     fails_with_all(out, &[needle]);
 }
 
-/// Runs `mmnarx ARGS` with its address space limited to `megabytes` (`ulimit -v`), `stdin` as
-/// its input and its stdout discarded, killing it if it runs longer than `seconds`: the guard of
-/// the tests whose failure on a broken build is a hang or memory without bound.
-pub fn run_bounded(
-    args: &[&str],
-    stdin: std::process::Stdio,
-    megabytes: u64,
-    seconds: u64,
-) -> Output {
+/// Runs `mmnarx ARGS` under the shell's `ulimit LIMIT` (`-v KB`: address space, `-f BLOCKS`:
+/// file size), `stdin` as its input and its stdout discarded, killing it if it runs longer than
+/// `seconds`: the guard of the tests whose failure on a broken build is a hang or memory
+/// without bound.
+pub fn run_limited(limit: &str, args: &[&str], stdin: std::process::Stdio, seconds: u64) -> Output {
     use std::process::Stdio;
     use std::time::{Duration, Instant};
     let mut child = Command::new("sh")
         .arg("-c")
-        .arg(format!(
-            "ulimit -v {}; exec \"$0\" \"$@\"",
-            megabytes * 1024
-        ))
+        .arg(format!("ulimit {limit}; exec \"$0\" \"$@\""))
         .arg(env!("CARGO_BIN_EXE_mmnarx"))
         .args(args)
         .stdin(stdin)
