@@ -208,7 +208,9 @@ impl Dataset {
         Ok(data)
     }
 
-    /// Parses CSV text from any reader; `path` is used in error messages only.
+    /// Parses CSV text from any reader; `path` is used in error messages only. Lines end with
+    /// `\n`, `\r\n` or a bare `\r` (line numbers count each as one); only the selected columns
+    /// must be UTF-8 numbers.
     pub fn from_csv_reader<R: Read>(
         reader: R,
         path: &Path,
@@ -219,24 +221,30 @@ impl Dataset {
             .has_headers(false)
             .flexible(true)
             .trim(csv::Trim::All)
-            .from_reader(reader);
-        let mut records = rdr.records();
-        let csv_err = |e: csv::Error| match e.kind() {
+            .from_reader(LineCounter::new(reader));
+        let csv_err = |e: csv::Error, lines: &mut LineCounter<R>| match e.kind() {
             csv::ErrorKind::Io(io) => DataError::Io {
                 path: path_buf.clone(),
                 source: std::io::Error::new(io.kind(), io.to_string()),
             },
             _ => DataError::Csv {
                 path: path_buf.clone(),
-                line: e.position().map_or(0, csv::Position::line),
+                line: e.position().map_or(0, |p| lines.line_at(p.byte())),
                 message: e.to_string(),
             },
         };
-        let header = match records.next() {
-            None => return Err(DataError::Empty { path: path_buf }),
-            Some(r) => r.map_err(csv_err)?,
+        let mut record = csv::ByteRecord::new();
+        let read = |rdr: &mut csv::Reader<LineCounter<R>>, record: &mut csv::ByteRecord| {
+            rdr.read_byte_record(record)
+                .map_err(|e| csv_err(e, rdr.get_mut()))
         };
-        let header: Vec<String> = header.iter().map(str::to_owned).collect();
+        if !read(&mut rdr, &mut record)? {
+            return Err(DataError::Empty { path: path_buf });
+        }
+        let header: Vec<String> = record
+            .iter()
+            .map(|h| String::from_utf8_lossy(h).into_owned())
+            .collect();
         if header.iter().all(String::is_empty) {
             return Err(DataError::Empty { path: path_buf });
         }
@@ -265,10 +273,11 @@ impl Dataset {
                 .collect::<Result<_, _>>()?,
         };
         let mut data: Vec<Vec<f64>> = vec![Vec::new(); wanted.len()];
-        for record in records {
-            let record = record.map_err(csv_err)?;
-            let line = record.position().map_or(0, csv::Position::line);
-            if record.len() == 1 && record.get(0) == Some("") {
+        while read(&mut rdr, &mut record)? {
+            let line = record
+                .position()
+                .map_or(0, |p| rdr.get_mut().line_at(p.byte()));
+            if record.len() == 1 && record.get(0) == Some(b"") {
                 continue; // a blank line
             }
             if record.len() != header.len() {
@@ -280,19 +289,27 @@ impl Dataset {
                 });
             }
             for (out, &c) in data.iter_mut().zip(&wanted) {
-                let cell = record.get(c).unwrap_or("");
-                let v: f64 = cell.parse().map_err(|_| DataError::NotNumeric {
-                    path: path_buf.clone(),
-                    line,
-                    column: header[c].clone(),
-                    value: cell.to_owned(),
-                })?;
+                let cell = record.get(c).unwrap_or(b"");
+                let bad = |cell: &[u8]| (path_buf.clone(), header[c].clone(), excerpt_bytes(cell));
+                let v: f64 = std::str::from_utf8(cell)
+                    .ok()
+                    .and_then(|text| text.parse().ok())
+                    .ok_or_else(|| {
+                        let (path, column, value) = bad(cell);
+                        DataError::NotNumeric {
+                            path,
+                            line,
+                            column,
+                            value,
+                        }
+                    })?;
                 if !v.is_finite() {
+                    let (path, column, value) = bad(cell);
                     return Err(DataError::NonFinite {
-                        path: path_buf,
+                        path,
                         line,
-                        column: header[c].clone(),
-                        value: cell.to_owned(),
+                        column,
+                        value,
                     });
                 }
                 out.push(v);
@@ -418,6 +435,69 @@ impl Dataset {
     }
 }
 
+/// A cell for an error message: its text (invalid UTF-8 shown as `\u{FFFD}`), cut to
+/// [`crate::text::EXCERPT_CHARS`] characters.
+fn excerpt_bytes(cell: &[u8]) -> String {
+    let head = &cell[..cell.len().min(4 * crate::text::EXCERPT_CHARS + 4)];
+    let text = crate::text::excerpt(&String::from_utf8_lossy(head));
+    if cell.len() > head.len() && !text.ends_with('…') {
+        text + "…"
+    } else {
+        text
+    }
+}
+
+/// A reader that remembers where lines end in what it has handed on, for the line number of a
+/// byte position (the CSV reader's positions count bytes): `\n`, `\r\n` and a bare `\r` each
+/// end one line. Positions must be asked in increasing order; it holds only the line ends the
+/// CSV reader has read ahead of the last one asked.
+struct LineCounter<R> {
+    inner: R,
+    /// Bytes handed on so far.
+    offset: u64,
+    /// Whether the last byte handed on was `\r` (a `\n` after it ends no further line).
+    after_cr: bool,
+    /// Offsets just past each line end not yet counted.
+    ends: std::collections::VecDeque<u64>,
+    /// Line ends at or before the last position asked.
+    counted: u64,
+}
+
+impl<R> LineCounter<R> {
+    fn new(inner: R) -> Self {
+        LineCounter {
+            inner,
+            offset: 0,
+            after_cr: false,
+            ends: std::collections::VecDeque::new(),
+            counted: 0,
+        }
+    }
+
+    /// The line (from 1) that byte `position` is on.
+    fn line_at(&mut self, position: u64) -> u64 {
+        while self.ends.front().is_some_and(|&end| end <= position) {
+            self.ends.pop_front();
+            self.counted += 1;
+        }
+        self.counted + 1
+    }
+}
+
+impl<R: Read> Read for LineCounter<R> {
+    fn read(&mut self, buf: &mut [u8]) -> std::io::Result<usize> {
+        let n = self.inner.read(buf)?;
+        for &b in buf.iter().take(n) {
+            self.offset += 1;
+            if b == b'\r' || (b == b'\n' && !self.after_cr) {
+                self.ends.push_back(self.offset);
+            }
+            self.after_cr = b == b'\r';
+        }
+        Ok(n)
+    }
+}
+
 /// Splits `NAME@D` into `(NAME, D)`; `None` for a plain name; an error for a bad delay.
 pub fn split_delayed(name: &str) -> Result<Option<(&str, usize)>, DataError> {
     let Some((base, d)) = name.rsplit_once('@') else {
@@ -494,6 +574,41 @@ mod tests {
         assert_eq!(e, "log.csv:3: column 'u': NaN is not a finite number");
         let e = parse("u,y\n1,2\n1,2\n2,inf\n").unwrap_err().to_string();
         assert_eq!(e, "log.csv:4: column 'y': inf is not a finite number");
+    }
+
+    #[test]
+    fn line_numbers_count_crlf_and_bare_cr_endings() {
+        for end in ["\n", "\r\n", "\r"] {
+            let text = ["u,y", "1,2", "", "3,4", "5,abc", ""].join(end);
+            let e = parse(&text).unwrap_err().to_string();
+            assert_eq!(e, "log.csv:5: column 'y': 'abc' is not a number", "{end:?}");
+            let text = ["u,y", "1,2", "3"].join(end);
+            let e = parse(&text).unwrap_err().to_string();
+            assert_eq!(e, "log.csv:3: 1 fields, but the header has 2", "{end:?}");
+        }
+        // a quoted field spanning lines counts its lines, as an editor does
+        let e = parse("u,y\n\"1\n\",2\n3,x\n").unwrap_err().to_string();
+        assert!(e.starts_with("log.csv:4:"), "{e}");
+    }
+
+    #[test]
+    fn a_huge_cell_is_cut_in_the_message() {
+        let cell = "9".repeat(1_000_000) + "x";
+        let e = parse(&format!("u,y\n1,{cell}\n")).unwrap_err().to_string();
+        assert!(e.len() < 200, "{} bytes", e.len());
+        assert!(e.contains(&format!("'{}…'", "9".repeat(80))), "{e}");
+    }
+
+    #[test]
+    fn invalid_utf8_matters_only_in_a_used_column() {
+        let bytes = b"note,u,y\n\xff\xfe,1,2\nok,3,4\n";
+        let d =
+            Dataset::from_csv_reader(&bytes[..], Path::new("log.csv"), Some(&["u", "y"])).unwrap();
+        assert_eq!(d.column("y").unwrap(), &[2.0, 4.0]);
+        let e = Dataset::from_csv_reader(&b"u,y\n1,2\xff\n"[..], Path::new("log.csv"), None)
+            .unwrap_err()
+            .to_string();
+        assert_eq!(e, "log.csv:2: column 'y': '2\u{FFFD}' is not a number");
     }
 
     #[test]
