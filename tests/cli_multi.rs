@@ -342,3 +342,34 @@ fn output_error_fits_single_and_multiple_models() {
     let ls = with(&[]);
     assert!(polished["J"].as_f64().unwrap() < ls["J"].as_f64().unwrap());
 }
+
+/// A fold count too large to size (2 × folds overflows) is refused at once: the size check of
+/// blocked cross-validation used to wrap around and start 2^63 folds.
+#[test]
+fn a_huge_cv_fold_count_is_refused_not_a_hang() {
+    use common::cli::run_limited;
+    let d = data();
+    let m = tmp("huge-cv.json");
+    let (d, m) = (d.to_str().unwrap(), m.to_str().unwrap());
+    for (extra, needle) in [
+        (
+            &["--output-error", "--cv", "9223372036854775808"][..],
+            "blocked cross-validation needs at least 2 folds",
+        ),
+        (
+            &[
+                "--schedule",
+                "u",
+                "--zones=-0.4,0.4",
+                "--cv",
+                "18446744073709551615",
+            ][..],
+            "needs at least 18446744073709551615",
+        ),
+    ] {
+        let mut args = base(d, m);
+        args.extend(extra);
+        let out = run_limited("-v unlimited", &args, std::process::Stdio::null(), 30);
+        fails_with(&out, needle);
+    }
+}

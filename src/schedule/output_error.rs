@@ -272,7 +272,8 @@ pub fn cross_validate(
     let cols = problem.columns(data)?;
     let n = data.len();
     let lag = problem.lag;
-    if folds < 2 || n < lag + 2 * folds {
+    let needed = folds.checked_mul(2).and_then(|rows| rows.checked_add(lag));
+    if folds < 2 || needed.is_none_or(|needed| n < needed) {
         return Err(search_error(format!(
             "blocked cross-validation needs at least 2 folds of 2 rows after the first {lag} (got {folds} folds of {n} rows)"
         )));

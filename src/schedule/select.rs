@@ -87,7 +87,7 @@ pub fn rolling_origin(
     if block == 0 {
         return Err(IdentifyError::TooFewSamples {
             what: format!("{} held-out windows after the first {start} rows", cv.folds),
-            needed: start + cv.folds,
+            needed: start.saturating_add(cv.folds),
             available: n,
         }
         .into());
