@@ -20,6 +20,7 @@ pub mod closed_loop;
 pub mod control;
 pub mod demo;
 pub mod identify;
+pub mod json_float;
 pub mod model_file;
 pub mod output_file;
 pub mod plants;

@@ -717,3 +717,46 @@ fn generate_refuses_to_overwrite_without_force() {
     assert!(run(&[&args[..], &["--force"]].concat()).status.success());
     assert_ne!(std::fs::read_to_string(&meta).unwrap(), "mine");
 }
+
+/// Huge and tiny values in messages print in short `{:e}` form, not as 300 digits.
+#[test]
+fn huge_numbers_in_messages_are_short() {
+    let data = synthetic_csv("huge-numbers.csv");
+    let model = tmp("huge-numbers.json");
+    let out = fit(
+        &data,
+        &model,
+        &["--schedule", "u", "--zones", "1e300,1e299"],
+    );
+    fails_with(&out, "Z_2 = 1e299 comes after Z_1 = 1e300");
+    let args = [
+        "control",
+        "--controller",
+        "pi",
+        "--pi",
+        "1,1",
+        "--plant-cmd",
+        "true",
+        "--reference",
+        s(&data),
+        "--u-min",
+        "1e300",
+        "--u-max=-1e-300",
+    ];
+    fails_with(&run(&args), "invalid control bounds [1e300, -1e-300]");
+}
+
+/// A value the text prints as `inf` is the string "inf" in the JSON line, not `null`.
+#[test]
+fn non_finite_numbers_in_json_are_strings() {
+    let (_, model) = fitted("json-inf");
+    let constant = write(
+        "json-inf-constant.csv",
+        &format!("u,y\n{}", "0,1\n".repeat(50)),
+    );
+    let args = ["simulate", "--model", s(&model), "--data", s(&constant)];
+    let text = run(&args);
+    assert!(String::from_utf8_lossy(&text.stdout).contains("NRMSE = inf"));
+    let v = json_ok(&run(&[&args[..], &["--json"]].concat()));
+    assert_eq!(v["nrmse"], "inf");
+}

@@ -223,7 +223,7 @@ fn bad_multiple_inputs_are_one_line_errors() {
         (&["--schedule", "nope", "--zones", "0"], "nope"),
         (
             &["--schedule", "u", "--zones=-0.4,0.999", "--local", "hard"],
-            "mode 2",
+            "mode 3 (u ≥ 0.999) has 0.0 effective",
         ),
         (&["--schedule", "u", "--zones", "auto:x"], "auto:K"),
         (

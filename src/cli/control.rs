@@ -12,6 +12,7 @@ use mmnarx::closed_loop::{
 use mmnarx::control::anti_windup::Bounds;
 use mmnarx::control::controller::{Controller, Settings, Weighting};
 use mmnarx::control::pid::PidGains;
+use mmnarx::json_float::value as num;
 use mmnarx::model_file;
 use mmnarx::plants::Plant;
 use mmnarx::plants::protocol::{DEFAULT_TIMEOUT, ProcessPlant, end_plants_on_signals};
@@ -268,8 +269,9 @@ pub fn report(
     if json {
         json_line(&json!({
             "tuning": tuning,
-            "J": summary.j, "e_max": summary.e_max, "J_u": summary.j_u, "steps": summary.steps,
-            "u_min_seen": summary.u_min_seen, "u_max_seen": summary.u_max_seen,
+            "J": num(summary.j), "e_max": num(summary.e_max), "J_u": num(summary.j_u),
+            "steps": summary.steps,
+            "u_min_seen": num(summary.u_min_seen), "u_max_seen": num(summary.u_max_seen),
             "nonfinite_measurements": summary.nonfinite_measurements.max(nonfinite),
         }))
     } else {

@@ -18,6 +18,8 @@ use mmnarx::schedule::select::{RollingOrigin, rolling_origin};
 use mmnarx::schedule::split::SPLIT_CANDIDATES;
 
 use super::output::say;
+use mmnarx::json_float::value as num;
+
 use super::output::{self, LateProgress, json_line, parse_list};
 
 /// Simulation or prediction errors.
@@ -392,7 +394,7 @@ pub fn run(args: FitArgs) -> anyhow::Result<()> {
             "search": if greedy.is_some() { "greedy" } else { "exhaustive" },
             "n": s.n, "p": s.p, "nk": s.nk, "l": s.l, "intercept": s.intercept,
             "terms": terms, "theta": model.theta,
-            "kappa": ix.kappa, "J": ix.j, "e_m": ix.e_m, "eta": model.eta(),
+            "kappa": num(ix.kappa), "J": num(ix.j), "e_m": num(ix.e_m), "eta": num(model.eta()),
             "error": ix.error, "scored_samples": ix.samples,
             "candidates": result.leaderboard.len(), "refitted": result.refitted,
             "seconds": seconds, "model": args.out,
@@ -551,7 +553,8 @@ fn run_multi(
             json!({
                 "range": r.description, "samples": r.samples,
                 "n": s.n, "p": s.p, "nk": s.nk, "l": s.l, "terms": m.term_names(),
-                "kappa": m.indices.kappa, "J": m.indices.j, "e_m": m.indices.e_m, "eta": m.eta(),
+                "kappa": num(m.indices.kappa), "J": num(m.indices.j), "e_m": num(m.indices.e_m),
+                "eta": num(m.eta()),
             })
         })
         .collect();
@@ -574,9 +577,9 @@ fn run_multi(
                 })
             }),
             "modes": modes, "zones": result.boundaries, "buffers": result.buffers,
-            "J": result.j, "e_m": result.e_m, "scored_samples": result.samples,
+            "J": num(result.j), "e_m": num(result.e_m), "scored_samples": result.samples,
             "refitted": result.refitted, "seconds": seconds, "model": args.out,
-            "cv_J": cv.map(|c| c.j), "cv_e_m": cv.map(|c| c.e_m),
+            "cv_J": cv.map(|c| num(c.j)), "cv_e_m": cv.map(|c| num(c.e_m)),
             "cv_samples": cv.map(|c| c.samples),
         }))?;
         return Ok(());

@@ -9,8 +9,10 @@ use serde_json::json;
 use mmnarx::identify::data::Dataset;
 use mmnarx::identify::metrics;
 use mmnarx::identify::model::{ErrorKind, LocalModel};
+use mmnarx::json_float::value as num;
 use mmnarx::model_file;
 use mmnarx::schedule::mixing::{Adapt, Switching};
+use mmnarx::text::Short;
 
 use super::output::say;
 use super::output::{self, json_line};
@@ -76,8 +78,12 @@ fn range_warnings(model: &LocalModel, columns: &[&[f64]]) -> Vec<String> {
             let tol = 1e-9 * (r.max - r.min).abs().max(1.0);
             (lo < r.min - tol || hi > r.max + tol).then(|| {
                 format!(
-                    "warning: '{}' spans [{lo}, {hi}] but the model was trained on [{}, {}]: the model extrapolates",
-                    s.name, r.min, r.max
+                    "warning: '{}' spans [{}, {}] but the model was trained on [{}, {}]: the model extrapolates",
+                    s.name,
+                    Short(lo),
+                    Short(hi),
+                    Short(r.min),
+                    Short(r.max)
                 )
             })
         })
@@ -176,7 +182,8 @@ pub fn run(args: SimArgs, kind: ErrorKind) -> anyhow::Result<()> {
     };
     if args.json {
         json_line(&json!({
-            "rmse": rmse, "max_abs_error": max_abs, "nrmse": nrmse, "samples": errors.len(),
+            "rmse": num(rmse), "max_abs_error": num(max_abs), "nrmse": num(nrmse),
+            "samples": errors.len(),
             "skip": start, "error": kind,
         }))?;
     } else {

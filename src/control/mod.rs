@@ -24,13 +24,17 @@ pub mod feedforward;
 pub mod pid;
 pub mod poles;
 
+use crate::text::Short;
 use thiserror::Error;
 
 /// Why a controller piece could not be built from the given settings.
 #[derive(Debug, Clone, PartialEq, Error)]
 pub enum ControlError {
     /// A desired error pole is not strictly inside the unit circle (or is not finite).
-    #[error("error pole {index} has modulus {modulus}: discrete-time error poles need |p| < 1")]
+    #[error(
+        "error pole {index} has modulus {}: discrete-time error poles need |p| < 1",
+        Short(*.modulus)
+    )]
     UnstablePole {
         /// Position of the pole in the list given.
         index: usize,
@@ -41,7 +45,11 @@ pub enum ControlError {
     #[error("at least one error pole is needed (give 0 for dead-beat error dynamics)")]
     NoPoles,
     /// A control bound is not finite or the bounds are not ordered `u_min < u_max`.
-    #[error("invalid control bounds [{u_min}, {u_max}]: need finite u_min < u_max")]
+    #[error(
+        "invalid control bounds [{}, {}]: need finite u_min < u_max",
+        Short(*.u_min),
+        Short(*.u_max)
+    )]
     InvalidBounds {
         /// The lower bound given.
         u_min: f64,
@@ -49,7 +57,7 @@ pub enum ControlError {
         u_max: f64,
     },
     /// A setting is out of its admissible range.
-    #[error("invalid {name} = {value}: {requirement}")]
+    #[error("invalid {name} = {}: {requirement}", Short(*.value))]
     InvalidParameter {
         /// Which setting.
         name: &'static str,

@@ -25,13 +25,16 @@ pub enum ErrorKind {
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, Default)]
 pub struct Indices {
     /// `J`, RMSE (5).
-    #[serde(rename = "J")]
+    #[serde(rename = "J", with = "crate::json_float")]
     pub j: f64,
     /// `e_m`, maximum absolute error (5).
+    #[serde(with = "crate::json_float")]
     pub e_m: f64,
     /// Stability margin η.
+    #[serde(with = "crate::json_float")]
     pub eta: f64,
     /// κ (5).
+    #[serde(with = "crate::json_float")]
     pub kappa: f64,
     /// Simulation or prediction errors.
     pub error: ErrorKind,

@@ -93,7 +93,7 @@ const SPEED: usize = 3;
 #[derive(Debug, Error)]
 pub enum EngineError {
     /// A configuration parameter is out of its admissible range.
-    #[error("engine parameter {name} = {value}: must be {requirement}")]
+    #[error("engine parameter {name} = {}: must be {requirement}", crate::text::Short(*.value))]
     Parameter {
         /// The [`EngineConfig`] field.
         name: &'static str,

@@ -114,7 +114,7 @@ pub const TEST_VALVE: [(f64, f64); 18] = [
 #[derive(Debug, Error)]
 pub enum TanksError {
     /// A configuration parameter is out of its admissible range.
-    #[error("tanks parameter {name} = {value}: must be {requirement}")]
+    #[error("tanks parameter {name} = {}: must be {requirement}", crate::text::Short(*.value))]
     Parameter {
         /// The [`TanksConfig`] field.
         name: &'static str,

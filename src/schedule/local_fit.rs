@@ -135,10 +135,11 @@ pub enum MultiFitError {
     },
     /// A mode has too little data.
     #[error(
-        "mode {mode} ({description}) has {samples:.1} effective fitting samples, but its largest candidate has {params} parameters and needs at least {needed}: use fewer zones, move the boundaries, or widen the buffer"
+        "mode {} ({description}) has {samples:.1} effective fitting samples, but its largest candidate has {params} parameters and needs at least {needed}: use fewer zones, move the boundaries, or widen the buffer",
+        .mode + 1
     )]
     TooFewSamples {
-        /// The mode (0-based).
+        /// The mode's index (from 0; messages number modes from 1).
         mode: usize,
         /// Its cell, e.g. `y in [4, 6]`.
         description: String,
@@ -170,9 +171,9 @@ pub enum MultiFitError {
         reason: PartitionError,
     },
     /// No candidate of a mode could be scored.
-    #[error("mode {mode} ({description}): {reason}")]
+    #[error("mode {} ({description}): {reason}", .mode + 1)]
     Mode {
-        /// The mode.
+        /// The mode's index (from 0; messages number modes from 1).
         mode: usize,
         /// Its cell.
         description: String,

@@ -33,12 +33,13 @@ pub enum MixingError {
     },
     /// A local model reads other signals than the first one.
     #[error(
-        "local model {mode} reads the signals [{found}] but model 0 reads [{expected}]: all modes must share one signal list"
+        "local model {} reads the signals [{found}] but model 1 reads [{expected}]: all modes must share one signal list",
+        .mode + 1
     )]
     SignalsDiffer {
-        /// The offending mode.
+        /// The offending mode's index (from 0; messages number modes from 1).
         mode: usize,
-        /// Signal names of mode 0.
+        /// Signal names of the first mode.
         expected: String,
         /// Signal names of the mode.
         found: String,
@@ -58,9 +59,9 @@ pub enum MixingError {
         columns: String,
     },
     /// A local model is internally inconsistent.
-    #[error("local model {mode}: {message}")]
+    #[error("local model {}: {message}", .mode + 1)]
     InvalidMode {
-        /// The mode.
+        /// The mode's index (from 0; messages number modes from 1).
         mode: usize,
         /// What is wrong with it.
         message: String,

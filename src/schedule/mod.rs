@@ -18,7 +18,8 @@
 //!   global model;
 //! * [`select`]: settings scored by rolling-origin free-run validation on the training record.
 //!
-//! Zones and modes are numbered from 0: the paper's mode `m` is index `m − 1`.
+//! Zones and modes are indexed from 0: the paper's mode `m` is index `m − 1`; messages number
+//! them from 1, as the paper and the fit summary do.
 
 pub mod auto;
 pub mod hysteresis;

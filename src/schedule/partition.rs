@@ -2,9 +2,12 @@
 //!
 //! An [`Axis`] splits one scheduling variable by boundaries `Z_1 < … < Z_{Nz−1}` into `Nz` zones;
 //! a [`Partition`] is the grid of one or more axes (Remark 3 of the paper), whose cells are the
-//! modes. Zones and modes are numbered from 0 here: the paper's mode `m` is index `m − 1`.
+//! modes. Zones and modes are indexed from 0 here: the paper's mode `m` is index `m − 1`; messages
+//! number them from 1, as the paper and the fit summary do.
 
 use serde::{Deserialize, Serialize};
+
+use crate::text::Short;
 use thiserror::Error;
 
 /// Everything that can be wrong with a partition or with the values passed to it.
@@ -19,7 +22,10 @@ pub enum PartitionError {
         column: String,
     },
     /// A boundary is NaN or infinite.
-    #[error("boundary Z_{index} of '{column}' is {value}: boundaries must be finite numbers")]
+    #[error(
+        "boundary Z_{index} of '{column}' is {}: boundaries must be finite numbers",
+        Short(*.value)
+    )]
     NonFiniteBoundary {
         /// The scheduling variable.
         column: String,
@@ -30,8 +36,10 @@ pub enum PartitionError {
     },
     /// A boundary is smaller than the one before it.
     #[error(
-        "boundaries of '{column}' must increase: Z_{index} = {value} comes after Z_{} = {previous}",
-        index - 1
+        "boundaries of '{column}' must increase: Z_{index} = {} comes after Z_{} = {}",
+        Short(*.value),
+        index - 1,
+        Short(*.previous)
     )]
     Unsorted {
         /// The scheduling variable.
@@ -44,7 +52,11 @@ pub enum PartitionError {
         value: f64,
     },
     /// Two consecutive boundaries are equal, which would make an empty zone.
-    #[error("boundary {value} of '{column}' is given twice (Z_{} and Z_{index})", index - 1)]
+    #[error(
+        "boundary {} of '{column}' is given twice (Z_{} and Z_{index})",
+        Short(*.value),
+        index - 1
+    )]
     Duplicate {
         /// The scheduling variable.
         column: String,
@@ -54,7 +66,7 @@ pub enum PartitionError {
         value: f64,
     },
     /// The buffer `Δ_Z` is zero, negative or not finite.
-    #[error("buffer {buffer} of '{column}' must be a positive finite number")]
+    #[error("buffer {} of '{column}' must be a positive finite number", Short(*.buffer))]
     InvalidBuffer {
         /// The scheduling variable.
         column: String,
@@ -63,7 +75,11 @@ pub enum PartitionError {
     },
     /// The buffer is not below the width of the narrowest interior zone.
     #[error(
-        "buffer {buffer} of '{column}' is not below the narrowest zone width {width} (zone [{lo}, {hi}])"
+        "buffer {} of '{column}' is not below the narrowest zone width {} (zone [{}, {}])",
+        Short(*.buffer),
+        Short(*.width),
+        Short(*.lo),
+        Short(*.hi)
     )]
     BufferTooWide {
         /// The scheduling variable.
@@ -109,15 +125,21 @@ pub enum PartitionError {
         column: String,
     },
     /// A mode index beyond the last mode.
-    #[error("mode {mode} does not exist: there are {modes} modes, numbered from 0")]
+    #[error(
+        "mode {} does not exist: there are {modes} modes, numbered from 1",
+        .mode.saturating_add(1)
+    )]
     ModeOutOfRange {
-        /// The index asked for.
+        /// The index asked for (from 0; messages number modes from 1).
         mode: usize,
         /// Number of modes.
         modes: usize,
     },
     /// A zone index beyond the last zone of its axis.
-    #[error("zone {zone} of '{column}' does not exist: it has {zones} zones, numbered from 0")]
+    #[error(
+        "zone {} of '{column}' does not exist: it has {zones} zones, numbered from 1",
+        .zone.saturating_add(1)
+    )]
     ZoneOutOfRange {
         /// The scheduling variable.
         column: String,
@@ -998,7 +1020,7 @@ mod tests {
         assert_eq!(axis.zone_range(3).unwrap(), (120.0, f64::INFINITY));
         assert_eq!(
             axis.zone_range(4).unwrap_err().to_string(),
-            "zone 4 of 'torque' does not exist: it has 4 zones, numbered from 0"
+            "zone 5 of 'torque' does not exist: it has 4 zones, numbered from 1"
         );
         assert_eq!(
             axis.zone_of(f64::NAN).unwrap_err().to_string(),
@@ -1082,7 +1104,7 @@ mod tests {
         assert!(p.mode_index(&[0, 0]).is_err());
         assert_eq!(
             p.describe(4).unwrap_err().to_string(),
-            "mode 4 does not exist: there are 4 modes, numbered from 0"
+            "mode 5 does not exist: there are 4 modes, numbered from 1"
         );
     }
 

@@ -37,9 +37,13 @@ pub enum ReweightError {
         found: usize,
     },
     /// A salience passed in is negative or not finite.
-    #[error("salience {value} of mode {mode} must be a finite number ≥ 0")]
+    #[error(
+        "salience {} of mode {} must be a finite number ≥ 0",
+        crate::text::Short(*.value),
+        .mode + 1
+    )]
     InvalidSalience {
-        /// 0-based mode.
+        /// The mode's index (from 0; messages number modes from 1).
         mode: usize,
         /// The offending salience.
         value: f64,
@@ -388,7 +392,7 @@ mod tests {
         assert!(r.apply(&[0.5, 0.5], &mut [0.0; 3]).is_err());
         assert_eq!(
             r.apply(&[-0.5, 1.5], &mut w).unwrap_err().to_string(),
-            "salience -0.5 of mode 0 must be a finite number ≥ 0"
+            "salience -0.5 of mode 1 must be a finite number ≥ 0"
         );
     }
 
