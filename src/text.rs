@@ -6,7 +6,8 @@ use std::fmt;
 /// The longest excerpt of a value that a message quotes, in characters.
 pub const EXCERPT_CHARS: usize = 80;
 
-/// `text` cut to [`EXCERPT_CHARS`] characters, with `…` when something was cut.
+/// `text` cut to [`EXCERPT_CHARS`] characters, with `…` when something was cut, and control
+/// characters escaped (`\n`, `\u{7f}`), so that the message stays one line.
 ///
 /// ```
 /// use mmnarx::text::excerpt;
@@ -14,9 +15,17 @@ pub const EXCERPT_CHARS: usize = 80;
 /// let long = "x".repeat(1000);
 /// assert_eq!(excerpt(&long).chars().count(), 81);
 /// assert!(excerpt(&long).ends_with('…'));
+/// assert_eq!(excerpt("a\nb"), "a\\nb");
 /// ```
 pub fn excerpt(text: &str) -> String {
-    let mut out: String = text.chars().take(EXCERPT_CHARS).collect();
+    let mut out = String::new();
+    for c in text.chars().take(EXCERPT_CHARS) {
+        if c.is_control() {
+            out.extend(c.escape_default());
+        } else {
+            out.push(c);
+        }
+    }
     if text.chars().nth(EXCERPT_CHARS).is_some() {
         out.push('…');
     }

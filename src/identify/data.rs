@@ -252,7 +252,7 @@ impl Dataset {
             if header[..i].contains(h) {
                 return Err(DataError::DuplicateColumn {
                     path: path_buf,
-                    name: h.clone(),
+                    name: crate::text::excerpt(h),
                 });
             }
         }
@@ -267,7 +267,7 @@ impl Dataset {
                         .ok_or_else(|| DataError::MissingColumn {
                             source_name: path.display().to_string(),
                             name: (*n).to_owned(),
-                            present: header.join(", "),
+                            present: excerpts(&header),
                         })
                 })
                 .collect::<Result<_, _>>()?,
@@ -290,7 +290,10 @@ impl Dataset {
             }
             for (out, &c) in data.iter_mut().zip(&wanted) {
                 let cell = record.get(c).unwrap_or(b"");
-                let bad = |cell: &[u8]| (path_buf.clone(), header[c].clone(), excerpt_bytes(cell));
+                let bad = |cell: &[u8]| {
+                    let column = crate::text::excerpt(&header[c]);
+                    (path_buf.clone(), column, excerpt_bytes(cell))
+                };
                 let v: f64 = std::str::from_utf8(cell)
                     .ok()
                     .and_then(|text| text.parse().ok())
@@ -389,7 +392,7 @@ impl Dataset {
             .ok_or_else(|| DataError::MissingColumn {
                 source_name: self.source.clone(),
                 name: name.to_owned(),
-                present: self.names.join(", "),
+                present: excerpts(&self.names),
             })
     }
 
@@ -433,6 +436,12 @@ impl Dataset {
         }
         Ok(())
     }
+}
+
+/// Column names for an error message, each an excerpt ([`crate::text::excerpt`]), comma-separated.
+fn excerpts(names: &[String]) -> String {
+    let names: Vec<String> = names.iter().map(|n| crate::text::excerpt(n)).collect();
+    names.join(", ")
 }
 
 /// A cell for an error message: its text (invalid UTF-8 shown as `\u{FFFD}`), cut to
@@ -637,6 +646,17 @@ mod tests {
             .unwrap_err()
             .to_string();
         assert_eq!(e, "a.csv: no column 'x' (columns present: u, y)");
+    }
+
+    #[test]
+    fn header_names_in_messages_are_one_line_excerpts() {
+        let long = "n".repeat(500);
+        let text = format!("\"time\nof day\",{long},y\n1,2,3\n");
+        let e = Dataset::from_csv_reader(text.as_bytes(), Path::new("a.csv"), Some(&["u"]))
+            .unwrap_err()
+            .to_string();
+        assert!(!e.contains('\n') && e.len() < 250, "{e}");
+        assert!(e.contains("time\\nof day"), "{e}");
     }
 
     #[test]
