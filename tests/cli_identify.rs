@@ -33,6 +33,19 @@ fn s(p: &Path) -> &str {
     p.to_str().unwrap()
 }
 
+/// The arguments of `mmnarx simulate --model MODEL --data DATA --out OUT`.
+fn simulate_out<'a>(model: &'a Path, data: &'a Path, out: &'a Path) -> [&'a str; 7] {
+    [
+        "simulate",
+        "--model",
+        s(model),
+        "--data",
+        s(data),
+        "--out",
+        s(out),
+    ]
+}
+
 /// `mmnarx simulate --model MODEL --data <Tanks test> --skip 50 EXTRA…`.
 fn simulate_tanks(model: &Path, extra: &[&str]) -> std::process::Output {
     let base = [
@@ -579,27 +592,20 @@ fn a_closed_stdout_is_not_a_panic() {
     let sim = tmp("closed-stdout-sim.csv");
     let plant = format!("{} plant tanks", env!("CARGO_BIN_EXE_mmnarx"));
     let reference = dir.join("reference.csv");
+    let fit = [
+        "fit",
+        "--data",
+        s(&data),
+        "--y",
+        "y",
+        "--u",
+        "u",
+        "--out",
+        s(&model),
+    ];
     let commands: [Vec<&str>; 6] = [
-        vec![
-            "fit",
-            "--data",
-            s(&data),
-            "--y",
-            "y",
-            "--u",
-            "u",
-            "--out",
-            s(&model),
-        ],
-        vec![
-            "simulate",
-            "--model",
-            s(&model),
-            "--data",
-            s(&data),
-            "--out",
-            s(&sim),
-        ],
+        fit.to_vec(),
+        simulate_out(&model, &data, &sim).to_vec(),
         vec!["generate", "tanks", "--out", s(&dir)],
         vec![
             "control",
@@ -618,18 +624,7 @@ fn a_closed_stdout_is_not_a_panic() {
             "--u-max",
             "10",
         ],
-        vec![
-            "fit",
-            "--data",
-            s(&data),
-            "--y",
-            "y",
-            "--u",
-            "u",
-            "--out",
-            s(&model),
-            "--json",
-        ],
+        [&fit[..], &["--json"]].concat(),
         vec!["--help"],
     ];
     for args in &commands {
@@ -654,15 +649,7 @@ fn an_output_linked_to_an_input_is_refused() {
     std::fs::hard_link(&data, &hard).unwrap();
     std::os::unix::fs::symlink(&data, &soft).unwrap();
     for out in [&hard, &soft] {
-        let args = [
-            "simulate",
-            "--model",
-            s(&model),
-            "--data",
-            s(&data),
-            "--out",
-            s(out),
-        ];
+        let args = simulate_out(&model, &data, out);
         fails_with(&run(&args), "is the --data file");
         assert_eq!(std::fs::read_to_string(&data).unwrap(), text);
     }
@@ -678,15 +665,7 @@ fn an_output_cut_mid_write_leaves_the_old_file() {
     use std::process::Stdio;
     let (data, model) = fitted("cut");
     let sim = write("cut-sim.csv", "precious\n");
-    let args = [
-        "simulate",
-        "--model",
-        s(&model),
-        "--data",
-        s(&data),
-        "--out",
-        s(&sim),
-    ];
+    let args = simulate_out(&model, &data, &sim);
     let out = run_limited("-f 8", &args, Stdio::null(), 10);
     assert!(!out.status.success());
     assert_eq!(std::fs::read_to_string(&sim).unwrap(), "precious\n");
