@@ -33,6 +33,19 @@ fn s(p: &Path) -> &str {
     p.to_str().unwrap()
 }
 
+/// The arguments of `mmnarx simulate --model MODEL --data DATA --out OUT`.
+fn simulate_out<'a>(model: &'a Path, data: &'a Path, out: &'a Path) -> [&'a str; 7] {
+    [
+        "simulate",
+        "--model",
+        s(model),
+        "--data",
+        s(data),
+        "--out",
+        s(out),
+    ]
+}
+
 /// `mmnarx simulate --model MODEL --data <Tanks test> --skip 50 EXTRA…`.
 fn simulate_tanks(model: &Path, extra: &[&str]) -> std::process::Output {
     let base = [
@@ -567,4 +580,162 @@ fn a_later_option_overrides_an_earlier_one() {
     ));
     assert_eq!(v["n"], 1);
     assert_eq!(v["candidates"], 1, "{v}");
+}
+
+/// A closed stdout (`mmnarx … | true`) drops the summary, never panics: every command still
+/// does its work and exits 0 with nothing on stderr.
+#[test]
+fn a_closed_stdout_is_not_a_panic() {
+    let data = synthetic_csv("closed-stdout.csv");
+    let model = tmp("closed-stdout.json");
+    let dir = tmp("closed-stdout-gen");
+    let sim = tmp("closed-stdout-sim.csv");
+    let plant = format!("{} plant tanks", env!("CARGO_BIN_EXE_mmnarx"));
+    let reference = dir.join("reference.csv");
+    let fit = [
+        "fit",
+        "--data",
+        s(&data),
+        "--y",
+        "y",
+        "--u",
+        "u",
+        "--out",
+        s(&model),
+    ];
+    let commands: [Vec<&str>; 6] = [
+        fit.to_vec(),
+        simulate_out(&model, &data, &sim).to_vec(),
+        vec!["generate", "tanks", "--out", s(&dir)],
+        vec![
+            "control",
+            "--controller",
+            "pi",
+            "--pi",
+            "0.1,0.1",
+            "--y",
+            "level",
+            "--plant-cmd",
+            &plant,
+            "--reference",
+            s(&reference),
+            "--u-min",
+            "0",
+            "--u-max",
+            "10",
+        ],
+        [&fit[..], &["--json"]].concat(),
+        vec!["--help"],
+    ];
+    for args in &commands {
+        let out = common::cli::run_to_closed_stdout(args);
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert!(out.status.success() && err.is_empty(), "{args:?}: {err}");
+    }
+    assert!(model.exists() && sim.exists() && reference.exists());
+}
+
+/// An output that is a hard link (or a symlink) to an input is the input: refused, the input
+/// kept (the paths differ, the file is the same).
+#[cfg(unix)]
+#[test]
+fn an_output_linked_to_an_input_is_refused() {
+    let (data, model) = fitted("linked");
+    let text = std::fs::read_to_string(&data).unwrap();
+    let hard = tmp("linked-hard.csv");
+    let soft = tmp("linked-soft.csv");
+    let _ = std::fs::remove_file(&hard);
+    let _ = std::fs::remove_file(&soft);
+    std::fs::hard_link(&data, &hard).unwrap();
+    std::os::unix::fs::symlink(&data, &soft).unwrap();
+    for out in [&hard, &soft] {
+        let args = simulate_out(&model, &data, out);
+        fails_with(&run(&args), "is the --data file");
+        assert_eq!(std::fs::read_to_string(&data).unwrap(), text);
+    }
+}
+
+/// Output files are written whole or not at all: killed mid-write (here by the file-size
+/// limit, as a full disk would stop it), `simulate --out` and `generate --force` leave the
+/// files that were there untouched.
+#[cfg(unix)]
+#[test]
+fn an_output_cut_mid_write_leaves_the_old_file() {
+    use common::cli::run_limited;
+    use std::process::Stdio;
+    let (data, model) = fitted("cut");
+    let sim = write("cut-sim.csv", "precious\n");
+    let args = simulate_out(&model, &data, &sim);
+    let out = run_limited("-f 8", &args, Stdio::null(), 10);
+    assert!(!out.status.success());
+    assert_eq!(std::fs::read_to_string(&sim).unwrap(), "precious\n");
+    let dir = tmp("cut-gen");
+    std::fs::create_dir_all(&dir).unwrap();
+    let train = dir.join("train.csv");
+    std::fs::write(&train, "precious\n").unwrap();
+    let args = ["generate", "tanks", "--out", s(&dir), "--force"];
+    let out = run_limited("-f 8", &args, Stdio::null(), 10);
+    assert!(!out.status.success());
+    assert_eq!(std::fs::read_to_string(&train).unwrap(), "precious\n");
+}
+
+/// `generate` into a directory that holds its files already refuses, naming them, and writes
+/// nothing; `--force` replaces them.
+#[test]
+fn generate_refuses_to_overwrite_without_force() {
+    let dir = tmp("regenerate");
+    let args = ["generate", "tanks", "--out", s(&dir)];
+    assert!(run(&args).status.success());
+    let meta = dir.join("meta.json");
+    std::fs::write(&meta, "mine").unwrap();
+    fails_with(
+        &run(&args),
+        "already holds train.csv, test.csv, reference.csv, meta.json: pass --force",
+    );
+    assert_eq!(std::fs::read_to_string(&meta).unwrap(), "mine");
+    assert!(run(&[&args[..], &["--force"]].concat()).status.success());
+    assert_ne!(std::fs::read_to_string(&meta).unwrap(), "mine");
+}
+
+/// Huge and tiny values in messages print in short `{:e}` form, not as 300 digits.
+#[test]
+fn huge_numbers_in_messages_are_short() {
+    let data = synthetic_csv("huge-numbers.csv");
+    let model = tmp("huge-numbers.json");
+    let out = fit(
+        &data,
+        &model,
+        &["--schedule", "u", "--zones", "1e300,1e299"],
+    );
+    fails_with(&out, "Z_2 = 1e299 comes after Z_1 = 1e300");
+    let args = [
+        "control",
+        "--controller",
+        "pi",
+        "--pi",
+        "1,1",
+        "--plant-cmd",
+        "true",
+        "--reference",
+        s(&data),
+        "--u-min",
+        "1e300",
+        "--u-max=-1e-300",
+    ];
+    fails_with(&run(&args), "invalid control bounds [1e300, -1e-300]");
+}
+
+/// A value the text prints as `inf` is the string "inf" in the JSON line, not `null`.
+#[test]
+fn non_finite_numbers_in_json_are_strings() {
+    let (_, model) = fitted("json-inf");
+    let constant = write(
+        "json-inf-constant.csv",
+        &format!("u,y\n{}", "0,1\n".repeat(50)),
+    );
+    let args = ["simulate", "--model", s(&model), "--data", s(&constant)];
+    let text = run(&args);
+    assert!(String::from_utf8_lossy(&text.stdout).contains("NRMSE = inf"));
+    let v = json_ok(&run(&[&args[..], &["--json"]].concat()));
+    assert_eq!(v["nrmse"], "inf");
 }

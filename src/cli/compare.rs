@@ -10,7 +10,7 @@ use mmnarx::identify::data::Dataset;
 use mmnarx::model_file;
 use mmnarx::report::compare as tables;
 
-use super::output::{self, json_line};
+use super::output::{self, json_line, say};
 
 #[derive(Debug, Args)]
 pub struct CompareArgs {
@@ -56,27 +56,28 @@ pub fn run(args: CompareArgs) -> anyhow::Result<()> {
             &args.model.display().to_string(),
             &args.data.display().to_string(),
         )?;
-        std::fs::write(out, report.to_html())
-            .with_context(|| format!("{}: cannot write the report", out.display()))?;
+        mmnarx::output_file::write(out, |f| {
+            use std::io::Write;
+            f.write_all(report.to_html().as_bytes())
+        })
+        .with_context(|| format!("{}: cannot write the report", out.display()))?;
     }
     if args.json {
         let mut v = serde_json::to_value(&c)?;
         if let Some(out) = &args.out {
             v["report"] = serde_json::json!(out);
         }
-        json_line(&v);
-        return Ok(());
+        return json_line(&v);
     }
-    println!("{} against {}", args.model.display(), args.data.display());
-    print!("{}", tables::fit_table(&c).to_text());
-    println!();
-    print!("{}", tables::residual_table(&c).to_text());
-    for t in tables::parameter_tables(&c) {
-        println!();
-        print!("{}", t.to_text());
+    say!("{} against {}", args.model.display(), args.data.display())?;
+    let mut shown = vec![tables::fit_table(&c), tables::residual_table(&c)];
+    shown.extend(tables::parameter_tables(&c));
+    for (i, t) in shown.iter().enumerate() {
+        let gap = if i == 0 { "" } else { "\n" };
+        say!("{gap}{}", t.to_text().trim_end())?;
     }
     if let Some(out) = &args.out {
-        println!("\nreport written to {}", out.display());
+        say!("\nreport written to {}", out.display())?;
     }
     Ok(())
 }

@@ -6,19 +6,27 @@ use std::time::Duration;
 use clap::{Args, ValueEnum};
 use serde_json::json;
 
-use mmnarx::closed_loop::{ControlLaw, CsvLog, LogSink, MemoryLog, PiController, Summary, run};
+use mmnarx::closed_loop::{
+    ClosedLoopError, ControlLaw, CsvLog, LogSink, MemoryLog, PiController, Summary, run,
+};
 use mmnarx::control::anti_windup::Bounds;
 use mmnarx::control::controller::{Controller, Settings, Weighting};
 use mmnarx::control::pid::PidGains;
+use mmnarx::json_float::value as num;
 use mmnarx::model_file;
 use mmnarx::plants::Plant;
-use mmnarx::plants::protocol::{DEFAULT_TIMEOUT, ProcessPlant};
+use mmnarx::plants::protocol::{DEFAULT_TIMEOUT, ProcessPlant, end_plants_on_signals};
 use mmnarx::schedule::mixing::MultiModel;
+use mmnarx::text::Short;
 use mmnarx::tune::baseline::MapPi;
 use mmnarx::tune::{TuneOptions, Tuning, model_map, tune_from};
 
+use super::output::say;
 use super::output::{self, json_line, parse_list};
 use super::tune as tune_cmd;
+
+/// The longest `--plant-timeout`, in seconds.
+const MAX_PLANT_TIMEOUT_S: f64 = 86_400.0;
 
 /// How the local models are combined in the loop.
 #[derive(Debug, Clone, Copy, ValueEnum)]
@@ -41,7 +49,7 @@ pub enum LawArg {
 #[derive(Debug, Args)]
 pub struct ControlArgs {
     /// Model file written by `mmnarx fit` (not needed with --controller pi --pi KP,KI).
-    #[arg(long, required_unless_present = "pi")]
+    #[arg(long)]
     model: Option<PathBuf>,
     /// Tuning file written by `mmnarx tune` for this model and these bounds; without it the
     /// controller tunes itself on the model file alone (and says so).
@@ -50,8 +58,9 @@ pub struct ControlArgs {
     /// Plant command, run with `sh -c`.
     #[arg(long)]
     plant_cmd: String,
-    /// Seconds to wait for each line of the plant (header, initial values, every answer) before
-    /// stopping with an error: a plant that hangs without dying.
+    /// Seconds to wait for each line of the plant (header, initial values, every answer, each
+    /// control taken) before stopping with an error: a plant that hangs without dying. At most
+    /// 86400 (one day).
     #[arg(long, value_name = "SECONDS", default_value_t = DEFAULT_TIMEOUT.as_secs_f64())]
     plant_timeout: f64,
     /// Reference: CSV with a column `r`; the loop runs for its length.
@@ -178,10 +187,10 @@ pub fn tuning_for(
         None => {
             let t = tune_from(model, None, Some(r), bounds, TuneOptions::default(), None)?;
             if !json {
-                println!(
+                say!(
                     "no --tuning: the controller tuned itself on the model file alone (mmnarx tune --data VAL.csv tunes on a validation record)"
-                );
-                tune_cmd::print_summary(&t);
+                )?;
+                tune_cmd::print_summary(&t)?;
             }
             Ok(t)
         }
@@ -190,8 +199,19 @@ pub fn tuning_for(
 
 /// Refuses options that the chosen control law would ignore.
 fn check_options(args: &ControlArgs) -> anyhow::Result<()> {
+    anyhow::ensure!(
+        args.plant_timeout.is_finite()
+            && args.plant_timeout > 0.0
+            && args.plant_timeout <= MAX_PLANT_TIMEOUT_S,
+        "--plant-timeout takes a positive number of seconds up to {MAX_PLANT_TIMEOUT_S} (one day), not {}",
+        Short(args.plant_timeout)
+    );
     match args.controller {
         LawArg::Model => {
+            anyhow::ensure!(
+                args.model.is_some(),
+                "--controller model (the default) needs --model; --controller pi --pi KP,KI runs without one"
+            );
             anyhow::ensure!(
                 args.adapt.is_none() || matches!(args.switching, SwitchingArg::Mixing),
                 "--adapt re-weights mixed models; hierarchical switching uses one model at a time"
@@ -206,6 +226,10 @@ fn check_options(args: &ControlArgs) -> anyhow::Result<()> {
             );
         }
         LawArg::Pi => {
+            anyhow::ensure!(
+                args.pi.is_some() || args.model.is_some(),
+                "--controller pi needs --pi KP,KI, or --model to tune it"
+            );
             anyhow::ensure!(
                 args.pi.is_none() || args.tuning.is_none(),
                 "--pi KP,KI fixes the PI's gains; --tuning would give them: pass one of the two"
@@ -242,16 +266,17 @@ pub fn report(
     label: &str,
     tuning: &str,
     fallback: usize,
-) {
+) -> anyhow::Result<()> {
     if json {
         json_line(&json!({
             "tuning": tuning, "fallback_steps": fallback,
-            "J": summary.j, "e_max": summary.e_max, "J_u": summary.j_u, "steps": summary.steps,
-            "u_min_seen": summary.u_min_seen, "u_max_seen": summary.u_max_seen,
+            "J": num(summary.j), "e_max": num(summary.e_max), "J_u": num(summary.j_u),
+            "steps": summary.steps,
+            "u_min_seen": num(summary.u_min_seen), "u_max_seen": num(summary.u_max_seen),
             "nonfinite_measurements": summary.nonfinite_measurements.max(nonfinite),
-        }));
+        }))
     } else {
-        println!(
+        say!(
             "{label}: {} steps, J = {:.6}, e_m = {:.6}, J_u = {:.6}, u in [{:.4}, {:.4}], {} non-finite measurements",
             summary.steps,
             summary.j,
@@ -260,12 +285,13 @@ pub fn report(
             summary.u_min_seen,
             summary.u_max_seen,
             summary.nonfinite_measurements.max(nonfinite)
-        );
+        )?;
         if fallback > 0 {
-            println!(
+            say!(
                 "{fallback} steps on the fallback PI (the output outside the trained range with the inversion not bringing it back, or a gain too small to invert)"
-            );
+            )?;
         }
+        Ok(())
     }
 }
 
@@ -283,11 +309,6 @@ pub fn run_cmd(args: ControlArgs) -> anyhow::Result<()> {
     check_options(&args)?;
     let bounds = Bounds::new(args.u_min, args.u_max)?;
     let r = tune_cmd::reference(&args.reference)?;
-    anyhow::ensure!(
-        args.plant_timeout.is_finite() && args.plant_timeout > 0.0,
-        "--plant-timeout takes a positive number of seconds (got {})",
-        args.plant_timeout
-    );
     let model = match &args.model {
         Some(p) => Some(model_file::load(p)?.into_multi()),
         None => None,
@@ -311,6 +332,7 @@ pub fn run_cmd(args: ControlArgs) -> anyhow::Result<()> {
         _ => None,
     };
     let timeout = Duration::from_secs_f64(args.plant_timeout);
+    end_plants_on_signals();
     let mut plant = ProcessPlant::spawn_with_timeout(&args.plant_cmd, timeout)?;
     let names: Vec<String> = plant.signal_names().to_vec();
     let (mut law, output): (Box<dyn ControlLaw>, usize) = match (args.controller, &model, &tuning) {
@@ -350,25 +372,32 @@ pub fn run_cmd(args: ControlArgs) -> anyhow::Result<()> {
         .map(|i| format!("w_{i}"))
         .collect();
     let weight_refs: Vec<&str> = weight_names.iter().map(String::as_str).collect();
+    let cannot_write =
+        |p: &std::path::Path, e| anyhow::anyhow!("{}: cannot write the log: {e}", p.display());
     let mut memory = MemoryLog::default();
-    let mut csv;
-    let sink: &mut dyn LogSink = match &args.out {
-        Some(p) => {
-            csv = CsvLog::create(p, &weight_refs)
-                .map_err(|e| anyhow::anyhow!("{}: cannot write the log: {e}", p.display()))?;
-            &mut csv
-        }
+    let mut csv = match &args.out {
+        Some(p) => Some(CsvLog::create(p, &weight_refs).map_err(|e| cannot_write(p, e))?),
+        None => None,
+    };
+    let sink: &mut dyn LogSink = match csv.as_mut() {
+        Some(log) => log,
         None => &mut memory,
     };
-    // keep the error's chain (the plant's own reason), and say where the partial log is
+    // keep the error's chain (the plant's own reason), and say where the partial log is (a log
+    // that could not be written leaves the file as it was)
     let summary = run(&mut plant, law.as_mut(), &r, output, sink).map_err(|e| match &args.out {
-        Some(p) => anyhow::Error::new(e).context(format!(
-            "the closed loop stopped (the log so far is in {})",
-            p.display()
-        )),
-        None => anyhow::Error::new(e),
+        Some(p) if !matches!(e, ClosedLoopError::Log { .. }) => {
+            anyhow::Error::new(e).context(format!(
+                "the closed loop stopped (the log so far is in {})",
+                p.display()
+            ))
+        }
+        _ => anyhow::Error::new(e),
     })?;
     plant.finish()?;
+    if let (Some(log), Some(p)) = (csv, &args.out) {
+        log.finish().map_err(|e| cannot_write(p, e))?;
+    }
     let source = match (&tuning, &args.tuning) {
         (None, _) => "none",
         (Some(_), Some(_)) => "file",
@@ -381,6 +410,6 @@ pub fn run_cmd(args: ControlArgs) -> anyhow::Result<()> {
         "closed loop",
         source,
         law.fallback_steps(),
-    );
+    )?;
     Ok(())
 }

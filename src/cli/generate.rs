@@ -8,6 +8,7 @@ use serde_json::json;
 use mmnarx::plants;
 
 use super::output::json_line;
+use super::output::say;
 
 /// Built-in plants that can generate identification data and be served.
 #[derive(Debug, Clone, Copy, ValueEnum)]
@@ -47,6 +48,10 @@ pub struct GenerateArgs {
     /// Directory for train.csv, test.csv, reference.csv and meta.json (created if missing).
     #[arg(long)]
     out: PathBuf,
+    /// Replace train.csv, test.csv, reference.csv and meta.json if --out already holds them
+    /// (without it, existing files are an error and nothing is written).
+    #[arg(long)]
+    force: bool,
     /// Seed of the excitation and the measurement noise.
     #[arg(long, default_value_t = 1)]
     seed: u64,
@@ -57,16 +62,23 @@ pub struct GenerateArgs {
 
 pub fn run(args: GenerateArgs) -> anyhow::Result<()> {
     let name = args.plant.as_str();
+    let existing = plants::metadata::existing_files(&args.out);
+    anyhow::ensure!(
+        args.force || existing.is_empty(),
+        "--out {} already holds {}: pass --force to replace them",
+        args.out.display(),
+        existing.join(", ")
+    );
     let meta = plants::generate(name, &args.variant, &args.out, args.seed)?;
     if args.json {
-        json_line(&json!({ "dir": args.out, "meta": meta }));
+        json_line(&json!({ "dir": args.out, "meta": meta }))?;
     } else {
-        println!(
+        say!(
             "{name} (variant {}) identification data (seed {}) written to {}: train.csv, test.csv, reference.csv, meta.json",
             args.variant,
             args.seed,
             args.out.display()
-        );
+        )?;
     }
     Ok(())
 }

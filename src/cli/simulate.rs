@@ -9,9 +9,12 @@ use serde_json::json;
 use mmnarx::identify::data::Dataset;
 use mmnarx::identify::metrics;
 use mmnarx::identify::model::{ErrorKind, LocalModel};
+use mmnarx::json_float::value as num;
 use mmnarx::model_file;
 use mmnarx::schedule::mixing::{Adapt, Switching};
+use mmnarx::text::Short;
 
+use super::output::say;
 use super::output::{self, json_line};
 
 /// How the local models of a multiple model are combined.
@@ -75,8 +78,12 @@ fn range_warnings(model: &LocalModel, columns: &[&[f64]]) -> Vec<String> {
             let tol = 1e-9 * (r.max - r.min).abs().max(1.0);
             (lo < r.min - tol || hi > r.max + tol).then(|| {
                 format!(
-                    "warning: '{}' spans [{lo}, {hi}] but the model was trained on [{}, {}]: the model extrapolates",
-                    s.name, r.min, r.max
+                    "warning: '{}' spans [{}, {}] but the model was trained on [{}, {}]: the model extrapolates",
+                    s.name,
+                    Short(lo),
+                    Short(hi),
+                    Short(r.min),
+                    Short(r.max)
                 )
             })
         })
@@ -175,19 +182,20 @@ pub fn run(args: SimArgs, kind: ErrorKind) -> anyhow::Result<()> {
     };
     if args.json {
         json_line(&json!({
-            "rmse": rmse, "max_abs_error": max_abs, "nrmse": nrmse, "samples": errors.len(),
+            "rmse": num(rmse), "max_abs_error": num(max_abs), "nrmse": num(nrmse),
+            "samples": errors.len(),
             "skip": start, "error": kind,
-        }));
+        }))?;
     } else {
-        println!(
+        say!(
             "{what} of '{}' on {} ({} scored samples after {start} initial rows):",
             model.signals[0].name,
             args.data.display(),
             errors.len()
-        );
-        println!("  RMSE = {rmse:.6}   max |e| = {max_abs:.6}   NRMSE = {nrmse:.4}");
+        )?;
+        say!("  RMSE = {rmse:.6}   max |e| = {max_abs:.6}   NRMSE = {nrmse:.4}")?;
         if let Some(out) = &args.out {
-            println!("  outputs written to {}", out.display());
+            say!("  outputs written to {}", out.display())?;
         }
     }
     Ok(())
