@@ -15,9 +15,10 @@ use criterion::{Criterion, Throughput, criterion_group, criterion_main};
 use mmnarx::demo::search_spec;
 use mmnarx::identify::search::{SearchSpec, Validation, search};
 use mmnarx::plants::engine::{EngineConfig, TRAIN_SAMPLES, identification_data};
-use mmnarx::schedule::local_fit::{LocalFit, MultiSpec, ScheduleSpec, Zones, fit_multi};
+use mmnarx::schedule::local_fit::fit_multi;
 use mmnarx::schedule::mixing::Switching;
 use mmnarx::schedule::refine::{Refine, refine};
+use mmnarx::schedule::spec::{LocalFit, MultiSpec, ScheduleSpec, Zones};
 use scheduled::{N, data, five_modes as multi};
 
 fn spec() -> SearchSpec {

@@ -39,11 +39,11 @@ use crate::report::ReportError;
 use crate::report::html::{Block, Report, Section};
 use crate::report::plot::{Band, Chart, Series, Style, render_stacked_svg, render_svg};
 use crate::report::table::{Table, fmt_sig};
-use crate::schedule::local_fit::{
-    LocalFit, MultiFitError, MultiSpec, ScheduleSpec, Zones, fit_multi,
-};
+use crate::schedule::local_fit::fit_multi;
 use crate::schedule::mixing::{MultiModel, Switching};
-use crate::schedule::output_error::{OutputError, Start};
+use crate::schedule::spec::{
+    LocalFit, MultiFitError, MultiSpec, OutputError, ScheduleSpec, Start, Zones,
+};
 use crate::tune::baseline::{MapPi, StaticMap};
 use crate::tune::{TuneError, TuneOptions, Tuning, tune_from};
 

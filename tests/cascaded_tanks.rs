@@ -22,12 +22,13 @@ use std::path::Path;
 use mmnarx::identify::data::Dataset;
 use mmnarx::identify::metrics::{KappaWeights, rmse};
 use mmnarx::identify::model::{ErrorKind, LocalModel};
-use mmnarx::identify::search::{OrderRange, SearchSpec, Validation, model_errors, search};
-use mmnarx::schedule::local_fit::{
-    LocalFit, ModeSearch, MultiSpec, ScheduleSpec, Zones, fit_multi,
+use mmnarx::identify::search::{
+    OrderRange, SearchKind, SearchSpec, Validation, model_errors, search,
 };
+use mmnarx::schedule::local_fit::fit_multi;
 use mmnarx::schedule::mixing::{MultiModel, Switching};
 use mmnarx::schedule::select::{RollingOrigin, rolling_origin};
+use mmnarx::schedule::spec::{LocalFit, MultiSpec, ScheduleSpec, Zones};
 
 const INIT: usize = 50;
 
@@ -139,7 +140,7 @@ fn least_squares_grid(overflow: bool) -> Vec<(SearchSpec, MultiSpec)> {
                             }],
                             local,
                             joint_nk: false,
-                            search: ModeSearch::Exhaustive,
+                            search: SearchKind::Exhaustive,
                             output_error: None,
                         };
                         grid.push((spec, multi));
@@ -247,12 +248,12 @@ fn greedy_selection_beats_the_exhaustive_single_model() {
 /// refined global model.
 fn output_error_grid() -> (SearchSpec, MultiSpec, Vec<MultiSpec>) {
     use mmnarx::identify::search::Greedy;
-    use mmnarx::schedule::output_error::OutputError;
+    use mmnarx::schedule::spec::OutputError;
     let with = |schedule: Vec<ScheduleSpec>, shrink: f64| MultiSpec {
         schedule,
         local: LocalFit::Weighted,
         joint_nk: false,
-        search: ModeSearch::Greedy(Greedy::default()),
+        search: SearchKind::Greedy(Greedy::default()),
         output_error: Some(OutputError {
             shrink,
             ..OutputError::default()
@@ -326,7 +327,7 @@ fn output_error_models_chosen_on_the_validation_tail() {
 /// the converged output-error fits; see the issue-3 notes).
 #[test]
 fn output_error_multiple_model_chosen_by_blocked_cross_validation() {
-    use mmnarx::schedule::output_error::cross_validate;
+    use mmnarx::schedule::select::cross_validate;
     let train = load("train.csv");
     let (spec, single, grid) = output_error_grid();
     let cv = |multi: &MultiSpec| cross_validate(&train, &spec, multi, 4).unwrap().j;
@@ -357,7 +358,8 @@ fn output_error_multiple_model_chosen_by_blocked_cross_validation() {
 /// 7.3–9.4 V, toward the overflow, where k-means cuts at 4.93 and 7.61 V.)
 #[test]
 fn output_error_split_boundaries_chosen_by_blocked_cross_validation() {
-    use mmnarx::schedule::output_error::{OutputError, cross_validate};
+    use mmnarx::schedule::select::cross_validate;
+    use mmnarx::schedule::spec::OutputError;
     let train = load("train.csv");
     let (spec, single, _) = output_error_grid();
     let mut grid = Vec::new();

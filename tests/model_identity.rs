@@ -13,14 +13,16 @@ use std::path::{Path, PathBuf};
 use mmnarx::identify::data::Dataset;
 use mmnarx::identify::metrics::KappaWeights;
 use mmnarx::identify::model::ErrorKind;
-use mmnarx::identify::search::{Greedy, OrderRange, SearchSpec, Validation, greedy_search, search};
+use mmnarx::identify::search::{
+    Greedy, OrderRange, SearchKind, SearchSpec, Validation, greedy_search, search,
+};
 use mmnarx::model_file::{self, ModelBody};
 use mmnarx::plants::{engine, tanks};
-use mmnarx::schedule::local_fit::{
-    LocalFit, ModeSearch, MultiResult, MultiSpec, ScheduleSpec, Zones, fit_multi,
+use mmnarx::schedule::local_fit::fit_multi;
+use mmnarx::schedule::select::{CvScore, RollingOrigin, cross_validate, rolling_origin};
+use mmnarx::schedule::spec::{
+    LocalFit, MultiResult, MultiSpec, OutputError, ScheduleSpec, Start, Zones,
 };
-use mmnarx::schedule::output_error::{OutputError, Start, cross_validate};
-use mmnarx::schedule::select::{CvScore, RollingOrigin, rolling_origin};
 
 /// The shipped Cascaded Tanks record `name`.
 fn cascaded(name: &str) -> Dataset {
@@ -64,7 +66,7 @@ fn multi(schedule: Vec<ScheduleSpec>, local: LocalFit) -> MultiSpec {
         schedule,
         local,
         joint_nk: false,
-        search: ModeSearch::Exhaustive,
+        search: SearchKind::Exhaustive,
         output_error: None,
     }
 }
@@ -247,7 +249,7 @@ fn multi_grid_joint_nk() -> String {
 
 fn multi_greedy_modes() -> String {
     let m = MultiSpec {
-        search: ModeSearch::Greedy(Greedy {
+        search: SearchKind::Greedy(Greedy {
             max_terms: Some(4),
             ..Greedy::default()
         }),

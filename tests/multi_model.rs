@@ -6,13 +6,13 @@ mod common;
 
 use mmnarx::identify::data::Dataset;
 use mmnarx::identify::metrics::{KappaWeights, rmse};
-use mmnarx::identify::search::{Greedy, OrderRange, SearchSpec, Validation};
-use mmnarx::schedule::local_fit::{
-    LocalFit, ModeSearch, MultiFitError, MultiResult, MultiSpec, ScheduleSpec, Zones, fit_multi,
-};
+use mmnarx::identify::search::{Greedy, OrderRange, SearchKind, SearchSpec, Validation};
+use mmnarx::schedule::local_fit::fit_multi;
 use mmnarx::schedule::mixing::{Adapt, MultiModel, Switching};
-use mmnarx::schedule::output_error::{OutputError, Start};
 use mmnarx::schedule::partition::{Axis, Partition};
+use mmnarx::schedule::spec::{
+    LocalFit, MultiFitError, MultiResult, MultiSpec, OutputError, ScheduleSpec, Start, Zones,
+};
 
 /// Three local models y(k) = a y(k-1) + b u(k-1) + c; the generating one at step k is the zone
 /// of u(k) in (−∞, −0.4], [−0.4, 0.4], [0.4, ∞) (upper zone at a boundary, as `mode_of`).
@@ -157,7 +157,7 @@ fn greedy_per_mode_search_recovers_each_modes_own_sparse_terms() {
         ..SearchSpec::new("y", "u")
     };
     let multi = MultiSpec {
-        search: ModeSearch::Greedy(Greedy::default()),
+        search: SearchKind::Greedy(Greedy::default()),
         ..schedule("u", Zones::Given(vec![0.0]), Some(0.01), LocalFit::Hard)
     };
     let found = fit_tail(&data, &spec, &multi).unwrap();
@@ -182,7 +182,7 @@ fn greedy_per_mode_search_recovers_each_modes_own_sparse_terms() {
         &data,
         &spec,
         &MultiSpec {
-            search: ModeSearch::Exhaustive,
+            search: SearchKind::Exhaustive,
             output_error: None,
             ..multi.clone()
         },
@@ -199,7 +199,7 @@ fn greedy_per_mode_search_recovers_each_modes_own_sparse_terms() {
     assert!(l[0] == 6 && l[1] >= 4, "{l:?}");
     // a bad greedy setting is the single search's error
     let bad = MultiSpec {
-        search: ModeSearch::Greedy(Greedy {
+        search: SearchKind::Greedy(Greedy {
             max_terms: Some(0),
             ..Greedy::default()
         }),
@@ -234,7 +234,7 @@ fn greedy_term_limit_sets_the_samples_a_mode_needs() {
         "{err}"
     );
     let one = MultiSpec {
-        search: ModeSearch::Greedy(Greedy {
+        search: SearchKind::Greedy(Greedy {
             max_terms: Some(1),
             ..Greedy::default()
         }),
@@ -549,7 +549,7 @@ fn output_error_without_a_schedule_is_the_refined_single_model() {
 
 #[test]
 fn blocked_cross_validation_scores_every_block_once() {
-    use mmnarx::schedule::output_error::cross_validate;
+    use mmnarx::schedule::select::cross_validate;
     let (_, data) = mixed_plant(1200);
     let free = output_error_spec(0.0);
     let cv = cross_validate(&data, &arx_spec(), &free, 4).unwrap();
@@ -591,6 +591,6 @@ fn output_error_from_the_modes_least_squares_recovers_the_mixed_plant() {
     assert!(ls.j > 1e-4, "least squares J {}", ls.j);
     assert!(found.j < 1e-6, "output-error J {}", found.j);
     assert_recovers(&found.model, &plant);
-    let cv = mmnarx::schedule::output_error::cross_validate(&data, &arx_spec(), &spec, 3).unwrap();
+    let cv = mmnarx::schedule::select::cross_validate(&data, &arx_spec(), &spec, 3).unwrap();
     assert!(cv.j < 1e-6 && cv.samples == 1499, "{cv:?}");
 }

@@ -3,7 +3,7 @@
 //! modes on x (boundaries ±0.2, ±0.6, default buffer, weighted local fits).
 
 use mmnarx::identify::data::Dataset;
-use mmnarx::schedule::local_fit::{LocalFit, MultiSpec, ScheduleSpec, Zones};
+use mmnarx::schedule::spec::{LocalFit, MultiSpec, ScheduleSpec, Zones};
 
 /// Samples of the record.
 pub const N: usize = 100_000;

@@ -10,11 +10,11 @@ use serde_json::json;
 use mmnarx::identify::data::Dataset;
 use mmnarx::identify::metrics::KappaWeights;
 use mmnarx::identify::model::ErrorKind;
-use mmnarx::identify::search::{self, OrderRange, SearchSpec, Validation};
+use mmnarx::identify::search::{self, OrderRange, SearchKind, SearchSpec, Validation};
 use mmnarx::model_file::{self, ModelBody};
-use mmnarx::schedule::local_fit::{self, LocalFit, ModeSearch, MultiSpec, ScheduleSpec, Zones};
-use mmnarx::schedule::output_error::{self, OutputError, Start};
-use mmnarx::schedule::select::{RollingOrigin, rolling_origin};
+use mmnarx::schedule::local_fit;
+use mmnarx::schedule::select::{RollingOrigin, cross_validate, rolling_origin};
+use mmnarx::schedule::spec::{LocalFit, MultiSpec, OutputError, ScheduleSpec, Start, Zones};
 use mmnarx::schedule::split::SPLIT_CANDIDATES;
 
 use super::output::{self, LateProgress, json_line, parse_list};
@@ -329,10 +329,10 @@ impl FitArgs {
         }))
     }
 
-    fn mode_search(&self) -> ModeSearch {
+    fn mode_search(&self) -> SearchKind {
         match self.greedy() {
-            Some(g) => ModeSearch::Greedy(g),
-            None => ModeSearch::Exhaustive,
+            Some(g) => SearchKind::Greedy(g),
+            None => SearchKind::Exhaustive,
         }
     }
 }
@@ -484,8 +484,8 @@ fn run_multi(
         .map(|s| (modes(&s.zones).saturating_sub(1)) * SPLIT_CANDIDATES)
         .sum();
     let (per_mode, kind) = match multi.search {
-        ModeSearch::Exhaustive => (problem.structures.len(), "structure search"),
-        ModeSearch::Greedy(_) => (problem.orders().len(), "greedy term selection"),
+        SearchKind::Exhaustive => (problem.structures.len(), "structure search"),
+        SearchKind::Greedy(_) => (problem.orders().len(), "greedy term selection"),
     };
     let mut what = format!("{} {kind}", if global { "global" } else { "per-mode" });
     if splits > 0 {
@@ -497,7 +497,7 @@ fn run_multi(
     let result = result?;
     let cv = match args.cv {
         Some(folds) if multi.output_error.is_some() => {
-            Some(output_error::cross_validate(data, spec, multi, folds)?)
+            Some(cross_validate(data, spec, multi, folds)?)
         }
         Some(folds) => {
             let inner = match validation {
@@ -536,8 +536,8 @@ fn run_multi(
     if args.json {
         json_line(&json!({
             "search": match multi.search {
-                ModeSearch::Exhaustive => "exhaustive",
-                ModeSearch::Greedy(_) => "greedy",
+                SearchKind::Exhaustive => "exhaustive",
+                SearchKind::Greedy(_) => "greedy",
             },
             // shrinkage and start concern the modes: an empty object for a single model
             "output_error": multi.output_error.map(|oe| if multi.schedule.is_empty() {

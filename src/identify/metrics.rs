@@ -89,6 +89,116 @@ pub fn control_energy(u: &[f64]) -> f64 {
     u.iter().map(|v| v * v).sum::<f64>() / u.len() as f64
 }
 
+/// Errors of a candidate on its scoring rows, with optional non-negative weights (a mode's
+/// salience in the multiple-model search): `J = sqrt(Σ w e² / Σ w)` and `e_m = max w |e|` over
+/// the rows, the plain (5) when there are no weights.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct ScoredErrors {
+    /// `e(k) = y*(k) − y(k)`.
+    pub errors: Vec<f64>,
+    /// One weight per error, or `None` for all 1.
+    pub weights: Option<Vec<f64>>,
+}
+
+impl From<Vec<f64>> for ScoredErrors {
+    fn from(errors: Vec<f64>) -> Self {
+        Self {
+            errors,
+            weights: None,
+        }
+    }
+}
+
+impl ScoredErrors {
+    /// The weighted indices above and `Σ w` (rounded down; the row count without weights).
+    ///
+    /// ```
+    /// use mmnarx::identify::metrics::ScoredErrors;
+    /// let e = ScoredErrors { errors: vec![1.0, 3.0], weights: Some(vec![1.0, 0.5]) };
+    /// let i = e.indices();
+    /// assert!((i.j - ((1.0 + 0.5 * 9.0) / 1.5f64).sqrt()).abs() < 1e-15);
+    /// assert_eq!((i.e_m, i.samples, i.rows), (1.5, 1, 2));
+    /// ```
+    pub fn indices(&self) -> ErrorIndices {
+        match &self.weights {
+            None => ErrorIndices {
+                j: rmse(&self.errors),
+                e_m: max_abs(&self.errors),
+                samples: self.errors.len(),
+                rows: self.errors.len(),
+            },
+            Some(w) => {
+                let mut acc = WeightedErrors::default();
+                for (e, w) in self.errors.iter().zip(w) {
+                    acc.push(*e, *w);
+                }
+                acc.indices()
+            }
+        }
+    }
+}
+
+/// What [`score`](crate::identify::search::score) reads of a candidate's errors.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ErrorIndices {
+    /// `J` of (5), weighted as [`ScoredErrors`] says.
+    pub j: f64,
+    /// `e_m` of (5), weighted likewise.
+    pub e_m: f64,
+    /// Effective samples `Σ w`, rounded down.
+    pub samples: usize,
+    /// Scored rows (0: nothing could be scored).
+    pub rows: usize,
+}
+
+impl From<Vec<f64>> for ErrorIndices {
+    /// The plain indices (5) of unweighted errors.
+    fn from(errors: Vec<f64>) -> Self {
+        ScoredErrors::from(errors).indices()
+    }
+}
+
+/// The weighted indices of [`ScoredErrors`] accumulated one error at a time, in row order (the
+/// same sums, so the same values to the last bit), for scorers that do not keep the errors.
+///
+/// ```
+/// use mmnarx::identify::metrics::WeightedErrors;
+/// let mut acc = WeightedErrors::default();
+/// acc.push(1.0, 1.0);
+/// acc.push(-3.0, 0.5);
+/// let i = acc.indices();
+/// assert!((i.j - ((1.0 + 0.5 * 9.0) / 1.5f64).sqrt()).abs() < 1e-15);
+/// assert_eq!((i.e_m, i.samples, i.rows), (1.5, 1, 2));
+/// ```
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct WeightedErrors {
+    total: f64,
+    squares: f64,
+    e_m: f64,
+    rows: usize,
+}
+
+impl WeightedErrors {
+    /// Adds error `e` of weight `w ≥ 0`.
+    #[inline]
+    pub fn push(&mut self, e: f64, w: f64) {
+        self.total += w;
+        self.squares += w * e * e;
+        self.e_m = self.e_m.max(w * e.abs());
+        self.rows += 1;
+    }
+
+    /// `J = sqrt(Σ w e² / Σ w)`, `e_m = max w |e|`, `Σ w` and the rows pushed.
+    pub fn indices(&self) -> ErrorIndices {
+        ErrorIndices {
+            j: (self.squares / self.total).sqrt(),
+            e_m: self.e_m,
+            samples: self.total as usize,
+            rows: self.rows,
+        }
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -9,7 +9,7 @@
 //! regressors on the scored rows alone, cut out once for all candidates, and the errors are
 //! accumulated as they are simulated ([`WeightedErrors`]): the same sums, in the same order, as
 //! [`LocalModel::simulate_runs`] on the whole record followed by
-//! [`ScoredErrors`](crate::identify::search::ScoredErrors), to the last bit. A term holding the
+//! [`ScoredErrors`](crate::identify::metrics::ScoredErrors), to the last bit. A term holding the
 //! output (other than `y(k − l)` itself) is read likewise from cut-out columns of its other
 //! factors, multiplied with the fed-back output in [`Monomial::eval`]'s order. Where the scored
 //! rows are one run of consecutive record rows (a single-model search's), every such column is a
@@ -18,10 +18,10 @@
 use std::borrow::Cow;
 use std::ops::Range;
 
+use crate::identify::metrics::{ErrorIndices, WeightedErrors};
 use crate::identify::model::{ErrorKind, LocalModel, TermColumns};
 use crate::identify::output_term::OutputTerm;
 use crate::identify::regressors::{Monomial, Regressor};
-use crate::identify::search::{ErrorIndices, WeightedErrors};
 
 /// Rows of a block small enough to stay in L1 while every term is added to it.
 const BLOCK: usize = 256;
@@ -148,7 +148,7 @@ impl<'a> ScoredRows<'a> {
     }
 
     /// The weighted errors of `model` alone
-    /// ([`ScoredErrors`](crate::identify::search::ScoredErrors)): free-run on each run from the
+    /// ([`ScoredErrors`](crate::identify::metrics::ScoredErrors)): free-run on each run from the
     /// measured rows before it ([`LocalModel::simulate_runs`]), or one-step. The model's lag is
     /// at most the `lag` these rows were cut with.
     pub(crate) fn errors(&self, model: &LocalModel, kind: ErrorKind) -> ErrorIndices {
@@ -287,9 +287,9 @@ impl<'a> ScoredRows<'a> {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::identify::metrics::ScoredErrors;
     use crate::identify::model::{Indices, Range as SignalRange};
     use crate::identify::regressors::{Role, Signal, Structure, dictionary};
-    use crate::identify::search::ScoredErrors;
     use rand::{RngExt, SeedableRng};
     use rand_xoshiro::Xoshiro256PlusPlus;
 

@@ -17,7 +17,7 @@ use serde::Serialize;
 use super::IdentifyError;
 use super::data::Dataset;
 use super::fit::{self, Columns, FitError, Gram, LazyQr};
-use super::metrics::{self, KappaWeights};
+use super::metrics::{self, ErrorIndices, KappaWeights};
 use super::model::{ErrorKind, Indices, LocalModel, Range, TermColumns};
 use super::regressors::{MAX_LAG, Monomial, Regressor, Role, Signal, Structure, dictionary_within};
 use super::scored_rows::ScoredRows;
@@ -149,6 +149,13 @@ impl SearchSpec {
             refit: true,
             invertible: false,
         }
+    }
+
+    /// Whether the winner is refitted on the whole record: with [`SearchSpec::refit`] on and a
+    /// validation tail held out ([`Validation::Fraction`]), the only case where the fitting
+    /// rows are not already every row the validation leaves.
+    pub fn refits_whole_record(&self, validation: Validation<'_>) -> bool {
+        self.refit && matches!(validation, Validation::Fraction(_))
     }
 }
 
@@ -543,118 +550,8 @@ pub fn ranges(columns: &[&[f64]]) -> Vec<Range> {
         .collect()
 }
 
-/// Errors of a candidate on its scoring rows, with optional non-negative weights (a mode's
-/// salience in the multiple-model search): `J = sqrt(Σ w e² / Σ w)` and `e_m = max w |e|` over
-/// the rows, the plain (5) when there are no weights.
-#[derive(Debug, Clone, Default, PartialEq)]
-pub struct ScoredErrors {
-    /// `e(k) = y*(k) − y(k)`.
-    pub errors: Vec<f64>,
-    /// One weight per error, or `None` for all 1.
-    pub weights: Option<Vec<f64>>,
-}
-
-impl From<Vec<f64>> for ScoredErrors {
-    fn from(errors: Vec<f64>) -> Self {
-        Self {
-            errors,
-            weights: None,
-        }
-    }
-}
-
-impl ScoredErrors {
-    /// The weighted indices above and `Σ w` (rounded down; the row count without weights).
-    ///
-    /// ```
-    /// use mmnarx::identify::search::ScoredErrors;
-    /// let e = ScoredErrors { errors: vec![1.0, 3.0], weights: Some(vec![1.0, 0.5]) };
-    /// let i = e.indices();
-    /// assert!((i.j - ((1.0 + 0.5 * 9.0) / 1.5f64).sqrt()).abs() < 1e-15);
-    /// assert_eq!((i.e_m, i.samples, i.rows), (1.5, 1, 2));
-    /// ```
-    pub fn indices(&self) -> ErrorIndices {
-        match &self.weights {
-            None => ErrorIndices {
-                j: metrics::rmse(&self.errors),
-                e_m: metrics::max_abs(&self.errors),
-                samples: self.errors.len(),
-                rows: self.errors.len(),
-            },
-            Some(w) => {
-                let mut acc = WeightedErrors::default();
-                for (e, w) in self.errors.iter().zip(w) {
-                    acc.push(*e, *w);
-                }
-                acc.indices()
-            }
-        }
-    }
-}
-
-/// What [`score`] reads of a candidate's errors.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct ErrorIndices {
-    /// `J` of (5), weighted as [`ScoredErrors`] says.
-    pub j: f64,
-    /// `e_m` of (5), weighted likewise.
-    pub e_m: f64,
-    /// Effective samples `Σ w`, rounded down.
-    pub samples: usize,
-    /// Scored rows (0: nothing could be scored).
-    pub rows: usize,
-}
-
-impl From<Vec<f64>> for ErrorIndices {
-    /// The plain indices (5) of unweighted errors.
-    fn from(errors: Vec<f64>) -> Self {
-        ScoredErrors::from(errors).indices()
-    }
-}
-
-/// The weighted indices of [`ScoredErrors`] accumulated one error at a time, in row order (the
-/// same sums, so the same values to the last bit), for scorers that do not keep the errors.
-///
-/// ```
-/// use mmnarx::identify::search::WeightedErrors;
-/// let mut acc = WeightedErrors::default();
-/// acc.push(1.0, 1.0);
-/// acc.push(-3.0, 0.5);
-/// let i = acc.indices();
-/// assert!((i.j - ((1.0 + 0.5 * 9.0) / 1.5f64).sqrt()).abs() < 1e-15);
-/// assert_eq!((i.e_m, i.samples, i.rows), (1.5, 1, 2));
-/// ```
-#[derive(Debug, Clone, Copy, Default, PartialEq)]
-pub struct WeightedErrors {
-    total: f64,
-    squares: f64,
-    e_m: f64,
-    rows: usize,
-}
-
-impl WeightedErrors {
-    /// Adds error `e` of weight `w ≥ 0`.
-    #[inline]
-    pub fn push(&mut self, e: f64, w: f64) {
-        self.total += w;
-        self.squares += w * e * e;
-        self.e_m = self.e_m.max(w * e.abs());
-        self.rows += 1;
-    }
-
-    /// `J = sqrt(Σ w e² / Σ w)`, `e_m = max w |e|`, `Σ w` and the rows pushed.
-    pub fn indices(&self) -> ErrorIndices {
-        ErrorIndices {
-            j: (self.squares / self.total).sqrt(),
-            e_m: self.e_m,
-            samples: self.total as usize,
-            rows: self.rows,
-        }
-    }
-}
-
 /// Scores one fitted candidate: η first (unstable ones are not simulated), then the errors from
-/// `errors` ([`ScoredErrors::indices`]), then κ.
+/// `errors` ([`ScoredErrors::indices`](metrics::ScoredErrors::indices)), then κ.
 pub fn score(
     model: &mut LocalModel,
     kappa_w: KappaWeights,
@@ -748,18 +645,7 @@ pub fn search(
     validation: Validation<'_>,
     progress: &(dyn Fn() + Sync),
 ) -> Result<SearchResult, IdentifyError> {
-    run_search(data, spec, validation, |sc| {
-        let problem = sc.fit.problem;
-        problem
-            .structures
-            .par_iter()
-            .map(|s| {
-                let out = sc.fit.prefix(s, |m| sc.errors(m));
-                progress();
-                out
-            })
-            .collect()
-    })
+    single(data, spec, validation, SearchKind::Exhaustive, progress)
 }
 
 /// When the forward selection of [`greedy_search`] stops.
@@ -880,134 +766,325 @@ pub fn greedy_search(
     progress: &(dyn Fn() + Sync),
 ) -> Result<SearchResult, IdentifyError> {
     greedy.check()?;
-    run_search(data, spec, validation, |sc| {
-        sc.fit
-            .problem
-            .orders()
-            .par_iter()
-            .flat_map_iter(|s| {
-                let out = sc.fit.greedy(s, greedy, |m| sc.errors(m));
-                progress();
-                out
-            })
-            .collect()
-    })
+    single(data, spec, validation, SearchKind::Greedy(greedy), progress)
 }
 
 /// A leaderboard row and its model (when it could be fitted).
 pub type Scored = (Entry, Option<LocalModel>);
 
-/// A candidate scorer: the fit plus the validation rows, shared by [`search`] and
-/// [`greedy_search`].
-struct Scoring<'a> {
-    fit: Fitting<'a>,
-    rows: &'a ScoredRows<'a>,
+/// The structure search run on every weighting of a fit ([`WeightedFit`]).
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub enum SearchKind {
+    /// Every `(nk, p, n, l)`: the first `l` terms of `d_f` ([`search`]).
+    #[default]
+    Exhaustive,
+    /// Per `(nk, p, n)`, greedy forward term selection ([`greedy_search`]), one leaderboard row
+    /// per order triple.
+    Greedy(Greedy),
 }
 
-impl Scoring<'_> {
-    /// The errors of `model` on the validation rows.
-    fn errors(&self, model: &LocalModel) -> ErrorIndices {
-        self.rows.errors(model, self.fit.spec.error)
+impl SearchKind {
+    /// The structures tried: every candidate of `problem`, or its order triples
+    /// ([`Problem::orders`]).
+    fn candidates(self, problem: &Problem) -> Vec<Structure> {
+        match self {
+            SearchKind::Exhaustive => problem.structures.clone(),
+            SearchKind::Greedy(_) => problem.orders(),
+        }
+    }
+
+    /// The largest parameter count a candidate of `problem` can reach:
+    /// [`Problem::max_params`], or [`Greedy::max_params`].
+    pub fn max_params(self, problem: &Problem) -> usize {
+        match self {
+            SearchKind::Exhaustive => problem.max_params(),
+            SearchKind::Greedy(greedy) => greedy.max_params(problem),
+        }
     }
 }
 
-/// The frame of both searches: the problem, the split, the one Gram matrix; `candidates`
-/// scores whatever it tries; then the leaderboard, the winner (best κ, fewest parameters) and
-/// its final refit from the Gram matrix of the refit rows ([`refit_from_gram`]). The terms of
-/// `d_f` are evaluated once on the record (read by the Gram passes and the refit), and the
-/// output-free regressors once on the validation rows ([`ScoredRows`], read by every
-/// candidate's simulation).
-fn run_search(
+/// The single search ([`search`], [`greedy_search`]): the weighted fit of one weighting of
+/// weight 1 on every row.
+fn single(
     data: &Dataset,
     spec: &SearchSpec,
     validation: Validation<'_>,
-    candidates: impl FnOnce(&Scoring<'_>) -> Vec<Scored>,
+    kind: SearchKind,
+    progress: &(dyn Fn() + Sync),
 ) -> Result<SearchResult, IdentifyError> {
     let problem = Problem::new(spec)?;
     let cols = problem.columns(data)?;
-    let n = data.len();
-    let lag = problem.lag;
     let split = Split::new(&problem, &cols, validation, problem.max_params())?;
-    let Split {
-        fit_rows,
-        val_cols,
-        val_from,
-        ..
-    } = &split;
-    let (fit_rows, val_from) = (fit_rows.clone(), *val_from);
-    let columns = Columns {
-        dict: &problem.dictionary,
-        columns: &cols,
+    let weighted = WeightedFit {
+        problem: &problem,
+        spec,
+        cols: &cols,
+        split: &split,
+        validation,
+        kind,
+        joint_nk: false,
     };
-    let terms = TermColumns::new(&cols, &problem.dictionary);
-    // the Gram matrices of the fitting rows and (for the final refit on the whole record, when
-    // a validation tail is held out and refit is on) of the tail, in one pass
-    let whole = matches!(validation, Validation::Fraction(_)) && spec.refit;
-    let mut parts = vec![fit_rows.clone()];
-    if whole {
-        parts.push(fit_rows.end..n);
-    }
-    let mut grams = fit::grams_over(&problem.full, columns, &terms, &parts, &[None])
-        .into_iter()
-        .flatten();
-    let (Some(gram), tail) = (grams.next(), grams.next()) else {
-        unreachable!("one Gram matrix per range")
+    let found = weighted
+        .fit(&[Weighting::default()], progress, |_| ())
+        .map_err(|e| e.reason)?;
+    let (Some(entries), Some(model)) = (
+        found.entries.into_iter().next(),
+        found.winners.into_iter().next(),
+    ) else {
+        unreachable!("one leaderboard and one winner per weighting")
     };
-    let (val_terms, offset) = split.val_terms(&terms, &problem.dictionary);
-    let val_rows = ScoredRows::new(
-        val_cols,
-        (&val_terms, offset),
-        val_from,
-        lag,
-        None,
-        &problem.dictionary,
-        &problem.full,
-    );
-    let ranges = ranges(&cols);
-    let control_rows = control_rows(spec.invertible, fit_rows.clone(), None);
-    let qr = LazyQr::new(&problem.full, columns, &terms, fit_rows.clone(), None);
-    let scoring = Scoring {
-        fit: Fitting {
-            problem: &problem,
-            gram: &gram,
-            qr: &qr,
-            columns,
-            ranges: &ranges,
-            spec,
-            control_rows: &control_rows,
-        },
-        rows: &val_rows,
-    };
-    let mut entries = candidates(&scoring);
-    entries.sort_by(|a, b| leaderboard_order(&a.0, &b.0));
-    let leaderboard: Vec<Entry> = entries.iter().map(|e| e.0.clone()).collect();
-    let Some(mut best) = entries
-        .into_iter()
-        .find_map(|(e, m)| (e.status == Status::Scored).then_some(m).flatten())
-    else {
-        return Err(no_winner(&leaderboard));
-    };
-    // Final parameters to the accuracy of QR (Gram solution refined against the data, or QR for
-    // ill-conditioned regressors), on the whole record when a validation tail was held out and
-    // refit is on: the Gram of the fitting rows plus that of the tail.
-    let (refit_rows, refit_gram) = match tail {
-        Some(tail) => (lag..n, gram.add(&tail)),
-        None => (fit_rows, gram),
-    };
-    let refitted = refit_from_gram(
-        &mut best,
-        &problem,
-        &refit_gram,
-        columns,
-        &terms,
-        refit_rows,
-        None,
-    ) && whole;
     Ok(SearchResult {
-        model: best,
-        leaderboard,
-        refitted,
+        model,
+        leaderboard: entries.into_iter().map(|e| e.0).collect(),
+        refitted: found.refitted,
     })
+}
+
+/// The row weights of one fit of a [`WeightedFit`]: on the training columns (least squares (4)
+/// weighted, `θ = (Φᵀ W Φ)⁻¹ Φᵀ W y`) and on the validation columns (κ (5) weighted,
+/// [`ScoredErrors`](metrics::ScoredErrors)); `None` is weight 1 on every row.
+#[derive(Debug, Clone, Copy, Default)]
+pub(crate) struct Weighting<'w> {
+    /// One weight per training row.
+    pub fit: Option<&'w [f64]>,
+    /// One weight per validation row.
+    pub val: Option<&'w [f64]>,
+}
+
+/// A weighted problem: the candidates of one problem searched once per weighting of the rows
+/// (a single search: one weighting of all 1; a multiple model: one per mode, its salience or its
+/// cell). Every weighting's Gram matrix is built in one pass over the data; a weighting's
+/// candidates are fitted from it and scored by its weighted κ on the validation rows (on its
+/// fitting rows when it has no positive weight on the validation rows).
+pub(crate) struct WeightedFit<'a> {
+    /// The candidates' problem.
+    pub problem: &'a Problem,
+    /// The search settings.
+    pub spec: &'a SearchSpec,
+    /// The training columns by signal index.
+    pub cols: &'a [&'a [f64]],
+    /// Fitting and validation rows.
+    pub split: &'a Split<'a>,
+    /// Where κ is scored (whether the winners are refitted on the whole record,
+    /// [`SearchSpec::refits_whole_record`]).
+    pub validation: Validation<'a>,
+    /// Exhaustive or greedy.
+    pub kind: SearchKind,
+    /// One input delay for every weighting: the one of the largest κ summed over their best
+    /// candidates of that delay ([`joint_nk`]).
+    pub joint_nk: bool,
+}
+
+/// What a [`WeightedFit`] found.
+pub(crate) struct Fitted<R> {
+    /// Every candidate of each weighting, best first ([`leaderboard_order`]).
+    pub entries: Vec<Vec<Scored>>,
+    /// Each weighting's winner, refitted ([`refit_from_gram`]).
+    pub winners: Vec<LocalModel>,
+    /// Whether every winner was refitted on the whole record.
+    pub refitted: bool,
+    /// What the `beside` closure of [`WeightedFit::fit`] returned.
+    pub beside: R,
+}
+
+/// A weighting of a [`WeightedFit`] with no candidate that could be scored.
+#[derive(Debug)]
+pub(crate) struct NoWinner {
+    /// The weighting (0-based).
+    pub weighting: usize,
+    /// Why ([`no_winner`]).
+    pub reason: IdentifyError,
+}
+
+impl WeightedFit<'_> {
+    /// Searches every weighting (steps 1–11 on its weighted Gram matrix and weighted κ; the
+    /// terms of `d_f` evaluated once on the record, read by the Gram pass and the refits, and the
+    /// output-free regressors once per weighting on its scored rows, [`ScoredRows`]), picks each
+    /// weighting's winner (best κ, fewest parameters; of the joint delay with
+    /// [`WeightedFit::joint_nk`]) and refits it to the accuracy of QR: from the Gram matrix of
+    /// the refit rows, the fitting rows plus the validation tail when the whole record is refitted
+    /// ([`SearchSpec::refits_whole_record`]), refined against the data. `beside` runs on the
+    /// winners before their refit, beside the refits. `progress` is called once per finished
+    /// candidate of any weighting (per order triple with the greedy search).
+    pub(crate) fn fit<R: Send>(
+        &self,
+        weightings: &[Weighting<'_>],
+        progress: &(dyn Fn() + Sync),
+        beside: impl FnOnce(&[LocalModel]) -> R + Send,
+    ) -> Result<Fitted<R>, NoWinner> {
+        let WeightedFit {
+            problem,
+            spec,
+            cols,
+            split,
+            validation,
+            kind,
+            joint_nk,
+        } = *self;
+        let n = cols.first().map_or(0, |c| c.len());
+        let lag = problem.lag;
+        let fit_rows = split.fit_rows.clone();
+        let (dict, full) = (&problem.dictionary, &problem.full);
+        let columns = Columns {
+            dict,
+            columns: cols,
+        };
+        // every term of d_f on the whole record, read by the Gram pass and every refit
+        let terms = TermColumns::new(cols, dict);
+        let fit_weights: Vec<Option<&[f64]>> = weightings.iter().map(|w| w.fit).collect();
+        // the Gram matrices of the fitting rows and (for the refits on the whole record) of the
+        // validation tail, in one pass
+        let whole = spec.refits_whole_record(validation);
+        let mut parts = vec![fit_rows.clone()];
+        if whole {
+            parts.push(fit_rows.end..n);
+        }
+        let mut per_range =
+            fit::grams_over(full, columns, &terms, &parts, &fit_weights).into_iter();
+        let grams = per_range.next().unwrap_or_default();
+        let tail_grams = per_range.next();
+        let fit_cols: Vec<&[f64]> = cols.iter().map(|c| &c[..fit_rows.end]).collect();
+        let (val_terms, offset) = split.val_terms(&terms, dict);
+        let scored_rows: Vec<ScoredRows> = weightings
+            .par_iter()
+            .map(|w| {
+                let rows = ScoredRows::new(
+                    &split.val_cols,
+                    (&val_terms, offset),
+                    split.val_from,
+                    lag,
+                    w.val,
+                    dict,
+                    full,
+                );
+                if rows.is_empty() {
+                    let w_fit = w.fit.map(|w| &w[..fit_rows.end]);
+                    ScoredRows::new(
+                        &fit_cols,
+                        (&terms, 0),
+                        fit_rows.start,
+                        lag,
+                        w_fit,
+                        dict,
+                        full,
+                    )
+                } else {
+                    rows
+                }
+            })
+            .collect();
+        let ranges = ranges(cols);
+        let control_rows: Vec<Vec<usize>> = fit_weights
+            .iter()
+            .map(|w| control_rows(spec.invertible, fit_rows.clone(), *w))
+            .collect();
+        let qrs: Vec<LazyQr> = fit_weights
+            .iter()
+            .map(|w| LazyQr::new(full, columns, &terms, fit_rows.clone(), *w))
+            .collect();
+        let candidates = kind.candidates(problem);
+        let jobs: Vec<(usize, &Structure)> = (0..weightings.len())
+            .flat_map(|m| candidates.iter().map(move |s| (m, s)))
+            .collect();
+        let results: Vec<(usize, Vec<Scored>)> = jobs
+            .par_iter()
+            .map(|&(m, s)| {
+                let fitting = Fitting {
+                    problem,
+                    gram: &grams[m],
+                    qr: &qrs[m],
+                    columns,
+                    ranges: &ranges,
+                    spec,
+                    control_rows: &control_rows[m],
+                };
+                let errors = |model: &LocalModel| scored_rows[m].errors(model, spec.error);
+                let out = match kind {
+                    SearchKind::Exhaustive => vec![fitting.prefix(s, errors)],
+                    SearchKind::Greedy(greedy) => fitting.greedy(s, greedy, errors),
+                };
+                progress();
+                (m, out)
+            })
+            .collect();
+        let mut entries: Vec<Vec<Scored>> = vec![Vec::new(); weightings.len()];
+        for (m, out) in results {
+            entries[m].extend(out);
+        }
+        for e in &mut entries {
+            e.sort_by(|a, b| leaderboard_order(&a.0, &b.0));
+        }
+        let nk = joint_nk.then(|| self::joint_nk(&entries, spec));
+        let mut winners = Vec::new();
+        for (m, e) in entries.iter().enumerate() {
+            let best = e.iter().find_map(|(e, model)| {
+                (e.status == Status::Scored && nk.is_none_or(|nk| e.structure.nk == nk))
+                    .then(|| model.clone())
+                    .flatten()
+            });
+            let Some(best) = best else {
+                let leaderboard: Vec<Entry> = e.iter().map(|e| e.0.clone()).collect();
+                return Err(NoWinner {
+                    weighting: m,
+                    reason: no_winner(&leaderboard),
+                });
+            };
+            winners.push(best);
+        }
+        let refit_rows = if whole { lag..n } else { fit_rows };
+        let summed: Vec<Gram>;
+        let refit_grams = match &tail_grams {
+            Some(tail) => {
+                summed = grams.iter().zip(tail).map(|(a, b)| a.add(b)).collect();
+                &summed
+            }
+            None => &grams,
+        };
+        let chosen = winners.clone();
+        let (beside, kept) = rayon::join(
+            || beside(&chosen),
+            || {
+                // every refit runs (no short cut at the first one refused)
+                let kept: Vec<bool> = winners
+                    .par_iter_mut()
+                    .zip(fit_weights.par_iter().zip(refit_grams))
+                    .map(|(model, (w, gram))| {
+                        let rows = refit_rows.clone();
+                        refit_from_gram(model, problem, gram, columns, &terms, rows, *w)
+                    })
+                    .collect();
+                kept.into_iter().all(|ok| ok)
+            },
+        );
+        Ok(Fitted {
+            entries,
+            winners,
+            refitted: whole && kept,
+            beside,
+        })
+    }
+}
+
+/// The input delay with the largest κ summed over the weightings' best scored candidates of that
+/// delay (a delay some weighting cannot use scores −∞); the smallest delay on ties.
+fn joint_nk(per_weighting: &[Vec<Scored>], spec: &SearchSpec) -> usize {
+    let total = |nk: usize| -> f64 {
+        per_weighting
+            .iter()
+            .map(|entries| {
+                entries
+                    .iter()
+                    .find(|(e, _)| e.status == Status::Scored && e.structure.nk == nk)
+                    .map_or(f64::NEG_INFINITY, |(e, _)| e.kappa)
+            })
+            .sum()
+    };
+    (spec.nk.min..=spec.nk.max)
+        .map(|nk| (nk, total(nk)))
+        .fold((spec.nk.min, f64::NEG_INFINITY), |best, (nk, k)| {
+            if k > best.1 { (nk, k) } else { best }
+        })
+        .0
 }
 
 /// Where a search fits and where it scores: `fit_rows` of the record, and the validation
@@ -1185,10 +1262,10 @@ fn keep_if_stable(model: &mut LocalModel, sol: Result<fit::Solution, FitError>) 
     true
 }
 
-/// Fitting and scoring candidates of one problem from one Gram matrix: the frame that
-/// [`search`] and [`greedy_search`] use on the whole record, and the multiple-model fit
-/// ([`crate::schedule::local_fit::fit_multi`]) once per mode, with the mode's weights. Only the
-/// error function, passed to each call, differs: validation rows, or a mode's weighted runs.
+/// Fitting and scoring candidates of one problem from one Gram matrix: the frame of every
+/// weighting of a [`WeightedFit`] (the single search's one, or a mode's), with that weighting's
+/// Gram matrix and QR factor. Only the error function, passed to each call, differs: the
+/// weighting's scored rows.
 ///
 /// ```
 /// use mmnarx::identify::data::Dataset;
@@ -1375,10 +1452,9 @@ impl Fitting<'_> {
     }
 }
 
-/// The rows the invertibility check of a search ([`SearchSpec::invertible`]) reads: 64 rows
-/// spread evenly over `rows` where `weights`, if given, is at least one half (the operating
-/// points the model is fitted for); none if `invertible` is off. The same for every candidate,
-/// so found once per search (or mode).
+/// The rows the invertibility check of a search ([`SearchSpec::invertible`]) reads: the
+/// [`operating_rows`] of `rows` by `weights` (every row of weight 1 without weights); none if
+/// `invertible` is off. The same for every candidate, so found once per search (or mode).
 ///
 /// ```
 /// use mmnarx::identify::search::control_rows;
@@ -1392,8 +1468,15 @@ pub fn control_rows(invertible: bool, rows: Rows<usize>, weights: Option<&[f64]>
     if !invertible {
         return Vec::new();
     }
+    operating_rows(rows, |k| weights.map_or(Some(1.0), |w| w.get(k).copied()))
+}
+
+/// The operating points a model's invertibility is judged at: the rows `k` of `rows` whose
+/// weight `weight(k)` is at least one half (the rows the model is fitted for), every
+/// `⌊count / 64⌋`-th of them (at least every one), so about 64 rows spread evenly over them.
+pub fn operating_rows(rows: Rows<usize>, weight: impl Fn(usize) -> Option<f64>) -> Vec<usize> {
     let inside: Vec<usize> = rows
-        .filter(|&k| weights.is_none_or(|w| w.get(k).is_some_and(|v| *v >= 0.5)))
+        .filter(|&k| weight(k).is_some_and(|v| v >= 0.5))
         .collect();
     let step = (inside.len() / 64).max(1);
     inside.into_iter().step_by(step).collect()

@@ -11,12 +11,16 @@
 //!   to sum 1 (method.md §5), ready for the mixed output (9);
 //! * [`mixing`]: [`mixing::MultiModel`], the local models mixed by the schedule (9), with (8) and
 //!   hierarchical switching;
-//! * [`local_fit`]: one structure search per mode, all modes' Gram matrices in one pass;
+//! * [`spec`]: the multiple-model settings, their errors and results, and the partition and mode
+//!   weights they resolve to;
+//! * [`local_fit`]: the multiple-model fit ([`local_fit::fit_multi`]): split axes placed, then one
+//!   weighted structure search per mode, all modes' Gram matrices in one pass;
 //! * [`refine`]: the parameters of all modes re-estimated on the mixed model's free-run error
 //!   (output-error Levenberg–Marquardt from the least-squares start);
 //! * [`output_error`]: modes fitted on the mixed free-run error as shrunk deviations from one
 //!   global model;
-//! * [`select`]: settings scored by rolling-origin free-run validation on the training record.
+//! * [`select`]: settings scored on the training record by rolling-origin free-run validation or
+//!   blocked cross-validation of the free run.
 //!
 //! Zones and modes are numbered from 0: the paper's mode `m` is index `m − 1`.
 
@@ -29,4 +33,5 @@ pub mod partition;
 pub mod refine;
 pub mod reweight;
 pub mod select;
+pub mod spec;
 pub mod split;

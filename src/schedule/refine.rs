@@ -26,6 +26,7 @@ use thiserror::Error;
 
 use super::mixing::{Mixed, MixingError, MultiModel, Switching};
 use crate::identify::regressors::{Monomial, Regressor};
+use crate::identify::search::operating_rows;
 
 /// What can stop a refinement.
 #[derive(Debug, Clone, PartialEq, Error)]
@@ -226,18 +227,12 @@ pub fn refine(
             params,
         });
     }
-    // operating points the invertibility of a step is judged at, as the search judges it: up to
-    // 64 rows of the record where the mode's weight (in the starting free run) is at least 1/2
+    // operating points the invertibility of a step is judged at, as the search judges it: the
+    // operating rows by the mode's weight in the starting free run
     let checked: Vec<Vec<usize>> = if settings.invertible {
         let first = model.simulate(columns, start, Switching::Mixing, None)?;
         (0..model.modes().len())
-            .map(|m| {
-                let inside: Vec<usize> = (start..y.len())
-                    .filter(|&k| first.weights_row(k).get(m).is_some_and(|w| *w >= 0.5))
-                    .collect();
-                let step = (inside.len() / 64).max(1);
-                inside.into_iter().step_by(step).collect()
-            })
+            .map(|m| operating_rows(start..y.len(), |k| first.weights_row(k).get(m).copied()))
             .collect()
     } else {
         Vec::new()

@@ -10,13 +10,24 @@
 //! mixed model free-run over `s_i..s_{i+1}` (the last fold to `N`), started from the measured
 //! `max_lag` rows before `s_i`. The score pools every fold's errors:
 //! `J_cv = sqrt(Σ_i Σ_k e_i(k)² / Σ_i n_i)`.
+//!
+//! Output-error settings are scored by blocked cross-validation of the free run instead
+//! ([`cross_validate`]): every row of the record held out once.
 
-use super::local_fit::{MultiFitError, MultiSpec, fit_multi};
-use super::mixing::Switching;
+use rayon::prelude::*;
+
+use super::local_fit::{dispatch, fit_multi, place};
+use super::mixing::{MultiModel, Switching};
+use super::output_error::{chain, checked, global_search, polished, search_error};
+use super::spec::{
+    MultiFitError, MultiSpec, Start, mode_weights, scheduled, with_schedule_signals,
+};
 use crate::identify::IdentifyError;
 use crate::identify::data::Dataset;
+use crate::identify::fit::Columns;
 use crate::identify::metrics;
-use crate::identify::search::{SearchSpec, Validation};
+use crate::identify::model::LocalModel;
+use crate::identify::search::{self, Problem, SearchSpec, Validation};
 
 /// How a setting is scored by [`rolling_origin`].
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -46,9 +57,9 @@ pub struct CvScore {
 ///
 /// ```
 /// use mmnarx::identify::data::Dataset;
-/// use mmnarx::identify::search::{OrderRange, SearchSpec};
-/// use mmnarx::schedule::local_fit::{LocalFit, ModeSearch, MultiSpec, ScheduleSpec, Zones};
+/// use mmnarx::identify::search::{OrderRange, SearchKind, SearchSpec};
 /// use mmnarx::schedule::select::{rolling_origin, RollingOrigin};
+/// use mmnarx::schedule::spec::{LocalFit, MultiSpec, ScheduleSpec, Zones};
 /// // y(k) = 0.5 y(k-1) + g u(k-1), the gain g = 1 for u(k) < 0 and 2 for u(k) ≥ 0: noise-free
 /// let u: Vec<f64> = (0..2000).map(|k| ((k * 7919 % 13) as f64 - 6.0) / 6.0).collect();
 /// let mut y = vec![0.0; 2000];
@@ -59,7 +70,7 @@ pub struct CvScore {
 ///     schedule: vec![ScheduleSpec { column: "u".into(), zones: Zones::Given(vec![-0.01]), buffer: Some(0.001) }],
 ///     local: LocalFit::Hard,
 ///     joint_nk: false,
-///     search: ModeSearch::Exhaustive,
+///     search: SearchKind::Exhaustive,
 ///     output_error: None,
 /// };
 /// let cv = RollingOrigin { folds: 3, first: 0.5, inner: 0.3 };
@@ -117,4 +128,148 @@ pub fn rolling_origin(
         e_m: metrics::max_abs(&errors),
         samples: errors.len(),
     })
+}
+
+/// Scores the output-error setting `multi` (with `multi.output_error` set; `multi.schedule` may
+/// be empty) by **blocked cross-validation of the free run** over the training record alone:
+/// the rows after the largest lag are cut into `folds` contiguous blocks; for block `i` the
+/// structures (chosen once, as [`fit_multi`] chooses them) are refitted by least squares without
+/// the rows whose regressors reach into the block, the refinements run with the block's errors
+/// weighted 0, and the model is then simulated free-run over the **whole** record (from the
+/// measured initial rows, inputs only: the block's measured outputs are never read) and scored
+/// on the block. `J_cv` pools the squared errors of all blocks. Split boundaries
+/// ([`Zones::Split`](super::spec::Zones::Split)) are placed once on the whole record, as
+/// the structures are chosen. Unlike a validation tail, every
+/// row is held out once, which matters on a record as short as Cascaded Tanks' (1024 rows, two
+/// overflow episodes).
+///
+/// ```
+/// use mmnarx::identify::data::Dataset;
+/// use mmnarx::identify::search::{OrderRange, SearchKind, SearchSpec};
+/// use mmnarx::schedule::select::cross_validate;
+/// use mmnarx::schedule::spec::{LocalFit, MultiSpec, OutputError};
+/// // y(k) = 0.5 y(k-1) + u(k-1), noise-free: every block is predicted exactly
+/// let u: Vec<f64> = (0..400).map(|k| ((k * 7919 % 13) as f64 - 6.0) / 6.0).collect();
+/// let mut y = vec![0.0; 400];
+/// for k in 1..400 { y[k] = 0.5 * y[k - 1] + u[k - 1]; }
+/// let data = Dataset::new("doc", vec!["u".into(), "y".into()], vec![u, y])?;
+/// let spec = SearchSpec { n: OrderRange::single(1), p: OrderRange::single(0), ..SearchSpec::new("y", "u") };
+/// let multi = MultiSpec {
+///     schedule: vec![],
+///     local: LocalFit::Weighted,
+///     joint_nk: false,
+///     search: SearchKind::Exhaustive,
+///     output_error: Some(OutputError::default()),
+/// };
+/// let score = cross_validate(&data, &spec, &multi, 4)?;
+/// assert_eq!(score.samples, 399);
+/// assert!(score.j < 1e-9, "{score:?}");
+/// # Ok::<(), Box<dyn std::error::Error>>(())
+/// ```
+pub fn cross_validate(
+    data: &Dataset,
+    spec: &SearchSpec,
+    multi: &MultiSpec,
+    folds: usize,
+) -> Result<CvScore, MultiFitError> {
+    let spec = &with_schedule_signals(spec, multi);
+    let oe = checked(&multi.output_error.unwrap_or_default(), spec)?;
+    let validation = Validation::Fraction(0.3);
+    // split boundaries, like the structures, are placed once on the whole record
+    let placed = &place(data, spec, multi, validation, &|| {})?;
+    let problem = Problem::new(spec)?;
+    let cols = problem.columns(data)?;
+    let n = data.len();
+    let lag = problem.lag;
+    if folds < 2 || n < lag + 2 * folds {
+        return Err(search_error(format!(
+            "blocked cross-validation needs at least 2 folds of 2 rows after the first {lag} (got {folds} folds of {n} rows)"
+        )));
+    }
+    let scheduled = if placed.axes.is_empty() {
+        None
+    } else {
+        Some(scheduled(&problem, &cols, placed)?)
+    };
+    // the structures, chosen once: the global model's, or every mode's own
+    let start = match &scheduled {
+        Some(sch) if oe.start == Start::Modes => {
+            let no_refit = SearchSpec {
+                refit: false,
+                ..spec.clone()
+            };
+            let least_squares = placed.least_squares();
+            let found = dispatch(data, &no_refit, &least_squares, validation, &|| {})?;
+            let weights = mode_weights(&sch.partition, &sch.values, placed.local)?;
+            Structures::Modes(found.model, weights)
+        }
+        _ => {
+            Structures::Global(global_search(data, spec, placed.search, validation, &|| {})?.model)
+        }
+    };
+    let partition = scheduled.as_ref().map(|s| &s.partition);
+    let columns = Columns {
+        dict: &problem.dictionary,
+        columns: &cols,
+    };
+    let block = (n - lag) / folds;
+    let scored: Vec<Vec<f64>> = (0..folds)
+        .into_par_iter()
+        .map(|i| {
+            let from = lag + i * block;
+            let to = if i + 1 == folds { n } else { from + block };
+            // least squares without the rows whose regressors read the block
+            let held = |k: usize, upto: usize| k >= from && k < upto;
+            let refit_failed = || {
+                search_error(format!(
+                    "fold {i}: the least-squares refit without rows {from}..{to} failed (collinear or unstable)"
+                ))
+            };
+            let oe_rows: Vec<f64> = (0..n)
+                .map(|k| if held(k, to) { 0.0 } else { 1.0 })
+                .collect();
+            let model = match &start {
+                Structures::Global(found) => {
+                    let ls: Vec<f64> = (0..n)
+                        .map(|k| if held(k, to + lag) { 0.0 } else { 1.0 })
+                        .collect();
+                    let mut global = found.clone();
+                    if !search::refit(&mut global, columns, lag..n, Some(&ls)) {
+                        return Err(refit_failed());
+                    }
+                    chain(&global, partition, &cols, lag, &oe, Some(&oe_rows))?
+                }
+                Structures::Modes(found, weights) => {
+                    // the refits keep every mode's structure, so the mixed model stays valid
+                    let mut least_squares = found.clone();
+                    for (mode, w) in least_squares.modes_mut().iter_mut().zip(weights) {
+                        let ls: Vec<f64> = (0..n)
+                            .map(|k| if held(k, to + lag) { 0.0 } else { w[k] })
+                            .collect();
+                        if !search::refit(mode, columns, lag..n, Some(&ls)) {
+                            return Err(refit_failed());
+                        }
+                    }
+                    polished(&least_squares, &cols, lag, &oe, Some(&oe_rows))?
+                }
+            };
+            let out = model.simulate(&cols, lag, Switching::Mixing, None)?;
+            Ok((from..to).map(|k| cols[0][k] - out.y[k]).collect())
+        })
+        .collect::<Result<_, MultiFitError>>()?;
+    let errors: Vec<f64> = scored.into_iter().flatten().collect();
+    let j = metrics::rmse(&errors);
+    Ok(CvScore {
+        j: if j.is_finite() { j } else { f64::INFINITY },
+        e_m: metrics::max_abs(&errors),
+        samples: errors.len(),
+    })
+}
+
+/// The structures a cross-validation refits in every fold.
+enum Structures {
+    /// The global model's (fitted on the search's fitting rows).
+    Global(LocalModel),
+    /// Every mode's own, with the modes' least-squares weights over the record.
+    Modes(MultiModel, Vec<Vec<f64>>),
 }

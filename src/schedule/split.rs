@@ -6,7 +6,7 @@
 //! Tanks it cuts the level range where the data are dense, not where the plant changes (the
 //! overflow at the top of the range). Splitting asks the model instead. Boundaries are placed
 //! one at a time; each is the candidate that gives the fitted multiple model (the whole fit of
-//! [`fit_multi`]: per-mode searches and least squares, or the output-error fit, on the fitting
+//! [`fit_multi`](super::local_fit::fit_multi): per-mode searches and least squares, or the output-error fit, on the fitting
 //! rows only) the smallest **free-run RMSE over the fitting rows**. The validation rows are not
 //! read, so the validation J of the final fit still scores the whole setting honestly, and the
 //! number of modes and the buffer stay settings to choose on it.
@@ -26,8 +26,9 @@
 //!
 //! ```
 //! use mmnarx::identify::data::Dataset;
-//! use mmnarx::identify::search::{OrderRange, SearchSpec, Validation};
-//! use mmnarx::schedule::local_fit::{fit_multi, LocalFit, ModeSearch, MultiSpec, ScheduleSpec, Zones};
+//! use mmnarx::identify::search::{OrderRange, SearchKind, SearchSpec, Validation};
+//! use mmnarx::schedule::local_fit::fit_multi;
+//! use mmnarx::schedule::spec::{LocalFit, MultiSpec, ScheduleSpec, Zones};
 //! // y(k) = 0.5 y(k-1) + g u(k-1), the gain g = 1 while x(k) < 0.62 and 3 above
 //! let n = 2000;
 //! let mut seed = 7_u64;
@@ -42,7 +43,7 @@
 //!     schedule: vec![ScheduleSpec { column: "x".into(), zones: Zones::Split(2), buffer: Some(0.01) }],
 //!     local: LocalFit::Hard,
 //!     joint_nk: false,
-//!     search: ModeSearch::Exhaustive,
+//!     search: SearchKind::Exhaustive,
 //!     output_error: None,
 //! };
 //! let found = fit_multi(&data, &spec, &multi, Validation::Fraction(0.3), &|| {})?;
@@ -51,32 +52,19 @@
 //! # Ok::<(), Box<dyn std::error::Error>>(())
 //! ```
 
+use std::ops::Range;
+
 use rayon::prelude::*;
 
-use super::local_fit::{
-    MultiFitError, MultiSpec, ScheduleSpec, Zones, fit_multi, schedule_values, signal_indices,
-    validation_errors,
-};
-use super::output_error::{self, Start};
 use super::partition::PartitionError;
-use crate::identify::data::Dataset;
-use crate::identify::metrics;
-use crate::identify::search::{Problem, SearchSpec, Split, Validation};
+use super::spec::{MultiFitError, MultiSpec, Placed, Zones};
 
 /// Candidate boundaries tried per split boundary: the 5 %, 10 %, …, 95 % quantiles.
 pub const SPLIT_CANDIDATES: usize = 19;
 
-/// `multi` with every [`Zones::Split`] axis given the boundaries the module documentation
-/// places; `multi` itself if no axis is split. `spec` must already carry the scheduling
-/// columns (as [`fit_multi`] prepares it). `progress` is called once per candidate and boundary
-/// ([`SPLIT_CANDIDATES`] times per boundary), skipped candidates included.
-pub(crate) fn place(
-    data: &Dataset,
-    spec: &SearchSpec,
-    multi: &MultiSpec,
-    validation: Validation<'_>,
-    progress: &(dyn Fn() + Sync),
-) -> Result<MultiSpec, MultiFitError> {
+/// The modes asked for on each axis of `multi` (`None` for an axis not split), or `None` when no
+/// axis is split. Fewer than 2 modes on a split axis is an error.
+pub(crate) fn wanted(multi: &MultiSpec) -> Result<Option<Vec<Option<usize>>>, MultiFitError> {
     let wanted: Vec<Option<usize>> = multi
         .schedule
         .iter()
@@ -86,46 +74,28 @@ pub(crate) fn place(
         })
         .collect();
     if wanted.iter().all(Option::is_none) {
-        return Ok(multi.clone());
+        return Ok(None);
     }
     if let Some(&modes) = wanted.iter().flatten().find(|&&k| k < 2) {
         return Err(PartitionError::TooFewModes { modes }.into());
     }
-    let problem = Problem::new(spec)?;
-    let cols = problem.columns(data)?;
-    let fit_rows = Split::new(&problem, &cols, validation, 0)?.fit_rows;
-    // a trial is simulated over the fitting rows only (from the measured rows before them)
-    let fit_cols: Vec<&[f64]> = cols.iter().map(|c| &c[..fit_rows.end]).collect();
-    let values = schedule_values(&cols, &signal_indices(&problem, multi)?);
-    // without the whole-record refit: every trial is scored on the rows it was fitted on
-    let trial_spec = SearchSpec {
-        refit: false,
-        ..spec.clone()
-    };
-    // an output-error fit from the global model has one structure for every partition: search
-    // it once
-    let global = match multi.output_error {
-        Some(oe) if oe.start == Start::Global => Some((
-            oe,
-            output_error::global_search(data, spec, multi.search, validation, &|| {})?,
-        )),
-        _ => None,
-    };
-    let score = |trial: &MultiSpec| -> Option<f64> {
-        let fitted = match &global {
-            Some((oe, found)) => output_error::fit(
-                data,
-                &trial_spec,
-                trial,
-                (oe, Some(found)),
-                validation,
-                &|| {},
-            ),
-            None => fit_multi(data, &trial_spec, trial, validation, &|| {}),
-        };
-        let e = validation_errors(&fitted.ok()?.model, &fit_cols, fit_rows.start).ok()?;
-        Some(metrics::rmse(&e)).filter(|j| j.is_finite())
-    };
+    Ok(Some(wanted))
+}
+
+/// `multi` with every split axis given the boundaries the module documentation places: axis `i`
+/// split into `wanted[i]` modes ([`wanted`]), its candidates the quantiles of its schedule
+/// values `values[i]` over `fit_rows`, each trial setting scored by `score` (its training
+/// free-run RMSE; `None` for a trial that cannot be fitted). `progress` is called once per
+/// candidate and boundary ([`SPLIT_CANDIDATES`] times per boundary), skipped candidates
+/// included.
+pub(crate) fn place(
+    multi: &MultiSpec,
+    wanted: &[Option<usize>],
+    values: &[Vec<f64>],
+    fit_rows: Range<usize>,
+    progress: &(dyn Fn() + Sync),
+    score: impl Fn(&Placed) -> Option<f64> + Sync,
+) -> Result<Placed, MultiFitError> {
     let mut placed: Vec<Vec<f64>> = vec![Vec::new(); multi.schedule.len()];
     for (axis, modes) in wanted.iter().enumerate() {
         let Some(modes) = *modes else { continue };
@@ -149,9 +119,9 @@ pub(crate) fn place(
                         let mut b = placed.clone();
                         b[axis].push(z);
                         b[axis].sort_by(f64::total_cmp);
-                        with_boundaries(multi, &b)
+                        Placed::new(multi, &b)
                     });
-                    let j = trial.as_ref().and_then(score);
+                    let j = trial.as_ref().and_then(&score);
                     progress();
                     j.map(|j| (j, z))
                 })
@@ -175,11 +145,11 @@ pub(crate) fn place(
             placed[axis].sort_by(f64::total_cmp);
         }
     }
-    Ok(with_boundaries(multi, &placed))
+    Ok(Placed::new(multi, &placed))
 }
 
 /// The distinct 5 %, 10 %, …, 95 % quantiles of `values[rows]`, ascending.
-fn quantiles(values: &[f64], rows: std::ops::Range<usize>) -> Vec<f64> {
+fn quantiles(values: &[f64], rows: Range<usize>) -> Vec<f64> {
     let mut v: Vec<f64> = values.get(rows).unwrap_or_default().to_vec();
     v.sort_by(f64::total_cmp);
     let mut q: Vec<f64> = (1..=SPLIT_CANDIDATES)
@@ -192,77 +162,9 @@ fn quantiles(values: &[f64], rows: std::ops::Range<usize>) -> Vec<f64> {
     q
 }
 
-/// `multi` with the split axes given the boundaries `placed`; a split axis with none yet is left
-/// out.
-fn with_boundaries(multi: &MultiSpec, placed: &[Vec<f64>]) -> MultiSpec {
-    let schedule = multi
-        .schedule
-        .iter()
-        .zip(placed)
-        .filter_map(|(s, b)| match s.zones {
-            Zones::Split(_) if b.is_empty() => None,
-            Zones::Split(_) => Some(ScheduleSpec {
-                zones: Zones::Given(b.clone()),
-                ..s.clone()
-            }),
-            _ => Some(s.clone()),
-        })
-        .collect();
-    MultiSpec {
-        schedule,
-        ..multi.clone()
-    }
-}
-
 #[cfg(test)]
 mod tests {
-    use std::sync::atomic::{AtomicUsize, Ordering};
-
     use super::*;
-    use crate::identify::search::OrderRange;
-    use crate::schedule::local_fit::{LocalFit, ModeSearch};
-
-    /// `y(k) = 0.5 y(k−1) + g u(k−1)`, the gain `g = gains[i]` with `i` the number of
-    /// `switches` at or below `x(k)`; `x` and `u` uniform pseudo-random.
-    fn switched(n: usize, switches: &[f64], gains: &[f64]) -> Dataset {
-        use rand::{RngExt, SeedableRng};
-        let mut rng = rand_xoshiro::Xoshiro256PlusPlus::seed_from_u64(11);
-        let u: Vec<f64> = (0..n).map(|_| rng.random_range(-0.5..0.5)).collect();
-        let x: Vec<f64> = (0..n).map(|_| rng.random::<f64>()).collect();
-        let mut y = vec![0.0; n];
-        for k in 1..n {
-            let g = gains[switches.iter().filter(|&&s| s <= x[k]).count()];
-            y[k] = 0.5 * y[k - 1] + g * u[k - 1];
-        }
-        let names = vec!["u".into(), "x".into(), "y".into()];
-        Dataset::new("switched", names, vec![u, x, y]).unwrap()
-    }
-
-    fn spec() -> SearchSpec {
-        let spec = SearchSpec {
-            n: OrderRange::single(1),
-            p: OrderRange::single(0),
-            ..SearchSpec::new("y", "u")
-        };
-        SearchSpec {
-            carried: vec!["x".into()],
-            ..spec
-        }
-    }
-
-    fn multi(zones: Zones, buffer: f64) -> MultiSpec {
-        MultiSpec {
-            schedule: vec![ScheduleSpec {
-                column: "x".into(),
-                zones,
-                buffer: Some(buffer),
-            }],
-            local: LocalFit::Hard,
-            joint_nk: false,
-            search: ModeSearch::Exhaustive,
-            output_error: None,
-        }
-    }
 
     #[test]
     fn quantile_candidates_by_hand() {
@@ -277,61 +179,5 @@ mod tests {
         assert_eq!(quantiles(&v, 0..1), [0.0]);
         assert_eq!(quantiles(&[2.0; 50], 0..50), [2.0]);
         assert!(quantiles(&v, 200..300).is_empty());
-    }
-
-    #[test]
-    fn boundaries_land_at_the_switches_one_at_a_time() {
-        let data = switched(3000, &[0.3, 0.7], &[1.0, 3.0, -1.0]);
-        let ticks = AtomicUsize::new(0);
-        let placed = place(
-            &data,
-            &spec(),
-            &multi(Zones::Split(3), 0.01),
-            Validation::Fraction(0.3),
-            &|| {
-                ticks.fetch_add(1, Ordering::Relaxed);
-            },
-        )
-        .unwrap();
-        let Zones::Given(z) = &placed.schedule[0].zones else {
-            panic!("not placed: {:?}", placed.schedule[0].zones)
-        };
-        assert_eq!(z.len(), 2);
-        assert!(
-            (z[0] - 0.3).abs() < 0.05 && (z[1] - 0.7).abs() < 0.05,
-            "{z:?}"
-        );
-        assert_eq!(ticks.into_inner(), 2 * SPLIT_CANDIDATES);
-    }
-
-    #[test]
-    fn given_zones_pass_through_and_bad_splits_are_errors() {
-        let (spec, tail) = (spec(), Validation::Fraction(0.3));
-        let placed =
-            |data: &Dataset, zones: Zones| place(data, &spec, &multi(zones, 0.01), tail, &|| {});
-        let data = switched(600, &[0.62], &[1.0, 3.0]);
-        let given = multi(Zones::Given(vec![0.5]), 0.01);
-        assert_eq!(
-            placed(&data, given.schedule[0].zones.clone()).unwrap(),
-            given
-        );
-        assert!(matches!(
-            placed(&data, Zones::Split(1)),
-            Err(MultiFitError::Partition(PartitionError::TooFewModes {
-                modes: 1
-            }))
-        ));
-        // 40 rows, 28 to fit: no boundary leaves both hard modes the 14 rows each needs
-        let short = switched(40, &[0.62], &[1.0, 3.0]);
-        let err = placed(&short, Zones::Split(2)).unwrap_err();
-        assert!(
-            matches!(&err, MultiFitError::Split { column, modes: 2, .. } if column == "x"),
-            "{err}"
-        );
-        assert!(err.to_string().contains("use fewer modes"), "{err}");
-        // and fit_multi reports the same
-        let err =
-            fit_multi(&short, &spec, &multi(Zones::Split(2), 0.01), tail, &|| {}).unwrap_err();
-        assert!(matches!(err, MultiFitError::Split { .. }), "{err}");
     }
 }
