@@ -9,6 +9,7 @@
 //! `MMNARX_BLESS=1 cargo test --release --test model_identity`.
 
 use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicUsize, Ordering};
 
 use mmnarx::identify::data::Dataset;
 use mmnarx::identify::metrics::KappaWeights;
@@ -20,19 +21,23 @@ use mmnarx::model_file::{self, ModelBody};
 use mmnarx::plants::{engine, tanks};
 use mmnarx::schedule::local_fit::fit_multi;
 use mmnarx::schedule::select::{CvScore, RollingOrigin, cross_validate, rolling_origin};
-use mmnarx::schedule::spec::{
-    LocalFit, MultiResult, MultiSpec, OutputError, ScheduleSpec, Start, Zones,
-};
+use mmnarx::schedule::spec::{LocalFit, MultiSpec, OutputError, ScheduleSpec, Start, Zones};
 
-/// The shipped Cascaded Tanks record `name`.
-fn cascaded(name: &str) -> Dataset {
-    Dataset::load(&Path::new("tests/data/cascaded_tanks").join(name)).unwrap()
+/// The shipped Cascaded Tanks training record.
+fn cascaded() -> Dataset {
+    Dataset::load(Path::new("tests/data/cascaded_tanks/train.csv")).unwrap()
 }
+
+/// The rows of the demo's short run.
+const DEMO_ROWS: usize = 10_000;
 
 /// Open-loop identification data of the default engine (seed 1), as the demo fits it.
-fn engine_data(samples: usize) -> Dataset {
-    engine::identification_data(&engine::EngineConfig::default(), 1, samples).unwrap()
+fn engine_data() -> Dataset {
+    engine::identification_data(&engine::EngineConfig::default(), 1, DEMO_ROWS).unwrap()
 }
+
+/// The last 30 % of the record held out.
+const TAIL: Validation<'static> = Validation::Fraction(0.3);
 
 /// Cascaded Tanks settings: inputs `y`, s_max 2, orders up to `n`, `p`, an intercept, κ on
 /// accuracy only.
@@ -60,6 +65,11 @@ fn axis(column: &str, zones: Zones, buffer: Option<f64>) -> ScheduleSpec {
     }
 }
 
+/// The Cascaded Tanks level split at 6 V, buffer 0.5 V.
+fn at_six() -> Vec<ScheduleSpec> {
+    vec![axis("y", Zones::Given(vec![6.0]), Some(0.5))]
+}
+
 /// Least-squares multiple-model settings over `schedule`.
 fn multi(schedule: Vec<ScheduleSpec>, local: LocalFit) -> MultiSpec {
     MultiSpec {
@@ -71,293 +81,21 @@ fn multi(schedule: Vec<ScheduleSpec>, local: LocalFit) -> MultiSpec {
     }
 }
 
-/// `multi` fitted on the free-run error from `start` with shrinkage `shrink`.
-fn output_error(multi: MultiSpec, start: Start, shrink: f64) -> MultiSpec {
+/// Weighted settings over `schedule` fitted on the free-run error from `start`, shrinkage
+/// `shrink`.
+fn output_error(schedule: Vec<ScheduleSpec>, start: Start, shrink: f64) -> MultiSpec {
     MultiSpec {
         output_error: Some(OutputError {
             start,
             shrink,
             ..OutputError::default()
         }),
-        ..multi
+        ..multi(schedule, LocalFit::Weighted)
     }
 }
 
-/// The model file text of `body`, as `model_file::save` writes it.
-fn file_text(name: &str, body: &ModelBody) -> String {
-    let dir = std::env::temp_dir().join(format!("mmnarx-identity-{}", std::process::id()));
-    std::fs::create_dir_all(&dir).unwrap();
-    let path = dir.join(format!("{name}.json"));
-    model_file::save(&path, body).unwrap();
-    let text = std::fs::read_to_string(&path).unwrap();
-    std::fs::remove_file(&path).ok();
-    text
-}
-
-/// The model file of a multiple-model fit (a single model when it has no schedule, as `mmnarx fit`
-/// writes it).
-fn multi_file(name: &str, found: MultiResult, spec: &MultiSpec) -> String {
-    let body = if spec.schedule.is_empty() {
-        ModelBody::single(found.model.modes()[0].clone())
-    } else {
-        ModelBody::multiple(found.model)
-    };
-    file_text(name, &body)
-}
-
-/// A cross-validation score, every number in shortest round-trip form.
-fn score_text(score: CvScore) -> String {
-    format!(
-        "{{\"j\": {:?}, \"e_m\": {:?}, \"samples\": {}}}\n",
-        score.j, score.e_m, score.samples
-    )
-}
-
-/// A fit of the list and the text it produces.
-type Case = (&'static str, fn() -> String);
-
-fn single_exhaustive() -> String {
-    let found = search(
-        &cascaded("train.csv"),
-        &tanks_spec(4, 4),
-        Validation::Fraction(0.3),
-        &|| {},
-    )
-    .unwrap();
-    file_text("single_exhaustive", &ModelBody::single(found.model))
-}
-
-fn single_greedy() -> String {
-    let spec = SearchSpec {
-        smax: 4,
-        ..tanks_spec(3, 3)
-    };
-    let greedy = Greedy {
-        max_terms: Some(6),
-        ..Greedy::default()
-    };
-    let found = greedy_search(
-        &cascaded("train.csv"),
-        &spec,
-        Validation::Fraction(0.3),
-        greedy,
-        &|| {},
-    )
-    .unwrap();
-    file_text("single_greedy", &ModelBody::single(found.model))
-}
-
-fn single_prediction_separate_record() -> String {
-    let spec = SearchSpec {
-        error: ErrorKind::Prediction,
-        ..tanks_spec(3, 3)
-    };
-    let test = cascaded("test.csv");
-    let found = search(
-        &cascaded("train.csv"),
-        &spec,
-        Validation::Data(&test),
-        &|| {},
-    )
-    .unwrap();
-    file_text(
-        "single_prediction_separate_record",
-        &ModelBody::single(found.model),
-    )
-}
-
-fn fit(name: &str, data: &Dataset, spec: &SearchSpec, m: &MultiSpec, v: Validation) -> String {
-    let found = fit_multi(data, spec, m, v, &|| {}).unwrap();
-    multi_file(name, found, m)
-}
-
-fn multi_weighted() -> String {
-    let m = multi(
-        vec![axis("y", Zones::Given(vec![6.0]), Some(0.5))],
-        LocalFit::Weighted,
-    );
-    let tail = Validation::Fraction(0.3);
-    fit(
-        "multi_weighted",
-        &cascaded("train.csv"),
-        &tanks_spec(3, 3),
-        &m,
-        tail,
-    )
-}
-
-fn multi_hard() -> String {
-    let m = multi(
-        vec![axis("y", Zones::Given(vec![5.0, 7.5]), Some(0.3))],
-        LocalFit::Hard,
-    );
-    let tail = Validation::Fraction(0.3);
-    fit(
-        "multi_hard",
-        &cascaded("train.csv"),
-        &tanks_spec(2, 2),
-        &m,
-        tail,
-    )
-}
-
-fn multi_auto_in_sample() -> String {
-    let m = multi(vec![axis("y", Zones::Auto(3), None)], LocalFit::Weighted);
-    let data = cascaded("train.csv");
-    fit(
-        "multi_auto_in_sample",
-        &data,
-        &tanks_spec(2, 2),
-        &m,
-        Validation::InSample,
-    )
-}
-
-/// The built-in tanks plant on a grid of the lower level and the valve opening, one input delay
-/// for all modes, scored on a record of its own.
-fn multi_grid_joint_nk() -> String {
-    let config = tanks::TanksConfig::default();
-    let train = tanks::identification_data(&config, 3, 3000).unwrap();
-    let val = tanks::identification_data(&config, 4, 1000).unwrap();
-    let spec = SearchSpec {
-        inputs: vec!["valve".into()],
-        carried: vec![],
-        n: OrderRange::new(1, 2).unwrap(),
-        p: OrderRange::new(0, 1).unwrap(),
-        nk: OrderRange::new(1, 2).unwrap(),
-        intercept: true,
-        ..SearchSpec::new("level", "u")
-    };
-    let m = MultiSpec {
-        joint_nk: true,
-        ..multi(
-            vec![
-                axis("level", Zones::Auto(2), None),
-                axis("valve", Zones::Auto(2), None),
-            ],
-            LocalFit::Weighted,
-        )
-    };
-    fit(
-        "multi_grid_joint_nk",
-        &train,
-        &spec,
-        &m,
-        Validation::Data(&val),
-    )
-}
-
-fn multi_greedy_modes() -> String {
-    let m = MultiSpec {
-        search: SearchKind::Greedy(Greedy {
-            max_terms: Some(4),
-            ..Greedy::default()
-        }),
-        ..multi(
-            vec![axis("y", Zones::Given(vec![6.0]), Some(0.5))],
-            LocalFit::Hard,
-        )
-    };
-    let spec = SearchSpec {
-        smax: 3,
-        ..tanks_spec(2, 2)
-    };
-    let tail = Validation::Fraction(0.3);
-    fit(
-        "multi_greedy_modes",
-        &cascaded("train.csv"),
-        &spec,
-        &m,
-        tail,
-    )
-}
-
-fn multi_split() -> String {
-    let m = multi(
-        vec![axis("y", Zones::Split(3), Some(0.3))],
-        LocalFit::Weighted,
-    );
-    let tail = Validation::Fraction(0.3);
-    fit(
-        "multi_split",
-        &cascaded("train.csv"),
-        &tanks_spec(2, 1),
-        &m,
-        tail,
-    )
-}
-
-fn output_error_single() -> String {
-    let m = output_error(multi(vec![], LocalFit::Weighted), Start::Global, 0.01);
-    let tail = Validation::Fraction(0.3);
-    fit(
-        "output_error_single",
-        &cascaded("train.csv"),
-        &tanks_spec(2, 2),
-        &m,
-        tail,
-    )
-}
-
-fn output_error_global() -> String {
-    let m = output_error(
-        multi(
-            vec![axis("y", Zones::Given(vec![6.0]), Some(0.5))],
-            LocalFit::Weighted,
-        ),
-        Start::Global,
-        0.1,
-    );
-    let tail = Validation::Fraction(0.3);
-    fit(
-        "output_error_global",
-        &cascaded("train.csv"),
-        &tanks_spec(2, 2),
-        &m,
-        tail,
-    )
-}
-
-fn output_error_modes() -> String {
-    let m = output_error(
-        multi(
-            vec![axis("y", Zones::Given(vec![6.0]), Some(0.5))],
-            LocalFit::Weighted,
-        ),
-        Start::Modes,
-        0.01,
-    );
-    let tail = Validation::Fraction(0.3);
-    fit(
-        "output_error_modes",
-        &cascaded("train.csv"),
-        &tanks_spec(2, 2),
-        &m,
-        tail,
-    )
-}
-
-fn output_error_split() -> String {
-    let m = output_error(
-        multi(
-            vec![axis("y", Zones::Split(2), Some(1.0))],
-            LocalFit::Weighted,
-        ),
-        Start::Global,
-        0.01,
-    );
-    let tail = Validation::Fraction(0.3);
-    fit(
-        "output_error_split",
-        &cascaded("train.csv"),
-        &tanks_spec(2, 1),
-        &m,
-        tail,
-    )
-}
-
 /// The demo's Table 1 setting on the paper's boundaries: torque zones, buffer 12 N·m, weighted
-/// local fits, one delay, invertible candidates.
+/// local fits, one delay for all modes.
 fn demo_multi() -> MultiSpec {
     MultiSpec {
         joint_nk: true,
@@ -372,117 +110,191 @@ fn demo_multi() -> MultiSpec {
     }
 }
 
-/// The rows of the demo's short run.
-const DEMO_ROWS: usize = 10_000;
+/// The model file text of `body`, as `model_file::save` writes it.
+fn file_text(body: &ModelBody) -> String {
+    static FILES: AtomicUsize = AtomicUsize::new(0);
+    let dir = std::env::temp_dir().join(format!("mmnarx-identity-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let path = dir.join(format!("{}.json", FILES.fetch_add(1, Ordering::Relaxed)));
+    model_file::save(&path, body).unwrap();
+    let text = std::fs::read_to_string(&path).unwrap();
+    std::fs::remove_file(&path).ok();
+    text
+}
 
-fn demo_table1() -> String {
-    let tail = Validation::Fraction(0.3);
-    let spec = mmnarx::demo::search_spec();
-    fit(
-        "demo_table1",
-        &engine_data(DEMO_ROWS),
-        &spec,
-        &demo_multi(),
-        tail,
+/// The model file of a single search's winner.
+fn single(found: mmnarx::identify::search::SearchResult) -> String {
+    file_text(&ModelBody::single(found.model))
+}
+
+/// The model file of `multi` fitted on `data` (a single model when it has no schedule, as
+/// `mmnarx fit` writes it).
+fn fit(data: &Dataset, spec: &SearchSpec, multi: &MultiSpec, v: Validation) -> String {
+    let found = fit_multi(data, spec, multi, v, &|| {}).unwrap();
+    let body = if multi.schedule.is_empty() {
+        ModelBody::single(found.model.modes()[0].clone())
+    } else {
+        ModelBody::multiple(found.model)
+    };
+    file_text(&body)
+}
+
+/// [`fit`] on the Cascaded Tanks record with its tail held out.
+fn tanks_fit(spec: SearchSpec, multi: MultiSpec) -> String {
+    fit(&cascaded(), &spec, &multi, TAIL)
+}
+
+/// A cross-validation score, every number in shortest round-trip form.
+fn score_text(score: CvScore) -> String {
+    format!(
+        "{{\"j\": {:?}, \"e_m\": {:?}, \"samples\": {}}}\n",
+        score.j, score.e_m, score.samples
     )
 }
 
-fn demo_table1_auto() -> String {
+/// The built-in tanks plant on a grid of the lower level and the valve opening, one input delay
+/// for all modes, scored on a record of its own.
+fn grid_joint_nk() -> String {
+    let config = tanks::TanksConfig::default();
+    let train = tanks::identification_data(&config, 3, 3000).unwrap();
+    let val = tanks::identification_data(&config, 4, 1000).unwrap();
+    let spec = SearchSpec {
+        inputs: vec!["valve".into()],
+        n: OrderRange::new(1, 2).unwrap(),
+        p: OrderRange::new(0, 1).unwrap(),
+        nk: OrderRange::new(1, 2).unwrap(),
+        intercept: true,
+        ..SearchSpec::new("level", "u")
+    };
+    let grid = vec![
+        axis("level", Zones::Auto(2), None),
+        axis("valve", Zones::Auto(2), None),
+    ];
     let m = MultiSpec {
-        schedule: vec![axis("torque", Zones::Auto(5), Some(8.0))],
-        ..demo_multi()
+        joint_nk: true,
+        ..multi(grid, LocalFit::Weighted)
     };
-    let tail = Validation::Fraction(0.3);
-    let spec = mmnarx::demo::search_spec();
-    fit("demo_table1_auto", &engine_data(DEMO_ROWS), &spec, &m, tail)
+    fit(&train, &spec, &m, Validation::Data(&val))
 }
 
-fn demo_output_error() -> String {
-    let m = output_error(demo_multi(), Start::Modes, 0.0);
-    let tail = Validation::Fraction(0.3);
-    let spec = mmnarx::demo::search_spec();
-    fit(
-        "demo_output_error",
-        &engine_data(DEMO_ROWS),
-        &spec,
-        &m,
-        tail,
-    )
-}
-
-fn demo_single() -> String {
-    let found = search(
-        &engine_data(DEMO_ROWS),
-        &mmnarx::demo::search_spec(),
-        Validation::Fraction(0.3),
-        &|| {},
-    )
-    .unwrap();
-    file_text("demo_single", &ModelBody::single(found.model))
-}
-
-fn rolling_origin_score() -> String {
-    let m = multi(
-        vec![axis("y", Zones::Given(vec![6.0]), Some(0.5))],
-        LocalFit::Weighted,
-    );
-    let cv = RollingOrigin {
-        folds: 3,
-        first: 0.5,
-        inner: 0.3,
-    };
-    score_text(rolling_origin(&cascaded("train.csv"), &tanks_spec(2, 2), &m, cv).unwrap())
-}
-
-fn blocked_cv_global() -> String {
-    let m = output_error(
-        multi(
-            vec![axis("y", Zones::Split(2), Some(1.0))],
-            LocalFit::Weighted,
-        ),
-        Start::Global,
-        0.01,
-    );
-    score_text(cross_validate(&cascaded("train.csv"), &tanks_spec(2, 1), &m, 4).unwrap())
-}
-
-fn blocked_cv_modes() -> String {
-    let m = output_error(
-        multi(
-            vec![axis("y", Zones::Given(vec![6.0]), Some(0.5))],
-            LocalFit::Weighted,
-        ),
-        Start::Modes,
-        0.01,
-    );
-    score_text(cross_validate(&cascaded("train.csv"), &tanks_spec(2, 2), &m, 4).unwrap())
-}
+/// A fit of the list and the text it produces.
+type Case = (&'static str, fn() -> String);
 
 /// Every fit of the list, by the name of its golden file.
 const CASES: [Case; 20] = [
-    ("single_exhaustive", single_exhaustive),
-    ("single_greedy", single_greedy),
-    (
-        "single_prediction_separate_record",
-        single_prediction_separate_record,
-    ),
-    ("multi_weighted", multi_weighted),
-    ("multi_hard", multi_hard),
-    ("multi_auto_in_sample", multi_auto_in_sample),
-    ("multi_grid_joint_nk", multi_grid_joint_nk),
-    ("multi_greedy_modes", multi_greedy_modes),
-    ("multi_split", multi_split),
-    ("output_error_single", output_error_single),
-    ("output_error_global", output_error_global),
-    ("output_error_modes", output_error_modes),
-    ("output_error_split", output_error_split),
-    ("demo_table1", demo_table1),
-    ("demo_table1_auto", demo_table1_auto),
-    ("demo_output_error", demo_output_error),
-    ("demo_single", demo_single),
-    ("rolling_origin_score", rolling_origin_score),
-    ("blocked_cv_global", blocked_cv_global),
-    ("blocked_cv_modes", blocked_cv_modes),
+    ("single_exhaustive", || {
+        single(search(&cascaded(), &tanks_spec(4, 4), TAIL, &|| {}).unwrap())
+    }),
+    ("single_greedy", || {
+        let spec = SearchSpec {
+            smax: 4,
+            ..tanks_spec(3, 3)
+        };
+        let greedy = Greedy {
+            max_terms: Some(6),
+            ..Greedy::default()
+        };
+        single(greedy_search(&cascaded(), &spec, TAIL, greedy, &|| {}).unwrap())
+    }),
+    ("single_prediction_separate_record", || {
+        let spec = SearchSpec {
+            error: ErrorKind::Prediction,
+            ..tanks_spec(3, 3)
+        };
+        let test = Dataset::load(Path::new("tests/data/cascaded_tanks/test.csv")).unwrap();
+        single(search(&cascaded(), &spec, Validation::Data(&test), &|| {}).unwrap())
+    }),
+    ("multi_weighted", || {
+        tanks_fit(tanks_spec(3, 3), multi(at_six(), LocalFit::Weighted))
+    }),
+    ("multi_hard", || {
+        let zones = vec![axis("y", Zones::Given(vec![5.0, 7.5]), Some(0.3))];
+        tanks_fit(tanks_spec(2, 2), multi(zones, LocalFit::Hard))
+    }),
+    ("multi_auto_in_sample", || {
+        let m = multi(vec![axis("y", Zones::Auto(3), None)], LocalFit::Weighted);
+        fit(&cascaded(), &tanks_spec(2, 2), &m, Validation::InSample)
+    }),
+    ("multi_grid_joint_nk", grid_joint_nk),
+    ("multi_greedy_modes", || {
+        let spec = SearchSpec {
+            smax: 3,
+            ..tanks_spec(2, 2)
+        };
+        let greedy = Greedy {
+            max_terms: Some(4),
+            ..Greedy::default()
+        };
+        let m = MultiSpec {
+            search: SearchKind::Greedy(greedy),
+            ..multi(at_six(), LocalFit::Hard)
+        };
+        tanks_fit(spec, m)
+    }),
+    ("multi_split", || {
+        let zones = vec![axis("y", Zones::Split(3), Some(0.3))];
+        tanks_fit(tanks_spec(2, 1), multi(zones, LocalFit::Weighted))
+    }),
+    ("output_error_single", || {
+        tanks_fit(tanks_spec(2, 2), output_error(vec![], Start::Global, 0.01))
+    }),
+    ("output_error_global", || {
+        tanks_fit(tanks_spec(2, 2), output_error(at_six(), Start::Global, 0.1))
+    }),
+    ("output_error_modes", || {
+        tanks_fit(tanks_spec(2, 2), output_error(at_six(), Start::Modes, 0.01))
+    }),
+    ("output_error_split", || {
+        let zones = vec![axis("y", Zones::Split(2), Some(1.0))];
+        tanks_fit(tanks_spec(2, 1), output_error(zones, Start::Global, 0.01))
+    }),
+    ("demo_table1", || {
+        fit(
+            &engine_data(),
+            &mmnarx::demo::search_spec(),
+            &demo_multi(),
+            TAIL,
+        )
+    }),
+    ("demo_table1_auto", || {
+        let m = MultiSpec {
+            schedule: vec![axis("torque", Zones::Auto(5), Some(8.0))],
+            ..demo_multi()
+        };
+        fit(&engine_data(), &mmnarx::demo::search_spec(), &m, TAIL)
+    }),
+    ("demo_output_error", || {
+        let m = MultiSpec {
+            output_error: Some(OutputError {
+                start: Start::Modes,
+                shrink: 0.0,
+                ..OutputError::default()
+            }),
+            ..demo_multi()
+        };
+        fit(&engine_data(), &mmnarx::demo::search_spec(), &m, TAIL)
+    }),
+    ("demo_single", || {
+        single(search(&engine_data(), &mmnarx::demo::search_spec(), TAIL, &|| {}).unwrap())
+    }),
+    ("rolling_origin_score", || {
+        let cv = RollingOrigin {
+            folds: 3,
+            first: 0.5,
+            inner: 0.3,
+        };
+        let m = multi(at_six(), LocalFit::Weighted);
+        score_text(rolling_origin(&cascaded(), &tanks_spec(2, 2), &m, cv).unwrap())
+    }),
+    ("blocked_cv_global", || {
+        let zones = vec![axis("y", Zones::Split(2), Some(1.0))];
+        let m = output_error(zones, Start::Global, 0.01);
+        score_text(cross_validate(&cascaded(), &tanks_spec(2, 1), &m, 4).unwrap())
+    }),
+    ("blocked_cv_modes", || {
+        let m = output_error(at_six(), Start::Modes, 0.01);
+        score_text(cross_validate(&cascaded(), &tanks_spec(2, 2), &m, 4).unwrap())
+    }),
 ];
 
 fn golden(name: &str) -> PathBuf {
