@@ -11,9 +11,9 @@ mod common;
 use std::hint::black_box;
 
 use criterion::{Criterion, criterion_group, criterion_main};
-use mmnarx::closed_loop::ControlLaw;
 use mmnarx::control::anti_windup::{Bounds, Solver};
 use mmnarx::control::controller::{Controller, Settings, Weighting};
+use mmnarx::control::law::ControlLaw;
 use mmnarx::plants::Plant;
 use mmnarx::plants::model_plant::ModelPlant;
 

@@ -21,59 +21,15 @@ use std::path::Path;
 
 use thiserror::Error;
 
-use crate::control::ControlError;
-use crate::control::anti_windup::Bounds;
+use crate::control::law::{Control, ControlLaw};
 use crate::identify::metrics::{control_energy, max_abs, rmse};
 use crate::plants::{Plant, PlantError};
-
-/// The control computed at one sample: `u` is what is applied, `u_ff` and `u_fb` its feedforward
-/// and feedback parts (for the log; `u` is their sum, possibly limited to the bounds).
-///
-/// ```
-/// use mmnarx::closed_loop::Control;
-/// let c = Control { u: 1.5, u_ff: 1.0, u_fb: 0.5 };
-/// assert_eq!(c.u, c.u_ff + c.u_fb);
-/// ```
-#[derive(Clone, Copy, Debug, Default, PartialEq)]
-pub struct Control {
-    /// The control applied, `u(k)`.
-    pub u: f64,
-    /// Its feedforward part.
-    pub u_ff: f64,
-    /// Its feedback part.
-    pub u_fb: f64,
-}
-
-/// A control law sampled by [`run`]; see the module doc for the timing convention.
-///
-/// ```
-/// use mmnarx::closed_loop::{Control, ControlLaw};
-/// /// u(k) = r(k+1): a pure feedforward for the plant y(k+1) = u(k).
-/// struct Inverse;
-/// impl ControlLaw for Inverse {
-///     fn step(&mut self, _y: &[f64], reference: &[f64]) -> Control {
-///         let next = reference.get(1).or(reference.first()).copied().unwrap_or(0.0);
-///         Control { u: next, u_ff: next, u_fb: 0.0 }
-///     }
-/// }
-/// assert_eq!(Inverse.step(&[0.0], &[1.0, 2.0]).u, 2.0);
-/// assert!(Inverse.weights().is_empty());
-/// ```
-pub trait ControlLaw {
-    /// The control `u(k)` from the measurements `y(k)` (in the plant's signal order) and the
-    /// reference from `k` on (`reference[0] = r(k)`, never empty). Must return a finite `u`.
-    fn step(&mut self, measurements: &[f64], reference: &[f64]) -> Control;
-
-    /// The mixing weights used at the last step, for the log; empty for laws without modes.
-    fn weights(&self) -> &[f64] {
-        &[]
-    }
-}
 
 /// One row of the closed-loop log, borrowed for writing: `k, r, y, u, u_ff, u_fb, w_1..w_N`.
 ///
 /// ```
-/// use mmnarx::closed_loop::{Control, LogRow};
+/// use mmnarx::closed_loop::LogRow;
+/// use mmnarx::control::law::Control;
 /// let row = LogRow { k: 0, r: 1.0, y: 0.0, control: Control::default(), weights: &[0.5, 0.5] };
 /// assert_eq!(row.r - row.y, 1.0);
 /// ```
@@ -95,7 +51,8 @@ pub struct LogRow<'a> {
 /// failure.
 ///
 /// ```
-/// use mmnarx::closed_loop::{Control, LogRow, LogSink, MemoryLog};
+/// use mmnarx::closed_loop::{LogRow, LogSink, MemoryLog};
+/// use mmnarx::control::law::Control;
 /// let mut log = MemoryLog::default();
 /// log.record(&LogRow { k: 0, r: 1.0, y: 0.5, control: Control::default(), weights: &[] }).unwrap();
 /// assert_eq!(log.rows().len(), 1);
@@ -108,7 +65,8 @@ pub trait LogSink {
 /// One stored row of a [`MemoryLog`].
 ///
 /// ```
-/// use mmnarx::closed_loop::{Control, Row};
+/// use mmnarx::closed_loop::Row;
+/// use mmnarx::control::law::Control;
 /// let row = Row { k: 3, r: 1.0, y: 0.9, control: Control::default(), weights: vec![1.0] };
 /// assert_eq!(row.weights, [1.0]);
 /// ```
@@ -167,7 +125,8 @@ impl LogSink for MemoryLog {
 /// on disk.
 ///
 /// ```
-/// use mmnarx::closed_loop::{Control, CsvLog, LogRow, LogSink};
+/// use mmnarx::closed_loop::{CsvLog, LogRow, LogSink};
+/// use mmnarx::control::law::Control;
 /// let path = std::env::temp_dir().join(format!("mmnarx-doc-csvlog-{}.csv", std::process::id()));
 /// let mut log = CsvLog::create(&path, &["w_1", "w_2"]).unwrap();
 /// let c = Control { u: 0.5, u_ff: 0.25, u_fb: 0.25 };
@@ -313,8 +272,9 @@ pub struct Summary {
 /// error and what was logged so far stays in the log.
 ///
 /// ```
-/// use mmnarx::closed_loop::{run, MemoryLog, PiController};
+/// use mmnarx::closed_loop::{run, MemoryLog};
 /// use mmnarx::control::anti_windup::Bounds;
+/// use mmnarx::control::law::PiController;
 /// use mmnarx::plants::{Plant, PlantError};
 ///
 /// /// y(k+1) = 0.5 y(k) + 0.5 u(k)
@@ -403,152 +363,11 @@ pub fn run(
     })
 }
 
-/// A feedforward term of [`PiController`]: a function of the measurements `y(k)`.
-pub type Feedforward = Box<dyn Fn(&[f64]) -> f64 + Send>;
-
-/// The plain PI baseline: `u(k) = P[ff(y(k)) + k_p e(k) + k_i Σ_{i≤k} e(i)]`, `e(k) = r(k) − y(k)`,
-/// `P` the projection onto the bounds.
-///
-/// Anti-windup by conditional integration: `e(k)` is left out of the sum when the previous control
-/// sat at a bound and integrating would push it further out (`k_i e > 0` at `u_max`, `k_i e < 0`
-/// at `u_min`). A non-finite measurement, reference or feedforward holds the previous control
-/// (the bounds' projection of 0 before the first step). In the [`Control`] it returns, `u_ff` is
-/// the feedforward and `u_fb` the unlimited PI part.
-///
-/// ```
-/// use mmnarx::closed_loop::{ControlLaw, PiController};
-/// use mmnarx::control::anti_windup::Bounds;
-/// let mut pi = PiController::new(2.0, 0.5, Bounds::new(-1.0, 1.0).unwrap(), 0)
-///     .unwrap()
-///     .with_feedforward(Box::new(|y: &[f64]| 0.1 * y[0]));
-/// let c = pi.step(&[0.5], &[0.7]);
-/// // ff = 0.05, PI = 2·0.2 + 0.5·0.2 = 0.5
-/// assert!((c.u_ff - 0.05).abs() < 1e-15 && (c.u_fb - 0.5).abs() < 1e-15 && (c.u - 0.55).abs() < 1e-15);
-/// ```
-pub struct PiController {
-    kp: f64,
-    ki: f64,
-    bounds: Bounds,
-    output: usize,
-    feedforward: Option<Feedforward>,
-    integral: f64,
-    last: Control,
-}
-
-impl std::fmt::Debug for PiController {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.debug_struct("PiController")
-            .field("kp", &self.kp)
-            .field("ki", &self.ki)
-            .field("bounds", &self.bounds)
-            .field("output", &self.output)
-            .field("feedforward", &self.feedforward.is_some())
-            .field("integral", &self.integral)
-            .field("last", &self.last)
-            .finish()
-    }
-}
-
-impl PiController {
-    /// A PI on the measured signal `output` (index into the measurement slice) with finite gains.
-    ///
-    /// ```
-    /// use mmnarx::closed_loop::PiController;
-    /// use mmnarx::control::anti_windup::Bounds;
-    /// assert!(PiController::new(f64::NAN, 0.1, Bounds::new(0.0, 1.0).unwrap(), 0).is_err());
-    /// ```
-    pub fn new(kp: f64, ki: f64, bounds: Bounds, output: usize) -> Result<Self, ControlError> {
-        for (name, value) in [("kp", kp), ("ki", ki)] {
-            if !value.is_finite() {
-                return Err(ControlError::InvalidParameter {
-                    name,
-                    value,
-                    requirement: "a PI gain must be finite",
-                });
-            }
-        }
-        let last = Control {
-            u: bounds.clamp(0.0),
-            u_ff: 0.0,
-            u_fb: 0.0,
-        };
-        Ok(PiController {
-            kp,
-            ki,
-            bounds,
-            output,
-            feedforward: None,
-            integral: 0.0,
-            last,
-        })
-    }
-
-    /// Adds a feedforward term `ff(y(k))` to the control.
-    ///
-    /// ```
-    /// use mmnarx::closed_loop::{ControlLaw, PiController};
-    /// use mmnarx::control::anti_windup::Bounds;
-    /// let mut pi = PiController::new(0.0, 0.0, Bounds::new(0.0, 1.0).unwrap(), 0)
-    ///     .unwrap()
-    ///     .with_feedforward(Box::new(|_: &[f64]| 0.25));
-    /// assert_eq!(pi.step(&[0.0], &[0.0]).u, 0.25);
-    /// ```
-    pub fn with_feedforward(mut self, feedforward: Feedforward) -> Self {
-        self.feedforward = Some(feedforward);
-        self
-    }
-
-    /// The running sum `Σ e` (without the samples conditional integration left out).
-    ///
-    /// ```
-    /// use mmnarx::closed_loop::{ControlLaw, PiController};
-    /// use mmnarx::control::anti_windup::Bounds;
-    /// let mut pi = PiController::new(1.0, 1.0, Bounds::new(-1.0, 1.0).unwrap(), 0).unwrap();
-    /// pi.step(&[0.0], &[0.25]);
-    /// assert_eq!(pi.integral(), 0.25);
-    /// ```
-    pub fn integral(&self) -> f64 {
-        self.integral
-    }
-}
-
-impl ControlLaw for PiController {
-    fn step(&mut self, measurements: &[f64], reference: &[f64]) -> Control {
-        let (Some(&y), Some(&r)) = (measurements.get(self.output), reference.first()) else {
-            return self.last;
-        };
-        let e = r - y;
-        let u_ff = self.feedforward.as_ref().map_or(0.0, |ff| ff(measurements));
-        if !e.is_finite() || !u_ff.is_finite() {
-            return self.last;
-        }
-        let winds_up = match self.bounds.saturation(self.last.u) {
-            crate::control::pid::Saturation::None => false,
-            crate::control::pid::Saturation::Upper => self.ki * e > 0.0,
-            crate::control::pid::Saturation::Lower => self.ki * e < 0.0,
-        };
-        let integral = if winds_up {
-            self.integral
-        } else {
-            self.integral + e
-        };
-        let u_fb = self.kp * e + self.ki * integral;
-        if !u_fb.is_finite() || !integral.is_finite() {
-            return self.last;
-        }
-        self.integral = integral;
-        self.last = Control {
-            u: self.bounds.clamp(u_ff + u_fb),
-            u_ff,
-            u_fb,
-        };
-        self.last
-    }
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::control::anti_windup::Bounds;
+    use crate::control::law::PiController;
     use approx::assert_abs_diff_eq;
 
     /// `y(k+1) = a y(k) + b u(k)`; optionally fails or drops (NaN) measurements at given steps.
@@ -769,15 +588,5 @@ mod tests {
             Err(ClosedLoopError::NonFiniteControl { step: 0, .. })
         ));
         assert!(log.rows().is_empty());
-    }
-
-    #[test]
-    fn pi_holds_on_bad_input() {
-        let mut law = pi(1.0, 1.0, -1.0, 1.0).with_feedforward(Box::new(|y: &[f64]| y[1]));
-        assert_eq!(law.step(&[0.0, 0.0], &[0.5]).u, 1.0);
-        let held = law.step(&[0.0, f64::NAN], &[0.5]);
-        assert_eq!(held.u, 1.0);
-        assert_eq!(law.step(&[], &[0.5]), held); // no such signal
-        assert_eq!(law.step(&[0.0, 0.0], &[f64::INFINITY]), held);
     }
 }

@@ -24,10 +24,11 @@ use std::path::{Path, PathBuf};
 
 use thiserror::Error;
 
-use crate::closed_loop::{self, ClosedLoopError, ControlLaw, MemoryLog, Row};
+use crate::closed_loop::{self, ClosedLoopError, MemoryLog, Row};
 use crate::control::ControlError;
 use crate::control::anti_windup::Bounds;
 use crate::control::controller::{Controller, Settings, Weighting};
+use crate::control::law::ControlLaw;
 use crate::identify::IdentifyError;
 use crate::identify::data::{DataError, Dataset};
 use crate::identify::metrics::KappaWeights;

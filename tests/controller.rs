@@ -2,9 +2,10 @@
 
 mod common;
 
-use mmnarx::closed_loop::{ControlLaw, MemoryLog, run};
+use mmnarx::closed_loop::{MemoryLog, run};
 use mmnarx::control::anti_windup::Bounds;
 use mmnarx::control::controller::{Controller, Settings};
+use mmnarx::control::law::ControlLaw;
 use mmnarx::control::pid::PidGains;
 use mmnarx::control::poles::error_dynamics;
 use mmnarx::plants::Plant;

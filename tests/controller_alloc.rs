@@ -6,9 +6,9 @@ mod common;
 use std::alloc::{GlobalAlloc, Layout, System};
 use std::cell::Cell;
 
-use mmnarx::closed_loop::ControlLaw;
 use mmnarx::control::anti_windup::{Bounds, Solver};
 use mmnarx::control::controller::{Controller, Settings, Weighting};
+use mmnarx::control::law::ControlLaw;
 use mmnarx::plants::Plant;
 use mmnarx::plants::model_plant::ModelPlant;
 

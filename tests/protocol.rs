@@ -1,7 +1,8 @@
 //! End to end: the closed loop driving an external plant process, and the log surviving its death.
 
-use mmnarx::closed_loop::{ClosedLoopError, CsvLog, PiController, run};
+use mmnarx::closed_loop::{ClosedLoopError, CsvLog, run};
 use mmnarx::control::anti_windup::Bounds;
+use mmnarx::control::law::PiController;
 use mmnarx::plants::PlantError;
 use mmnarx::plants::protocol::ProcessPlant;
 

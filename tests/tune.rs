@@ -2,9 +2,10 @@
 
 mod common;
 
-use mmnarx::closed_loop::{ControlLaw, MemoryLog, run};
+use mmnarx::closed_loop::{MemoryLog, run};
 use mmnarx::control::anti_windup::Bounds;
 use mmnarx::control::controller::{Controller, Settings, Weighting};
+use mmnarx::control::law::ControlLaw;
 use mmnarx::identify::model::{LocalModel, Range};
 use mmnarx::plants::Plant;
 use mmnarx::schedule::mixing::MultiModel;

@@ -14,9 +14,10 @@ mod common;
 
 use std::path::Path;
 
-use mmnarx::closed_loop::{ControlLaw, MemoryLog, run};
+use mmnarx::closed_loop::{MemoryLog, run};
 use mmnarx::control::anti_windup::Bounds;
 use mmnarx::control::controller::{Controller, Weighting};
+use mmnarx::control::law::ControlLaw;
 use mmnarx::identify::data::Dataset;
 use mmnarx::model_file;
 use mmnarx::plants::engine::EngineConfig;

@@ -6,9 +6,10 @@ use std::time::Duration;
 use clap::{Args, ValueEnum};
 use serde_json::json;
 
-use mmnarx::closed_loop::{ControlLaw, CsvLog, LogSink, MemoryLog, PiController, Summary, run};
+use mmnarx::closed_loop::{CsvLog, LogSink, MemoryLog, Summary, run};
 use mmnarx::control::anti_windup::Bounds;
 use mmnarx::control::controller::{Controller, Settings, Weighting};
+use mmnarx::control::law::{ControlLaw, PiController};
 use mmnarx::control::pid::PidGains;
 use mmnarx::model_file;
 use mmnarx::plants::Plant;

@@ -35,7 +35,7 @@
 //! measurement holds the last control and is counted (the signal's history keeps its last finite
 //! value for that sample, so the lags stay aligned).
 
-use crate::closed_loop::{Control, ControlLaw};
+use crate::control::law::{Control, ControlLaw};
 use crate::identify::model::LocalModel;
 use crate::schedule::hysteresis::HierarchicalSwitch;
 use crate::schedule::partition::Partition;

@@ -16,11 +16,15 @@
 //!   barrier; the paper's projected gradient (18) and a safeguarded Newton iteration on the same
 //!   objective: [`anti_windup`].
 //!
+//! Every controller implements the control law of [`law`] ([`law::ControlLaw`]), as does the
+//! plain PI baseline there; [`crate::closed_loop`] runs a law against a plant.
+//!
 //! Everything evaluated per sample is allocation-free and returns finite values.
 
 pub mod anti_windup;
 pub mod controller;
 pub mod feedforward;
+pub mod law;
 pub mod pid;
 pub mod poles;
 

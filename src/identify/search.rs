@@ -772,7 +772,8 @@ pub fn greedy_search(
 /// A leaderboard row and its model (when it could be fitted).
 pub type Scored = (Entry, Option<LocalModel>);
 
-/// The structure search run on every weighting of a fit ([`WeightedFit`]).
+/// The structure search run on every weighting of a fit: the single search's one, or each
+/// mode's of a multiple model.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub enum SearchKind {
     /// Every `(nk, p, n, l)`: the first `l` terms of `d_f` ([`search`]).
@@ -1263,7 +1264,7 @@ fn keep_if_stable(model: &mut LocalModel, sol: Result<fit::Solution, FitError>) 
 }
 
 /// Fitting and scoring candidates of one problem from one Gram matrix: the frame of every
-/// weighting of a [`WeightedFit`] (the single search's one, or a mode's), with that weighting's
+/// weighting of a weighted fit (the single search's one, or a mode's), with that weighting's
 /// Gram matrix and QR factor. Only the error function, passed to each call, differs: the
 /// weighting's scored rows.
 ///

@@ -1,9 +1,9 @@
 //! Per-mode local models (method.md §4, last paragraph): one structure search per mode of the
-//! partition, every mode's Gram matrix built in **one** pass over the data ([`fit::grams`] with
+//! partition, every mode's Gram matrix built in **one** pass over the data ([`fit::grams`](crate::identify::fit::grams) with
 //! one weight vector per mode), then the winners mixed into a [`MultiModel`].
 //!
 //! * `--local hard`: mode `m` is fitted on the rows whose schedule lies in its cell (weights 0/1,
-//!   [`Partition::mode_of`]); `--local weighted`: on all rows, weighted by its normalised
+//!   [`Partition::mode_of`](super::partition::Partition::mode_of)); `--local weighted`: on all rows, weighted by its normalised
 //!   salience (7) (weighted least squares, as local linear model trees do). The CLI default is
 //!   `weighted`: on the Cascaded Tanks validation tail it gave the lower mixed free-run error
 //!   (see `tests/cascaded_tanks.rs`).
@@ -18,7 +18,7 @@
 //!   scored the same way on its fitting rows instead: in-sample, but scored rather than unusable.
 //! * A mode needs at least `2 · P + 10` effective fitting rows (`Σ w` over the fitting rows), `P`
 //!   the largest candidate's parameter count (with the greedy search, the largest its term limit
-//!   allows, [`Greedy::max_params`]): fewer is an error naming the mode.
+//!   allows, [`Greedy::max_params`](crate::identify::search::Greedy::max_params)): fewer is an error naming the mode.
 //! * The mixed model's free-run J and e_m on the validation rows (models fitted on the fitting
 //!   rows only, before the refit on the whole record) are part of the result: they are what
 //!   settings such as zones and buffers should be chosen by.
@@ -38,7 +38,7 @@ use crate::identify::search::{
     Problem, SearchKind, SearchSpec, Split, Validation, WeightedFit, Weighting,
 };
 
-/// Fits a multiple model: the partition of `multi` (split axes placed first, [`place`]), one
+/// Fits a multiple model: the partition of `multi` (split axes placed first, [`split`]), one
 /// structure search per mode (exhaustive or greedy as [`MultiSpec::search`] says; candidates
 /// from `spec`, κ scored as `validation` says, see the module documentation), the winners
 /// refitted on the whole record as [`search::search`](crate::identify::search::search) does:

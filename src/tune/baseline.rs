@@ -1,10 +1,10 @@
 //! The model's steady state (its static map from inputs and output to the control that holds
 //! them) and the PI-with-map baseline the model-based controller is compared with.
 
-use crate::closed_loop::{Control, ControlLaw};
 use crate::control::ControlError;
 use crate::control::anti_windup::Bounds;
 use crate::control::feedforward::UnionModel;
+use crate::control::law::{Control, ControlLaw};
 use crate::control::pid::Saturation;
 use crate::identify::regressors::Regressor;
 use crate::schedule::mixing::MultiModel;
@@ -144,7 +144,7 @@ pub type StaticMap = Box<dyn FnMut(&[f64], f64) -> f64 + Send>;
 /// A non-finite measurement or map value holds the previous control.
 ///
 /// ```
-/// use mmnarx::closed_loop::ControlLaw;
+/// use mmnarx::control::law::ControlLaw;
 /// use mmnarx::control::anti_windup::Bounds;
 /// use mmnarx::tune::baseline::MapPi;
 /// // map u = r / 4, plant gain −2 (u up, y down): the correction has the gain's sign

@@ -44,10 +44,10 @@ use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 use thiserror::Error;
 
-use crate::closed_loop::ControlLaw;
 use crate::control::ControlError;
 use crate::control::anti_windup::Bounds;
 use crate::control::controller::{Controller, Settings, Weighting};
+use crate::control::law::ControlLaw;
 use crate::control::pid::PidGains;
 use crate::identify::data::DataError;
 use crate::plants::Plant;
