@@ -72,7 +72,7 @@ fn benches(c: &mut Criterion) {
     g.bench_function("candidate_fit_gram", |b| {
         b.iter(|| black_box(fit::solve_gram(&gram, &subset)))
     });
-    let model = search(&data, &spec, Validation::Fraction(0.3), &|| {})
+    let model = search(&data, &spec, Validation::Fraction(0.3), &())
         .unwrap()
         .model;
     g.bench_function("simulate_100k", |b| {
@@ -81,7 +81,7 @@ fn benches(c: &mut Criterion) {
     for n in [10_000usize, 100_000] {
         let d = record(n);
         g.bench_function(format!("search_{n}"), |b| {
-            b.iter(|| black_box(search(&d, &spec, Validation::Fraction(0.3), &|| {}).unwrap()))
+            b.iter(|| black_box(search(&d, &spec, Validation::Fraction(0.3), &()).unwrap()))
         });
     }
     g.finish();

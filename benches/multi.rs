@@ -30,9 +30,9 @@ fn bench(c: &mut Criterion) {
     let mut g = c.benchmark_group("fit");
     g.sample_size(10);
     g.bench_function("single search", |b| {
-        b.iter(|| search(&d, &spec(), Validation::Fraction(0.3), &|| {}).unwrap())
+        b.iter(|| search(&d, &spec(), Validation::Fraction(0.3), &()).unwrap())
     });
-    let five = || fit_multi(&d, &spec(), &multi(), Validation::Fraction(0.3), &|| {}).unwrap();
+    let five = || fit_multi(&d, &spec(), &multi(), Validation::Fraction(0.3), &()).unwrap();
     g.bench_function("5 modes", |b| b.iter(five));
     g.finish();
     let model = five().model;
@@ -58,11 +58,11 @@ fn bench(c: &mut Criterion) {
     let mut g = c.benchmark_group("engine");
     g.sample_size(10);
     g.bench_function("single search, invertible", |b| {
-        b.iter(|| search(&engine, &search_spec(), Validation::Fraction(0.3), &|| {}).unwrap())
+        b.iter(|| search(&engine, &search_spec(), Validation::Fraction(0.3), &()).unwrap())
     });
     let six = || {
         let spec = search_spec();
-        fit_multi(&engine, &spec, &torque, Validation::Fraction(0.3), &|| {}).unwrap()
+        fit_multi(&engine, &spec, &torque, Validation::Fraction(0.3), &()).unwrap()
     };
     g.bench_function("6 torque modes, invertible", |b| b.iter(six));
     g.finish();

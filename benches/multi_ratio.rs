@@ -21,10 +21,10 @@ fn main() {
     let ms = |t: Instant| t.elapsed().as_secs_f64() * 1e3;
     for _ in 0..RUNS {
         let t = Instant::now();
-        search(&data, &spec, Validation::Fraction(0.3), &|| {}).unwrap();
+        search(&data, &spec, Validation::Fraction(0.3), &()).unwrap();
         single.push(ms(t));
         let t = Instant::now();
-        fit_multi(&data, &spec, &multi, Validation::Fraction(0.3), &|| {}).unwrap();
+        fit_multi(&data, &spec, &multi, Validation::Fraction(0.3), &()).unwrap();
         modes.push(ms(t));
     }
     single.sort_by(f64::total_cmp);

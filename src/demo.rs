@@ -274,7 +274,7 @@ pub fn run(opts: &DemoOptions, progress: &mut dyn FnMut(&str)) -> Result<DemoRes
                 search: Default::default(),
                 output_error: None,
             };
-            let fitted = fit_multi(&train, &spec, &multi, Validation::Fraction(0.3), &|| {})?;
+            let fitted = fit_multi(&train, &spec, &multi, Validation::Fraction(0.3), &())?;
             let path = out.join(format!("models/table1_{}.json", identification.len() + 1));
             model_file::save(&path, &ModelBody::multiple(fitted.model.clone()))?;
             identification.push(IdentRow {
@@ -303,7 +303,7 @@ pub fn run(opts: &DemoOptions, progress: &mut dyn FnMut(&str)) -> Result<DemoRes
             }),
             ..multi.clone()
         };
-        let fitted = fit_multi(&train, &spec, &refined, Validation::Fraction(0.3), &|| {})?;
+        let fitted = fit_multi(&train, &spec, &refined, Validation::Fraction(0.3), &())?;
         let path = out.join("models/table1_output_error.json");
         model_file::save(&path, &ModelBody::multiple(fitted.model.clone()))?;
         identification.push(IdentRow {
@@ -318,7 +318,7 @@ pub fn run(opts: &DemoOptions, progress: &mut dyn FnMut(&str)) -> Result<DemoRes
         models.push(fitted.model);
     }
     progress("Table 1: single model");
-    let single = crate::identify::search::search(&train, &spec, Validation::Fraction(0.3), &|| {})?;
+    let single = crate::identify::search::search(&train, &spec, Validation::Fraction(0.3), &())?;
     let single_path = out.join("models/single.json");
     model_file::save(&single_path, &ModelBody::single(single.model.clone()))?;
     identification.push(IdentRow {

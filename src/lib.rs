@@ -22,6 +22,7 @@ pub mod demo;
 pub mod identify;
 pub mod model_file;
 pub mod plants;
+pub mod progress;
 pub mod report;
 pub mod schedule;
 pub mod tune;

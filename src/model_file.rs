@@ -119,7 +119,7 @@ struct Envelope {
 /// # let mut y = vec![0.0; 200];
 /// # for k in 1..200 { y[k] = 0.3 * y[k - 1] + u[k - 1]; }
 /// # let data = Dataset::new("doc", vec!["u".into(), "y".into()], vec![u, y])?;
-/// # let model = search(&data, &SearchSpec::new("y", "u"), Validation::Fraction(0.3), &|| {})?.model;
+/// # let model = search(&data, &SearchSpec::new("y", "u"), Validation::Fraction(0.3), &())?.model;
 /// let path = std::env::temp_dir().join("mmnarx-doc-model.json");
 /// save(&path, &ModelBody::single(model.clone()))?;
 /// assert_eq!(load(&path)?, ModelBody::single(model));

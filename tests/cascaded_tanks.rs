@@ -78,7 +78,7 @@ fn spec(inputs: &[&str], smax: u32) -> SearchSpec {
 fn linear_arx_reproduces_the_published_baseline() {
     // Published LTI ARX baseline 0.685 V (nonlinear-benchmarks); within 10 %.
     let train = load("train.csv");
-    let found = search(&train, &spec(&[], 1), Validation::Fraction(0.3), &|| {}).unwrap();
+    let found = search(&train, &spec(&[], 1), Validation::Fraction(0.3), &()).unwrap();
     let r = test_rmse(&found.model);
     assert!((r - 0.685).abs() < 0.0685, "ARX test RMSE {r}");
 }
@@ -92,14 +92,9 @@ fn best_single_narx_beats_the_target() {
     let best = grid
         .iter()
         .map(|(inputs, smax)| {
-            search(
-                &train,
-                &spec(inputs, *smax),
-                Validation::Fraction(0.3),
-                &|| {},
-            )
-            .unwrap()
-            .model
+            search(&train, &spec(inputs, *smax), Validation::Fraction(0.3), &())
+                .unwrap()
+                .model
         })
         .min_by(|a, b| a.indices.j.total_cmp(&b.indices.j))
         .unwrap();
@@ -169,7 +164,7 @@ fn choose(
 fn multiple_model_chosen_on_the_validation_tail() {
     let train = load("train.csv");
     let tail = Validation::Fraction(0.3);
-    let fit = |spec: &SearchSpec, multi: &MultiSpec| fit_multi(&train, spec, multi, tail, &|| {});
+    let fit = |spec: &SearchSpec, multi: &MultiSpec| fit_multi(&train, spec, multi, tail, &());
     let (_, spec, multi) = choose(least_squares_grid(false), |s, m| {
         fit(s, m).ok().map(|r| r.j)
     });
@@ -195,7 +190,7 @@ fn multiple_model_chosen_by_rolling_origin_validation() {
     });
     assert_eq!(multi.schedule[0].zones, Zones::Given(vec![9.0]));
     assert_eq!(multi.local, LocalFit::Weighted);
-    let fitted = fit_multi(&train, &spec, &multi, Validation::Fraction(0.3), &|| {}).unwrap();
+    let fitted = fit_multi(&train, &spec, &multi, Validation::Fraction(0.3), &()).unwrap();
     let r = multi_test_rmse(&fitted.model);
     // pinned: measured 0.5905 V (CV J 0.5084; s_max 2 with y in d, overflow zone y ≥ 9 with the
     // default buffer, weighted fits, free-run per-mode κ). Per-mode least squares does NOT beat
@@ -220,7 +215,7 @@ fn greedy_selection_beats_the_exhaustive_single_model() {
                 &spec(&inputs, smax),
                 Validation::Fraction(0.3),
                 Greedy::default(),
-                &|| {},
+                &(),
             )
             .unwrap()
             .model;
@@ -301,7 +296,7 @@ fn output_error_models_chosen_on_the_validation_tail() {
     let train = load("train.csv");
     let (spec, single, grid) = output_error_grid();
     let tail = Validation::Fraction(0.3);
-    let fit = |multi: &MultiSpec| fit_multi(&train, &spec, multi, tail, &|| {}).unwrap();
+    let fit = |multi: &MultiSpec| fit_multi(&train, &spec, multi, tail, &()).unwrap();
     let single = fit(&single);
     let single_rmse = multi_test_rmse(&single.model);
     // pinned: 0.3952 V (validation J 1.0894); the same structure by least squares: 0.5061 V
@@ -341,7 +336,7 @@ fn output_error_multiple_model_chosen_by_blocked_cross_validation() {
         j < single_cv,
         "cross-validation prefers the multiple model: {j} vs {single_cv}"
     );
-    let fitted = fit_multi(&train, &spec, &multi, Validation::Fraction(0.3), &|| {}).unwrap();
+    let fitted = fit_multi(&train, &spec, &multi, Validation::Fraction(0.3), &()).unwrap();
     let multi_rmse = multi_test_rmse(&fitted.model);
     // pinned: 0.3524 V (J_cv 0.8471 against the single model's 0.9255 V; single test 0.3952 V)
     assert!((multi_rmse - 0.3524).abs() < 1e-3, "multiple {multi_rmse}");
@@ -389,7 +384,7 @@ fn output_error_split_boundaries_chosen_by_blocked_cross_validation() {
     let s = &multi.schedule[0];
     assert_eq!((&s.zones, s.buffer), (&Zones::Split(2), Some(1.0)));
     assert_eq!(multi.output_error.map(|oe| oe.shrink), Some(0.01));
-    let fitted = fit_multi(&train, &spec, &multi, Validation::Fraction(0.3), &|| {}).unwrap();
+    let fitted = fit_multi(&train, &spec, &multi, Validation::Fraction(0.3), &()).unwrap();
     let z = &fitted.boundaries[0];
     assert!(z.len() == 1 && (z[0] - 6.058).abs() < 1e-3, "{z:?}");
     let multi_rmse = multi_test_rmse(&fitted.model);

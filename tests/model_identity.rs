@@ -130,7 +130,7 @@ fn single(found: mmnarx::identify::search::SearchResult) -> String {
 /// The model file of `multi` fitted on `data` (a single model when it has no schedule, as
 /// `mmnarx fit` writes it).
 fn fit(data: &Dataset, spec: &SearchSpec, multi: &MultiSpec, v: Validation) -> String {
-    let found = fit_multi(data, spec, multi, v, &|| {}).unwrap();
+    let found = fit_multi(data, spec, multi, v, &()).unwrap();
     let body = if multi.schedule.is_empty() {
         ModelBody::single(found.model.modes()[0].clone())
     } else {
@@ -183,7 +183,7 @@ type Case = (&'static str, fn() -> String);
 /// Every fit of the list, by the name of its golden file.
 const CASES: [Case; 20] = [
     ("single_exhaustive", || {
-        single(search(&cascaded(), &tanks_spec(4, 4), TAIL, &|| {}).unwrap())
+        single(search(&cascaded(), &tanks_spec(4, 4), TAIL, &()).unwrap())
     }),
     ("single_greedy", || {
         let spec = SearchSpec {
@@ -194,7 +194,7 @@ const CASES: [Case; 20] = [
             max_terms: Some(6),
             ..Greedy::default()
         };
-        single(greedy_search(&cascaded(), &spec, TAIL, greedy, &|| {}).unwrap())
+        single(greedy_search(&cascaded(), &spec, TAIL, greedy, &()).unwrap())
     }),
     ("single_prediction_separate_record", || {
         let spec = SearchSpec {
@@ -202,7 +202,7 @@ const CASES: [Case; 20] = [
             ..tanks_spec(3, 3)
         };
         let test = Dataset::load(Path::new("tests/data/cascaded_tanks/test.csv")).unwrap();
-        single(search(&cascaded(), &spec, Validation::Data(&test), &|| {}).unwrap())
+        single(search(&cascaded(), &spec, Validation::Data(&test), &()).unwrap())
     }),
     ("multi_weighted", || {
         tanks_fit(tanks_spec(3, 3), multi(at_six(), LocalFit::Weighted))
@@ -275,7 +275,7 @@ const CASES: [Case; 20] = [
         fit(&engine_data(), &mmnarx::demo::search_spec(), &m, TAIL)
     }),
     ("demo_single", || {
-        single(search(&engine_data(), &mmnarx::demo::search_spec(), TAIL, &|| {}).unwrap())
+        single(search(&engine_data(), &mmnarx::demo::search_spec(), TAIL, &()).unwrap())
     }),
     ("rolling_origin_score", || {
         let cv = RollingOrigin {

@@ -85,7 +85,7 @@ fn fit_tail(
     spec: &SearchSpec,
     multi: &MultiSpec,
 ) -> Result<MultiResult, MultiFitError> {
-    fit_multi(data, spec, multi, Validation::Fraction(0.3), &|| {})
+    fit_multi(data, spec, multi, Validation::Fraction(0.3), &())
 }
 
 #[test]
@@ -187,7 +187,7 @@ fn greedy_per_mode_search_recovers_each_modes_own_sparse_terms() {
             ..multi.clone()
         },
         Validation::Fraction(0.3),
-        &|| {},
+        &(),
     )
     .unwrap();
     let l: Vec<usize> = exhaustive

@@ -15,7 +15,6 @@ use mmnarx::model_file::{self, ModelBody};
 use mmnarx::schedule::local_fit;
 use mmnarx::schedule::select::{RollingOrigin, cross_validate, rolling_origin};
 use mmnarx::schedule::spec::{LocalFit, MultiSpec, OutputError, ScheduleSpec, Start, Zones};
-use mmnarx::schedule::split::SPLIT_CANDIDATES;
 
 use super::output::{self, LateProgress, json_line, parse_list};
 
@@ -366,18 +365,12 @@ pub fn run(args: FitArgs) -> anyhow::Result<()> {
     if let Some(multi) = args.multi()? {
         return run_multi(&args, &data, &spec, &multi, validation, start);
     }
-    let problem = search::Problem::new(&spec)?;
-    let result = if let Some(settings) = greedy {
-        let progress = LateProgress::new(problem.orders().len() as u64, "greedy term selection");
-        let r = search::greedy_search(&data, &spec, validation, settings, &|| progress.tick());
-        progress.finish();
-        r
-    } else {
-        let progress = LateProgress::new(problem.structures.len() as u64, "structure search");
-        let r = search::search(&data, &spec, validation, &|| progress.tick());
-        progress.finish();
-        r
+    let progress = LateProgress::new();
+    let result = match greedy {
+        Some(settings) => search::greedy_search(&data, &spec, validation, settings, &progress),
+        None => search::search(&data, &spec, validation, &progress),
     };
+    progress.finish();
     let result = result?;
     let seconds = start.elapsed().as_secs_f64();
     let model = result.model;
@@ -462,37 +455,8 @@ fn run_multi(
     validation: Validation<'_>,
     start: Instant,
 ) -> anyhow::Result<()> {
-    let problem = search::Problem::new(spec)?;
-    // an output-error fit from the global model runs one search, any other fit one per mode
-    let global = multi
-        .output_error
-        .is_some_and(|oe| oe.start == Start::Global || multi.schedule.is_empty());
-    let modes = |z: &Zones| match z {
-        Zones::Given(z) => z.len() + 1,
-        Zones::Auto(k) | Zones::Split(k) => *k,
-    };
-    let total: usize = if global {
-        1
-    } else {
-        multi.schedule.iter().map(|s| modes(&s.zones)).product()
-    };
-    // every split boundary is one (unreported) fit per candidate
-    let splits: usize = multi
-        .schedule
-        .iter()
-        .filter(|s| matches!(s.zones, Zones::Split(_)))
-        .map(|s| (modes(&s.zones).saturating_sub(1)) * SPLIT_CANDIDATES)
-        .sum();
-    let (per_mode, kind) = match multi.search {
-        SearchKind::Exhaustive => (problem.structures.len(), "structure search"),
-        SearchKind::Greedy(_) => (problem.orders().len(), "greedy term selection"),
-    };
-    let mut what = format!("{} {kind}", if global { "global" } else { "per-mode" });
-    if splits > 0 {
-        what = format!("split candidates, then {what}");
-    }
-    let progress = LateProgress::new((per_mode * total + splits) as u64, &what);
-    let result = local_fit::fit_multi(data, spec, multi, validation, &|| progress.tick());
+    let progress = LateProgress::new();
+    let result = local_fit::fit_multi(data, spec, multi, validation, &progress);
     progress.finish();
     let result = result?;
     let cv = match args.cv {

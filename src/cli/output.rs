@@ -7,6 +7,7 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Instant;
 
 use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
+use mmnarx::progress::Progress;
 
 /// Prints `value` as one line of JSON on stdout.
 pub fn json_line(value: &serde_json::Value) {
@@ -23,13 +24,12 @@ pub struct LateProgress {
 }
 
 impl LateProgress {
-    /// A hidden bar for `total` steps.
-    pub fn new(total: u64, label: &str) -> Self {
-        let bar = ProgressBar::with_draw_target(Some(total), ProgressDrawTarget::hidden());
+    /// A hidden bar of no steps yet: the work announces its steps ([`Progress::expect`]).
+    pub fn new() -> Self {
+        let bar = ProgressBar::with_draw_target(Some(0), ProgressDrawTarget::hidden());
         if let Ok(style) = ProgressStyle::with_template("{msg} {bar:40} {pos}/{len} [{elapsed}]") {
             bar.set_style(style);
         }
-        bar.set_message(label.to_owned());
         Self {
             bar,
             start: Instant::now(),
@@ -38,8 +38,21 @@ impl LateProgress {
         }
     }
 
+    /// Removes the bar.
+    pub fn finish(&self) {
+        self.bar.finish_and_clear();
+    }
+}
+
+impl Progress for LateProgress {
+    /// `steps` more steps on the bar, labelled `what`.
+    fn expect(&self, steps: u64, what: &str) {
+        self.bar.inc_length(steps);
+        self.bar.set_message(what.to_owned());
+    }
+
     /// One step done.
-    pub fn tick(&self) {
+    fn tick(&self) {
         if self.terminal
             && self.start.elapsed().as_secs_f64() > 1.0
             && !self.shown.swap(true, Ordering::Relaxed)
@@ -47,11 +60,6 @@ impl LateProgress {
             self.bar.set_draw_target(ProgressDrawTarget::stderr());
         }
         self.bar.inc(1);
-    }
-
-    /// Removes the bar.
-    pub fn finish(&self) {
-        self.bar.finish_and_clear();
     }
 }
 

@@ -21,6 +21,7 @@ use super::metrics::{self, ErrorIndices, KappaWeights};
 use super::model::{ErrorKind, Indices, LocalModel, Range, TermColumns};
 use super::regressors::{MAX_LAG, Monomial, Regressor, Role, Signal, Structure, dictionary_within};
 use super::scored_rows::ScoredRows;
+use crate::progress::Progress;
 
 /// The most regressors the candidates of one search may span together: the Gram matrix of
 /// them all (8 MB at this size, one per mode) is built in one pass over the data.
@@ -624,7 +625,8 @@ pub fn no_winner(entries: &[Entry]) -> IdentifyError {
 }
 
 /// The exhaustive structure search (steps 1–11) on `data` with κ scored as `validation` says.
-/// `progress` is called once per finished candidate (from worker threads).
+/// `progress` is told the number of candidates, then ticks once per finished candidate (from
+/// worker threads).
 ///
 /// ```
 /// use mmnarx::identify::data::Dataset;
@@ -634,7 +636,7 @@ pub fn no_winner(entries: &[Entry]) -> IdentifyError {
 /// let mut y = vec![0.0; 400];
 /// for k in 1..400 { y[k] = 0.5 * y[k - 1] + u[k - 1]; }
 /// let data = Dataset::new("doc", vec!["u".into(), "y".into()], vec![u, y])?;
-/// let found = search(&data, &SearchSpec::new("y", "u"), Validation::Fraction(0.3), &|| {})?;
+/// let found = search(&data, &SearchSpec::new("y", "u"), Validation::Fraction(0.3), &())?;
 /// assert_eq!((found.model.structure.n, found.model.structure.p), (1, 0));
 /// assert!((found.model.theta[0] - 0.5).abs() < 1e-9);
 /// # Ok::<(), mmnarx::identify::IdentifyError>(())
@@ -643,7 +645,7 @@ pub fn search(
     data: &Dataset,
     spec: &SearchSpec,
     validation: Validation<'_>,
-    progress: &(dyn Fn() + Sync),
+    progress: &dyn Progress,
 ) -> Result<SearchResult, IdentifyError> {
     single(data, spec, validation, SearchKind::Exhaustive, progress)
 }
@@ -737,7 +739,7 @@ impl Greedy {
 /// leaderboard holds one row per triple, with the chosen terms in [`Entry::terms`] (all of a
 /// triple's first-step failures when none of them could be scored). The returned model's own
 /// dictionary is the chosen terms in `d_f` order, so it reads and runs like any other model.
-/// `progress` is called once per finished triple ([`Problem::orders`]).
+/// `progress` ticks once per finished triple ([`Problem::orders`]).
 ///
 /// ```
 /// use mmnarx::identify::data::Dataset;
@@ -753,7 +755,7 @@ impl Greedy {
 ///     inputs: vec!["x".into()], n: OrderRange::single(1), p: OrderRange::single(0),
 ///     ..SearchSpec::new("y", "u")
 /// };
-/// let found = greedy_search(&data, &spec, Validation::Fraction(0.3), Greedy::default(), &|| {})?;
+/// let found = greedy_search(&data, &spec, Validation::Fraction(0.3), Greedy::default(), &())?;
 /// assert_eq!(found.model.term_names(), ["y(k-1)", "u(k-1)", "x(k-1)^2"]);
 /// assert!((found.model.theta[2] - 0.4).abs() < 1e-2);
 /// # Ok::<(), mmnarx::identify::IdentifyError>(())
@@ -763,7 +765,7 @@ pub fn greedy_search(
     spec: &SearchSpec,
     validation: Validation<'_>,
     greedy: Greedy,
-    progress: &(dyn Fn() + Sync),
+    progress: &dyn Progress,
 ) -> Result<SearchResult, IdentifyError> {
     greedy.check()?;
     single(data, spec, validation, SearchKind::Greedy(greedy), progress)
@@ -794,6 +796,16 @@ impl SearchKind {
         }
     }
 
+    /// What the search of `weightings` weightings is called in a progress report.
+    fn work(self, weightings: usize) -> &'static str {
+        match (self, weightings) {
+            (SearchKind::Exhaustive, 1) => "structure search",
+            (SearchKind::Greedy(_), 1) => "greedy term selection",
+            (SearchKind::Exhaustive, _) => "per-mode structure search",
+            (SearchKind::Greedy(_), _) => "per-mode greedy term selection",
+        }
+    }
+
     /// The largest parameter count a candidate of `problem` can reach:
     /// [`Problem::max_params`], or [`Greedy::max_params`].
     pub fn max_params(self, problem: &Problem) -> usize {
@@ -811,7 +823,7 @@ fn single(
     spec: &SearchSpec,
     validation: Validation<'_>,
     kind: SearchKind,
-    progress: &(dyn Fn() + Sync),
+    progress: &dyn Progress,
 ) -> Result<SearchResult, IdentifyError> {
     let problem = Problem::new(spec)?;
     let cols = problem.columns(data)?;
@@ -905,12 +917,13 @@ impl WeightedFit<'_> {
     /// [`WeightedFit::joint_nk`]) and refits it to the accuracy of QR: from the Gram matrix of
     /// the refit rows, the fitting rows plus the validation tail when the whole record is refitted
     /// ([`SearchSpec::refits_whole_record`]), refined against the data. `beside` runs on the
-    /// winners before their refit, beside the refits. `progress` is called once per finished
-    /// candidate of any weighting (per order triple with the greedy search).
+    /// winners before their refit, beside the refits. `progress` is told the candidates of all
+    /// weightings, then ticks once per finished candidate (per order triple with the greedy
+    /// search).
     pub(crate) fn fit<R: Send>(
         &self,
         weightings: &[Weighting<'_>],
-        progress: &(dyn Fn() + Sync),
+        progress: &dyn Progress,
         beside: impl FnOnce(&[LocalModel]) -> R + Send,
     ) -> Result<Fitted<R>, NoWinner> {
         let WeightedFit {
@@ -987,6 +1000,7 @@ impl WeightedFit<'_> {
         let jobs: Vec<(usize, &Structure)> = (0..weightings.len())
             .flat_map(|m| candidates.iter().map(move |s| (m, s)))
             .collect();
+        progress.expect(jobs.len() as u64, kind.work(weightings.len()));
         let results: Vec<(usize, Vec<Scored>)> = jobs
             .par_iter()
             .map(|&(m, s)| {
@@ -1004,7 +1018,7 @@ impl WeightedFit<'_> {
                     SearchKind::Exhaustive => vec![fitting.prefix(s, errors)],
                     SearchKind::Greedy(greedy) => fitting.greedy(s, greedy, errors),
                 };
-                progress();
+                progress.tick();
                 (m, out)
             })
             .collect();
@@ -1630,7 +1644,7 @@ mod tests {
             },
             ..SearchSpec::new("y", "u")
         };
-        let found = search(&data, &spec, Validation::Fraction(0.3), &|| {}).unwrap();
+        let found = search(&data, &spec, Validation::Fraction(0.3), &()).unwrap();
         let s = found.model.structure;
         assert_eq!(
             (s.n, s.p, s.nk, s.l),
@@ -1694,7 +1708,7 @@ mod tests {
             &spec,
             Validation::Fraction(0.3),
             Greedy::default(),
-            &|| {},
+            &(),
         )
         .unwrap();
         let m = &greedy.model;
@@ -1717,7 +1731,7 @@ mod tests {
         assert!(m.validate().is_ok());
         // the prefix search needs all six terms to reach x³, and fits more parameters for a
         // κ that is no better
-        let exhaustive = search(&data, &spec, Validation::Fraction(0.3), &|| {}).unwrap();
+        let exhaustive = search(&data, &spec, Validation::Fraction(0.3), &()).unwrap();
         let e = &exhaustive.leaderboard[0];
         assert_eq!(e.structure.l, 6, "{e:?}");
         assert!(e.params > top.params, "{} vs {}", e.params, top.params);
@@ -1737,7 +1751,7 @@ mod tests {
             &spec,
             Validation::Fraction(0.3),
             Greedy::default(),
-            &|| {},
+            &(),
         )
         .unwrap();
         let mut model = found.model.clone();
@@ -1780,23 +1794,11 @@ mod tests {
     #[test]
     fn greedy_term_limit_and_failures_are_reported() {
         let (data, spec) = sparse_record(8, 1500);
-        let one = greedy_search(
-            &data,
-            &spec,
-            Validation::Fraction(0.3),
-            limit(Some(1)),
-            &|| {},
-        )
-        .unwrap();
+        let one =
+            greedy_search(&data, &spec, Validation::Fraction(0.3), limit(Some(1)), &()).unwrap();
         assert_eq!(one.model.structure.l, 1);
         assert!(matches!(
-            greedy_search(
-                &data,
-                &spec,
-                Validation::Fraction(0.3),
-                limit(Some(0)),
-                &|| {}
-            ),
+            greedy_search(&data, &spec, Validation::Fraction(0.3), limit(Some(0)), &()),
             Err(IdentifyError::Spec(_))
         ));
         // the unstable record of `unstable_candidates_never_win`: every first step is unstable
@@ -1806,7 +1808,7 @@ mod tests {
             &spec,
             Validation::Fraction(0.3),
             Greedy::default(),
-            &|| {},
+            &(),
         )
         .unwrap_err();
         assert!(
@@ -1852,7 +1854,7 @@ mod tests {
         // An integrator-like record: y(k) = y(k-1) + u(k-1) drifts; every fit has a root ≥ 1
         // or near it. Force instability with data from an unstable system.
         let (data, spec) = unstable_record();
-        let err = search(&data, &spec, Validation::Fraction(0.3), &|| {}).unwrap_err();
+        let err = search(&data, &spec, Validation::Fraction(0.3), &()).unwrap_err();
         assert!(
             matches!(err, IdentifyError::AllUnstable { candidates: 1 }),
             "{err}"
@@ -1909,7 +1911,7 @@ mod tests {
         for (a, b) in theta.iter().zip(&own) {
             assert!((a - b).abs() < 1e-6 * b.abs().max(1.0), "{a} vs {b}");
         }
-        let found = search(&data, &spec, Validation::Fraction(0.3), &|| {}).unwrap();
+        let found = search(&data, &spec, Validation::Fraction(0.3), &()).unwrap();
         let row = found
             .leaderboard
             .iter()
@@ -1933,7 +1935,7 @@ mod tests {
             p: OrderRange::single(0),
             ..SearchSpec::new("y", "u")
         };
-        let err = search(&data, &spec, Validation::Fraction(0.3), &|| {}).unwrap_err();
+        let err = search(&data, &spec, Validation::Fraction(0.3), &()).unwrap_err();
         let text = err.to_string();
         assert!(text.contains("collinear") && text.contains('1'), "{text}");
     }
@@ -1975,7 +1977,7 @@ mod tests {
             &data,
             &SearchSpec::new("y", "u"),
             Validation::Fraction(0.3),
-            &|| {},
+            &(),
         )
         .unwrap_err();
         assert!(matches!(err, IdentifyError::TooFewSamples { .. }), "{err}");

@@ -37,6 +37,7 @@ use crate::identify::metrics;
 use crate::identify::search::{
     Problem, SearchKind, SearchSpec, Split, Validation, WeightedFit, Weighting,
 };
+use crate::progress::Progress;
 
 /// Fits a multiple model: the partition of `multi` (split axes placed first, [`split`]), one
 /// structure search per mode (exhaustive or greedy as [`MultiSpec::search`] says; candidates
@@ -44,7 +45,7 @@ use crate::identify::search::{
 /// refitted on the whole record as [`search::search`](crate::identify::search::search) does:
 /// from the mode's Gram matrix of those rows, refined against the data. With
 /// [`MultiSpec::output_error`] the parameters are then re-estimated on the free-run error
-/// ([`output_error`]). `progress` is called once per finished candidate of any mode (per
+/// ([`output_error`]). `progress` ticks once per finished candidate of any mode (per
 /// finished order triple with the greedy search, [`Problem::orders`]).
 ///
 /// ```
@@ -65,7 +66,7 @@ use crate::identify::search::{
 ///     search: SearchKind::Exhaustive,
 ///     output_error: None,
 /// };
-/// let found = fit_multi(&data, &spec, &multi, Validation::Fraction(0.3), &|| {})?;
+/// let found = fit_multi(&data, &spec, &multi, Validation::Fraction(0.3), &())?;
 /// assert_eq!(found.model.modes().len(), 2);
 /// # Ok::<(), Box<dyn std::error::Error>>(())
 /// ```
@@ -74,7 +75,7 @@ pub fn fit_multi(
     spec: &SearchSpec,
     multi: &MultiSpec,
     validation: Validation<'_>,
-    progress: &(dyn Fn() + Sync),
+    progress: &dyn Progress,
 ) -> Result<MultiResult, MultiFitError> {
     let spec = &with_schedule_signals(spec, multi);
     let placed = &place(data, spec, multi, validation, progress)?;
@@ -90,7 +91,7 @@ pub(crate) fn dispatch(
     spec: &SearchSpec,
     placed: &Placed,
     validation: Validation<'_>,
-    progress: &(dyn Fn() + Sync),
+    progress: &dyn Progress,
 ) -> Result<MultiResult, MultiFitError> {
     match placed.output_error {
         Some(oe) if oe.start != Start::Modes || placed.axes.is_empty() => {
@@ -105,14 +106,14 @@ pub(crate) fn dispatch(
 /// whole-record refit; an output-error fit from the global model searches the global structure
 /// once for every trial), and scored by its free-run RMSE `sqrt(Σ e² / N)` over the fitting rows
 /// (simulated from the measured rows before them). `spec` carries the scheduling columns.
-/// `progress` is called once per candidate and boundary ([`split::SPLIT_CANDIDATES`] times per
+/// `progress` ticks once per candidate and boundary ([`split::SPLIT_CANDIDATES`] times per
 /// boundary), skipped candidates included.
 pub(crate) fn place(
     data: &Dataset,
     spec: &SearchSpec,
     multi: &MultiSpec,
     validation: Validation<'_>,
-    progress: &(dyn Fn() + Sync),
+    progress: &dyn Progress,
 ) -> Result<Placed, MultiFitError> {
     let Some(wanted) = split::wanted(multi)? else {
         return Ok(Placed::new(multi, &[]));
@@ -134,21 +135,16 @@ pub(crate) fn place(
     let global = match multi.output_error {
         Some(oe) if oe.start == Start::Global => Some((
             oe,
-            output_error::global_search(data, spec, multi.search, validation, &|| {})?,
+            output_error::global_search(data, spec, multi.search, validation, &())?,
         )),
         _ => None,
     };
     let score = |trial: &Placed| -> Option<f64> {
         let fitted = match &global {
-            Some((oe, found)) => output_error::fit(
-                data,
-                &trial_spec,
-                trial,
-                (oe, Some(found)),
-                validation,
-                &|| {},
-            ),
-            None => dispatch(data, &trial_spec, trial, validation, &|| {}),
+            Some((oe, found)) => {
+                output_error::fit(data, &trial_spec, trial, (oe, Some(found)), validation, &())
+            }
+            None => dispatch(data, &trial_spec, trial, validation, &()),
         };
         let e = validation_errors(&fitted.ok()?.model, &fit_cols, fit_rows.start).ok()?;
         Some(metrics::rmse(&e)).filter(|j| j.is_finite())
@@ -165,7 +161,7 @@ fn least_squares(
     spec: &SearchSpec,
     placed: &Placed,
     validation: Validation<'_>,
-    progress: &(dyn Fn() + Sync),
+    progress: &dyn Progress,
 ) -> Result<MultiResult, MultiFitError> {
     let polish = placed
         .output_error
@@ -297,6 +293,23 @@ mod tests {
     use crate::schedule::partition::PartitionError;
     use crate::schedule::spec::{Boundaries, LocalFit, ScheduleSpec, Zones};
 
+    /// Counts the steps announced and the steps done.
+    #[derive(Default)]
+    struct Count {
+        expected: AtomicUsize,
+        done: AtomicUsize,
+    }
+
+    impl Progress for Count {
+        fn expect(&self, steps: u64, _what: &str) {
+            self.expected.fetch_add(steps as usize, Ordering::Relaxed);
+        }
+
+        fn tick(&self) {
+            self.done.fetch_add(1, Ordering::Relaxed);
+        }
+    }
+
     /// `y(k) = 0.5 y(k−1) + g u(k−1)`, the gain `g = gains[i]` with `i` the number of
     /// `switches` at or below `x(k)`; `x` and `u` uniform pseudo-random.
     fn switched(n: usize, switches: &[f64], gains: &[f64]) -> Dataset {
@@ -342,15 +355,13 @@ mod tests {
     #[test]
     fn boundaries_land_at_the_switches_one_at_a_time() {
         let data = switched(3000, &[0.3, 0.7], &[1.0, 3.0, -1.0]);
-        let ticks = AtomicUsize::new(0);
+        let count = Count::default();
         let placed = place(
             &data,
             &spec(),
             &multi(Zones::Split(3), 0.01),
             Validation::Fraction(0.3),
-            &|| {
-                ticks.fetch_add(1, Ordering::Relaxed);
-            },
+            &count,
         )
         .unwrap();
         let Boundaries::Given(z) = &placed.axes[0].boundaries else {
@@ -361,14 +372,19 @@ mod tests {
             (z[0] - 0.3).abs() < 0.05 && (z[1] - 0.7).abs() < 0.05,
             "{z:?}"
         );
-        assert_eq!(ticks.into_inner(), 2 * split::SPLIT_CANDIDATES);
+        // every candidate of both boundaries announced, then ticked
+        let steps = 2 * split::SPLIT_CANDIDATES;
+        assert_eq!(
+            (count.expected.into_inner(), count.done.into_inner()),
+            (steps, steps)
+        );
     }
 
     #[test]
     fn given_zones_pass_through_and_bad_splits_are_errors() {
         let (spec, tail) = (spec(), Validation::Fraction(0.3));
         let placed =
-            |data: &Dataset, zones: Zones| place(data, &spec, &multi(zones, 0.01), tail, &|| {});
+            |data: &Dataset, zones: Zones| place(data, &spec, &multi(zones, 0.01), tail, &());
         let data = switched(600, &[0.62], &[1.0, 3.0]);
         let given = multi(Zones::Given(vec![0.5]), 0.01);
         assert_eq!(
@@ -390,8 +406,7 @@ mod tests {
         );
         assert!(err.to_string().contains("use fewer modes"), "{err}");
         // and fit_multi reports the same
-        let err =
-            fit_multi(&short, &spec, &multi(Zones::Split(2), 0.01), tail, &|| {}).unwrap_err();
+        let err = fit_multi(&short, &spec, &multi(Zones::Split(2), 0.01), tail, &()).unwrap_err();
         assert!(matches!(err, MultiFitError::Split { .. }), "{err}");
     }
 }

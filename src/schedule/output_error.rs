@@ -41,6 +41,7 @@ use crate::identify::model::{ErrorKind, Indices, LocalModel};
 use crate::identify::search::{
     self, Problem, SearchKind, SearchResult, SearchSpec, Split, Validation,
 };
+use crate::progress::Progress;
 
 /// The fit of the module documentation; `placed.axes` may be empty (the output-error single
 /// model, as a [`MultiModel::single`]). `placed.local` and `placed.joint_nk` do not apply: every
@@ -55,7 +56,7 @@ pub(crate) fn fit(
     placed: &Placed,
     (oe, global): (&OutputError, Option<&SearchResult>),
     validation: Validation<'_>,
-    progress: &(dyn Fn() + Sync),
+    progress: &dyn Progress,
 ) -> Result<MultiResult, MultiFitError> {
     let oe = &checked(oe, spec)?;
     let problem = Problem::new(spec)?;
@@ -188,7 +189,7 @@ pub(crate) fn global_search(
     spec: &SearchSpec,
     kind: SearchKind,
     validation: Validation<'_>,
-    progress: &(dyn Fn() + Sync),
+    progress: &dyn Progress,
 ) -> Result<SearchResult, MultiFitError> {
     let no_refit = SearchSpec {
         refit: false,

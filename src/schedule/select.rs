@@ -112,7 +112,7 @@ pub fn rolling_origin(
             spec,
             multi,
             Validation::Fraction(cv.inner),
-            &|| {},
+            &(),
         )?;
         let lag = fitted.model.max_lag().min(from);
         let held = data.rows(from - lag..to);
@@ -176,7 +176,7 @@ pub fn cross_validate(
     let oe = checked(&multi.output_error.unwrap_or_default(), spec)?;
     let validation = Validation::Fraction(0.3);
     // split boundaries, like the structures, are placed once on the whole record
-    let placed = &place(data, spec, multi, validation, &|| {})?;
+    let placed = &place(data, spec, multi, validation, &())?;
     let problem = Problem::new(spec)?;
     let cols = problem.columns(data)?;
     let n = data.len();
@@ -199,13 +199,11 @@ pub fn cross_validate(
                 ..spec.clone()
             };
             let least_squares = placed.least_squares();
-            let found = dispatch(data, &no_refit, &least_squares, validation, &|| {})?;
+            let found = dispatch(data, &no_refit, &least_squares, validation, &())?;
             let weights = mode_weights(&sch.partition, &sch.values, placed.local)?;
             Structures::Modes(found.model, weights)
         }
-        _ => {
-            Structures::Global(global_search(data, spec, placed.search, validation, &|| {})?.model)
-        }
+        _ => Structures::Global(global_search(data, spec, placed.search, validation, &())?.model),
     };
     let partition = scheduled.as_ref().map(|s| &s.partition);
     let columns = Columns {

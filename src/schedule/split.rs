@@ -46,7 +46,7 @@
 //!     search: SearchKind::Exhaustive,
 //!     output_error: None,
 //! };
-//! let found = fit_multi(&data, &spec, &multi, Validation::Fraction(0.3), &|| {})?;
+//! let found = fit_multi(&data, &spec, &multi, Validation::Fraction(0.3), &())?;
 //! let z = found.boundaries[0][0];
 //! assert!((z - 0.62).abs() < 0.05, "boundary {z}"); // the candidates are 0.05 apart
 //! # Ok::<(), Box<dyn std::error::Error>>(())
@@ -58,6 +58,7 @@ use rayon::prelude::*;
 
 use super::partition::PartitionError;
 use super::spec::{MultiFitError, MultiSpec, Placed, Zones};
+use crate::progress::Progress;
 
 /// Candidate boundaries tried per split boundary: the 5 %, 10 %, …, 95 % quantiles.
 pub const SPLIT_CANDIDATES: usize = 19;
@@ -85,17 +86,19 @@ pub(crate) fn wanted(multi: &MultiSpec) -> Result<Option<Vec<Option<usize>>>, Mu
 /// `multi` with every split axis given the boundaries the module documentation places: axis `i`
 /// split into `wanted[i]` modes ([`wanted`]), its candidates the quantiles of its schedule
 /// values `values[i]` over `fit_rows`, each trial setting scored by `score` (its training
-/// free-run RMSE; `None` for a trial that cannot be fitted). `progress` is called once per
-/// candidate and boundary ([`SPLIT_CANDIDATES`] times per boundary), skipped candidates
+/// free-run RMSE; `None` for a trial that cannot be fitted). `progress` is told every
+/// boundary's candidates, then ticks once per candidate and boundary ([`SPLIT_CANDIDATES`] times per boundary), skipped candidates
 /// included.
 pub(crate) fn place(
     multi: &MultiSpec,
     wanted: &[Option<usize>],
     values: &[Vec<f64>],
     fit_rows: Range<usize>,
-    progress: &(dyn Fn() + Sync),
+    progress: &dyn Progress,
     score: impl Fn(&Placed) -> Option<f64> + Sync,
 ) -> Result<Placed, MultiFitError> {
+    let boundaries: usize = wanted.iter().flatten().map(|modes| modes - 1).sum();
+    progress.expect((boundaries * SPLIT_CANDIDATES) as u64, "split candidates");
     let mut placed: Vec<Vec<f64>> = vec![Vec::new(); multi.schedule.len()];
     for (axis, modes) in wanted.iter().enumerate() {
         let Some(modes) = *modes else { continue };
@@ -122,13 +125,13 @@ pub(crate) fn place(
                         Placed::new(multi, &b)
                     });
                     let j = trial.as_ref().and_then(&score);
-                    progress();
+                    progress.tick();
                     j.map(|j| (j, z))
                 })
                 .collect();
             // repeated quantiles were tried once: the bar still counts every candidate
             for _ in candidates.len()..SPLIT_CANDIDATES {
-                progress();
+                progress.tick();
             }
             let best = scored
                 .iter()
