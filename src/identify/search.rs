@@ -13,6 +13,7 @@ use std::ops::Range as Rows;
 
 use rayon::prelude::*;
 use serde::Serialize;
+use thiserror::Error;
 
 use super::IdentifyError;
 use super::data::Dataset;
@@ -170,12 +171,48 @@ pub enum Status {
     Unstable,
     /// The named regressor is collinear with the ones before it.
     Collinear(String),
+    /// Fewer fitting rows than the candidate's parameters.
+    TooFewRows {
+        /// Fitting rows.
+        rows: usize,
+        /// The candidate's parameters.
+        params: usize,
+    },
     /// The simulation produced a non-finite value.
     Diverged,
     /// The model's inverse is unstable: a zero of its control polynomial of this modulus (≥ 1)
     /// at some training operating point, the first of [`control_rows`] where there is one (only
     /// with [`SearchSpec::invertible`]).
     NotInvertible(f64),
+}
+
+/// Why [`Problem::fit_with`] found no parameters for a candidate.
+#[derive(Debug, Clone, PartialEq, Error)]
+pub enum CandidateError {
+    /// The orders and terms name a regressor outside [`Problem::full`].
+    #[error(
+        "structure {structure:?} with dictionary terms {terms:?} is not a candidate of this problem"
+    )]
+    NotACandidate {
+        /// The orders.
+        structure: Structure,
+        /// The dictionary terms (positions in [`Problem::dictionary`]).
+        terms: Vec<usize>,
+    },
+    /// Fewer fitting rows than parameters.
+    #[error("{rows} fitting rows for {params} parameters")]
+    TooFewRows {
+        /// Fitting rows.
+        rows: usize,
+        /// The candidate's parameters.
+        params: usize,
+    },
+    /// A regressor is collinear with the ones before it, for QR too.
+    #[error("regressor {term} is collinear with the ones before it")]
+    Collinear {
+        /// Its name (as [`Regressor::name`] writes it).
+        term: String,
+    },
 }
 
 /// One row of the leaderboard.
@@ -482,40 +519,71 @@ impl Problem {
         }
     }
 
-    /// Fits structure `s` from the Gram sub-block, falling back to a QR fit ([`LazyQr`]: the
-    /// factor of the full set on the Gram's rows, with its weights) when the block is too
-    /// ill-conditioned for Cholesky. A regressor that is collinear even for QR is named.
-    pub fn fit(&self, s: &Structure, gram: &Gram, qr: &LazyQr<'_>) -> Result<Vec<f64>, String> {
+    /// Fits structure `s`, `θ = (Φ_Sᵀ W Φ_S)⁻¹ Φ_Sᵀ W y` from the Gram sub-block of its
+    /// regressors `S`, falling back to a QR fit ([`LazyQr`]: the factor of the full set on the
+    /// Gram's rows, with its weights) when the block is too ill-conditioned for Cholesky. A
+    /// regressor that is collinear even for QR is named ([`CandidateError::Collinear`]).
+    pub fn fit(
+        &self,
+        s: &Structure,
+        gram: &Gram,
+        qr: &LazyQr<'_>,
+    ) -> Result<Vec<f64>, CandidateError> {
         self.fit_with(s, &self.prefix(s), gram, qr)
     }
 
     /// [`Problem::fit`] for orders `s` with the dictionary terms `terms`
     /// ([`Structure::regressors_with`]).
+    ///
+    /// ```
+    /// use mmnarx::identify::fit::{self, Columns, LazyQr};
+    /// use mmnarx::identify::model::TermColumns;
+    /// use mmnarx::identify::regressors::Structure;
+    /// use mmnarx::identify::search::{CandidateError, OrderRange, Problem, SearchSpec};
+    /// // y(k-1) and u(k-1) (d_f is u alone): two parameters, one fitting row
+    /// let spec = SearchSpec { n: OrderRange::single(1), p: OrderRange::single(0), ..SearchSpec::new("y", "u") };
+    /// let problem = Problem::new(&spec)?;
+    /// let (y, u) = (vec![0.0, 1.0, -1.0], vec![1.0, -1.0, 2.0]);
+    /// let cols: Vec<&[f64]> = vec![&y, &u];
+    /// let columns = Columns { dict: &problem.dictionary, columns: &cols };
+    /// let rows = problem.lag..2;
+    /// let gram = fit::grams(&problem.full, columns, rows.clone(), &[None]).remove(0);
+    /// let terms = TermColumns::new(&cols, &problem.dictionary);
+    /// let qr = LazyQr::new(&problem.full, columns, &terms, rows, None);
+    /// let s = Structure { n: 1, p: 0, nk: 1, l: 1, intercept: false };
+    /// assert_eq!(problem.fit_with(&s, &[0], &gram, &qr), Err(CandidateError::TooFewRows { rows: 1, params: 2 }));
+    /// let other = Structure { n: 2, ..s };
+    /// assert!(matches!(problem.fit_with(&other, &[0], &gram, &qr), Err(CandidateError::NotACandidate { .. })));
+    /// # Ok::<(), mmnarx::identify::IdentifyError>(())
+    /// ```
     pub fn fit_with(
         &self,
         s: &Structure,
         terms: &[usize],
         gram: &Gram,
         qr: &LazyQr<'_>,
-    ) -> Result<Vec<f64>, String> {
-        let subset = self.subset_with(s, terms).ok_or_else(|| {
-            format!("structure {s:?} with terms {terms:?} is not a candidate of this problem")
-        })?;
-        let too_few = |rows, params| format!("{rows} rows for {params} parameters");
+    ) -> Result<Vec<f64>, CandidateError> {
+        let subset = self
+            .subset_with(s, terms)
+            .ok_or_else(|| CandidateError::NotACandidate {
+                structure: *s,
+                terms: terms.to_vec(),
+            })?;
+        let failed = |e| match e {
+            FitError::Collinear { index } => CandidateError::Collinear {
+                term: s
+                    .regressors_with(&self.dictionary, terms)
+                    .get(index)
+                    .map_or_else(String::new, |r| r.name(&self.signals, &self.dictionary)),
+            },
+            FitError::TooFewRows { rows, params } => CandidateError::TooFewRows { rows, params },
+        };
         match fit::solve_gram(gram, &subset) {
             Ok(sol) => Ok(sol.theta),
-            Err(FitError::TooFewRows { rows, params }) => Err(too_few(rows, params)),
-            Err(FitError::Collinear { .. }) => qr
-                .get()
-                .solve(&subset)
-                .map(|sol| sol.theta)
-                .map_err(|e| match e {
-                    FitError::Collinear { index } => s
-                        .regressors_with(&self.dictionary, terms)
-                        .get(index)
-                        .map_or_else(String::new, |r| r.name(&self.signals, &self.dictionary)),
-                    FitError::TooFewRows { rows, params } => too_few(rows, params),
-                }),
+            Err(FitError::Collinear { .. }) => {
+                qr.get().solve(&subset).map(|sol| sol.theta).map_err(failed)
+            }
+            Err(e) => Err(failed(e)),
         }
     }
 }
@@ -1440,8 +1508,16 @@ impl Fitting<'_> {
             terms: names,
         };
         match problem.fit_with(s, terms, gram, qr) {
-            Err(term) => {
-                entry.status = Status::Collinear(term);
+            Err(e) => {
+                entry.status = match e {
+                    CandidateError::Collinear { term } => Status::Collinear(term),
+                    CandidateError::TooFewRows { rows, params } => {
+                        Status::TooFewRows { rows, params }
+                    }
+                    CandidateError::NotACandidate { .. } => {
+                        unreachable!("a search fits only its own candidates: {e}")
+                    }
+                };
                 (entry, None)
             }
             Ok(theta) => {
