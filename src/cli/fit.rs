@@ -7,14 +7,17 @@ use anyhow::Context;
 use clap::{Args, ValueEnum};
 use serde_json::json;
 
+use mmnarx::identify::IdentifyError;
 use mmnarx::identify::data::Dataset;
 use mmnarx::identify::metrics::KappaWeights;
 use mmnarx::identify::model::ErrorKind;
-use mmnarx::identify::search::{self, OrderRange, SearchKind, SearchSpec, Validation};
+use mmnarx::identify::search::{self, OrderRange, SearchKind, SearchSpec, SpecError, Validation};
 use mmnarx::model_file::{self, ModelBody};
 use mmnarx::schedule::local_fit;
 use mmnarx::schedule::select::{RollingOrigin, cross_validate, rolling_origin};
-use mmnarx::schedule::spec::{LocalFit, MultiSpec, OutputError, ScheduleSpec, Start, Zones};
+use mmnarx::schedule::spec::{
+    LocalFit, MultiFitError, MultiSpec, OutputError, ScheduleSpec, Start, Zones,
+};
 
 use super::output::{self, LateProgress, json_line, parse_list};
 
@@ -336,7 +339,34 @@ impl FitArgs {
     }
 }
 
+/// `mmnarx fit`: [`fit`], library errors followed by the flags they concern.
 pub fn run(args: FitArgs) -> anyhow::Result<()> {
+    fit(args).map_err(with_flags)
+}
+
+/// `e`, followed by the flags of the settings when it is a library error that asks for other
+/// settings.
+fn with_flags(e: anyhow::Error) -> anyhow::Error {
+    let spec = match (
+        e.downcast_ref::<IdentifyError>(),
+        e.downcast_ref::<MultiFitError>(),
+    ) {
+        (Some(IdentifyError::Spec(s)), _)
+        | (_, Some(MultiFitError::Identify(IdentifyError::Spec(s)))) => s,
+        _ => return e,
+    };
+    let flags = match spec {
+        SpecError::OrderRule { .. } => "--p, or --no-order-rule",
+        SpecError::DictionaryTooLarge { .. }
+        | SpecError::TooManyRegressors { .. }
+        | SpecError::TooManyCandidates => "--n, --p, --nk, --smax, --inputs",
+        _ => return e,
+    };
+    anyhow::anyhow!("{e} (flags: {flags})")
+}
+
+/// `mmnarx fit`.
+fn fit(args: FitArgs) -> anyhow::Result<()> {
     output::ensure_not_an_input(
         &args.out,
         &[

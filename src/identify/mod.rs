@@ -18,9 +18,9 @@ pub enum IdentifyError {
     /// Reading or validating data.
     #[error(transparent)]
     Data(#[from] data::DataError),
-    /// An invalid setting (`n = 0`, a range with `MIN > MAX`, an unknown column role, …).
-    #[error("{0}")]
-    Spec(String),
+    /// An invalid search setting.
+    #[error(transparent)]
+    Spec(#[from] search::SpecError),
     /// Not enough rows for the lags and parameters asked for.
     #[error("too few samples: {available} rows in all for {what}, which needs at least {needed}")]
     TooFewSamples {

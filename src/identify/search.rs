@@ -31,6 +31,111 @@ pub const MAX_REGRESSORS: usize = 1000;
 /// The most candidate structures one search tries.
 pub const MAX_CANDIDATES: usize = 1_000_000;
 
+/// An invalid search setting, with the value that is wrong.
+#[derive(Debug, Clone, PartialEq, Error)]
+pub enum SpecError {
+    /// An order range whose [`OrderRange::min`] is above its [`OrderRange::max`].
+    #[error("range {min}..{max}: MIN is above MAX")]
+    RangeOrder {
+        /// The smallest value given.
+        min: usize,
+        /// The largest value given.
+        max: usize,
+    },
+    /// Text that [`OrderRange::parse`] cannot read.
+    #[error("'{text}' is not a range: expected A..B or A with whole numbers A ≤ B")]
+    NotARange {
+        /// The text.
+        text: String,
+    },
+    /// [`SearchSpec::n`] starts at 0.
+    #[error("n must be at least 1 (a NARX model has at least one output lag)")]
+    NoOutputLag,
+    /// [`SearchSpec::smax`] is 0.
+    #[error("s_max must be at least 1")]
+    ZeroDegree,
+    /// [`SearchSpec::y`] and [`SearchSpec::u`] name the same column.
+    #[error("the output and the control are the same column '{column}'")]
+    OutputIsControl {
+        /// The column.
+        column: String,
+    },
+    /// An input or carried signal is a delayed copy (`NAME@D`) of the output.
+    #[error(
+        "'{name}' is a delayed copy of the measured output: its lags are the model's own (y(k-1) … come with n and with '{output}' in the inputs), and a measured copy would leak into free-run simulation"
+    )]
+    DelayedOutput {
+        /// The signal.
+        name: String,
+        /// The output column.
+        output: String,
+    },
+    /// A signal named twice in [`SearchSpec::inputs`].
+    #[error("input '{name}' is named twice")]
+    RepeatedInput {
+        /// The signal.
+        name: String,
+    },
+    /// Lags beyond [`MAX_LAG`]: the largest of `n`, or of `nk + p`.
+    #[error("lags beyond the largest, {max}: n up to {n}, nk + p up to {delay}", max = MAX_LAG)]
+    LagTooLarge {
+        /// The largest `n`.
+        n: usize,
+        /// The largest `nk + p`.
+        delay: usize,
+    },
+    /// [`SearchSpec::smax`] gives a dictionary of more than [`MAX_REGRESSORS`] terms.
+    #[error(
+        "s_max {smax} gives a dictionary d_f of more than {max} terms: narrow n, p or nk, or lower s_max or the inputs",
+        max = MAX_REGRESSORS
+    )]
+    DictionaryTooLarge {
+        /// The degree.
+        smax: u32,
+    },
+    /// The candidates span more than [`MAX_REGRESSORS`] regressors.
+    #[error(
+        "the candidates span up to {regressors} regressors, more than the {max} a search fits: narrow n, p or nk, or lower s_max or the inputs",
+        max = MAX_REGRESSORS
+    )]
+    TooManyRegressors {
+        /// The regressors of the largest candidate set.
+        regressors: usize,
+    },
+    /// More than [`MAX_CANDIDATES`] candidate structures.
+    #[error(
+        "more than {max} candidate structures: narrow n, p or nk, or lower s_max or the inputs",
+        max = MAX_CANDIDATES
+    )]
+    TooManyCandidates,
+    /// Every `n` breaks the order rule `p ≥ n − 1` ([`SearchSpec::order_rule`]).
+    #[error(
+        "no candidate: every n in {}..{} breaks the rule p ≥ n − 1 for p in {}..{} (widen p, or turn the order rule off)",
+        n.min, n.max, p.min, p.max
+    )]
+    OrderRule {
+        /// The output lags.
+        n: OrderRange,
+        /// The input lags.
+        p: OrderRange,
+    },
+    /// A greedy term limit ([`Greedy::max_terms`]) of 0.
+    #[error("the greedy search needs a term limit of at least 1")]
+    ZeroTermLimit,
+    /// A greedy least relative gain ([`Greedy::min_gain`]) that is negative or not finite.
+    #[error("the greedy search's least relative gain {gain} must be a non-negative number")]
+    NegativeGain {
+        /// The gain.
+        gain: f64,
+    },
+    /// A validation fraction ([`Validation::Fraction`]) outside `(0, 1)`.
+    #[error("validation fraction {fraction} must lie strictly between 0 and 1")]
+    ValidationFraction {
+        /// The fraction.
+        fraction: f64,
+    },
+}
+
 /// An inclusive range of orders `min..=max`.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
 pub struct OrderRange {
@@ -44,9 +149,7 @@ impl OrderRange {
     /// `min..=max`, checked.
     pub fn new(min: usize, max: usize) -> Result<Self, IdentifyError> {
         if min > max {
-            return Err(IdentifyError::Spec(format!(
-                "range {min}..{max}: MIN is above MAX"
-            )));
+            return Err(SpecError::RangeOrder { min, max }.into());
         }
         Ok(Self { min, max })
     }
@@ -67,10 +170,8 @@ impl OrderRange {
     /// ```
     pub fn parse(text: &str) -> Result<Self, IdentifyError> {
         let num = |s: &str| {
-            s.trim().parse::<usize>().map_err(|_| {
-                IdentifyError::Spec(format!(
-                    "'{text}' is not a range: expected A..B or A with whole numbers A ≤ B"
-                ))
+            s.trim().parse::<usize>().map_err(|_| SpecError::NotARange {
+                text: text.to_owned(),
             })
         };
         match text.split_once("..") {
@@ -273,18 +374,16 @@ impl Problem {
     /// names here).
     pub fn new(spec: &SearchSpec) -> Result<Self, IdentifyError> {
         if spec.n.min == 0 {
-            return Err(IdentifyError::Spec(
-                "n must be at least 1 (a NARX model has at least one output lag)".into(),
-            ));
+            return Err(SpecError::NoOutputLag.into());
         }
         if spec.smax == 0 {
-            return Err(IdentifyError::Spec("s_max must be at least 1".into()));
+            return Err(SpecError::ZeroDegree.into());
         }
         if spec.y == spec.u {
-            return Err(IdentifyError::Spec(format!(
-                "the output and the control are the same column '{}'",
-                spec.y
-            )));
+            return Err(SpecError::OutputIsControl {
+                column: spec.y.clone(),
+            }
+            .into());
         }
         let mut signals = vec![
             Signal {
@@ -300,10 +399,11 @@ impl Problem {
             if let Ok(Some((base, _))) = super::data::split_delayed(name)
                 && base == spec.y
             {
-                return Err(IdentifyError::Spec(format!(
-                    "'{name}' is a delayed copy of the measured output: its lags are the model's own (y(k-1) … come with n and with '{}' in the inputs), and a measured copy would leak into free-run simulation",
-                    spec.y
-                )));
+                return Err(SpecError::DelayedOutput {
+                    name: name.clone(),
+                    output: spec.y.clone(),
+                }
+                .into());
             }
         }
         let mut d_signals = vec![1];
@@ -324,9 +424,7 @@ impl Problem {
                 }
             };
             if d_signals.contains(&idx) {
-                return Err(IdentifyError::Spec(format!(
-                    "input '{name}' is named twice"
-                )));
+                return Err(SpecError::RepeatedInput { name: name.clone() }.into());
             }
             d_signals.push(idx);
         }
@@ -340,23 +438,14 @@ impl Problem {
         }
         let (n, p, nk) = (spec.n, spec.p, spec.nk);
         if n.max > MAX_LAG || nk.max.saturating_add(p.max) > MAX_LAG {
-            return Err(IdentifyError::Spec(format!(
-                "lags beyond the largest, {MAX_LAG}: n up to {}, nk + p up to {}",
-                n.max,
-                nk.max.saturating_add(p.max)
-            )));
+            return Err(SpecError::LagTooLarge {
+                n: n.max,
+                delay: nk.max.saturating_add(p.max),
+            }
+            .into());
         }
-        let too_large = |what: String| {
-            IdentifyError::Spec(format!(
-                "{what}: narrow --n, --p or --nk, or lower --smax or the inputs"
-            ))
-        };
-        let dict = dictionary_within(&d_signals, spec.smax, MAX_REGRESSORS).ok_or_else(|| {
-            too_large(format!(
-                "s_max {} gives a dictionary d_f of more than {MAX_REGRESSORS} terms",
-                spec.smax
-            ))
-        })?;
+        let dict = dictionary_within(&d_signals, spec.smax, MAX_REGRESSORS)
+            .ok_or(SpecError::DictionaryTooLarge { smax: spec.smax })?;
         // the largest n tried with input lags p (the order rule n ≤ p + 1)
         let n_top = |p: usize| {
             if spec.order_rule {
@@ -369,18 +458,14 @@ impl Problem {
         let lags = nk.max.saturating_sub(nk.min) + p.max + 1;
         let regressors = n_top(p.max) + dict.len() * lags + usize::from(spec.intercept);
         if regressors > MAX_REGRESSORS {
-            return Err(too_large(format!(
-                "the candidates span up to {regressors} regressors, more than the {MAX_REGRESSORS} a search fits"
-            )));
+            return Err(SpecError::TooManyRegressors { regressors }.into());
         }
         let mut structures = Vec::new();
         for nk in nk.iter() {
             for p in p.iter() {
                 for n in n.min..=n_top(p) {
                     if structures.len() >= MAX_CANDIDATES {
-                        return Err(too_large(format!(
-                            "more than {MAX_CANDIDATES} candidate structures"
-                        )));
+                        return Err(SpecError::TooManyCandidates.into());
                     }
                     for l in 1..=dict.len() {
                         structures.push(Structure {
@@ -395,10 +480,11 @@ impl Problem {
             }
         }
         if structures.is_empty() {
-            return Err(IdentifyError::Spec(format!(
-                "no candidate: every n in {}..{} breaks the rule p ≥ n − 1 for p in {}..{} (widen p, or pass --no-order-rule)",
-                spec.n.min, spec.n.max, spec.p.min, spec.p.max
-            )));
+            return Err(SpecError::OrderRule {
+                n: spec.n,
+                p: spec.p,
+            }
+            .into());
         }
         Ok(Self::from_parts(signals, dict, structures))
     }
@@ -750,15 +836,13 @@ impl Greedy {
     /// ```
     pub fn check(&self) -> Result<(), IdentifyError> {
         if self.max_terms == Some(0) {
-            return Err(IdentifyError::Spec(
-                "the greedy search needs a term limit of at least 1".into(),
-            ));
+            return Err(SpecError::ZeroTermLimit.into());
         }
         if !(self.min_gain >= 0.0 && self.min_gain.is_finite()) {
-            return Err(IdentifyError::Spec(format!(
-                "the greedy search's least relative gain {} must be a non-negative number",
-                self.min_gain
-            )));
+            return Err(SpecError::NegativeGain {
+                gain: self.min_gain,
+            }
+            .into());
         }
         Ok(())
     }
@@ -1203,9 +1287,7 @@ impl<'a> Split<'a> {
             match validation {
                 Validation::Fraction(f) => {
                     if !(f > 0.0 && f < 1.0) {
-                        return Err(IdentifyError::Spec(format!(
-                            "validation fraction {f} must lie strictly between 0 and 1"
-                        )));
+                        return Err(SpecError::ValidationFraction { fraction: f }.into());
                     }
                     let n_val = (n as f64 * f).round() as usize;
                     let split = n.saturating_sub(n_val);
@@ -1875,7 +1957,7 @@ mod tests {
         assert_eq!(one.model.structure.l, 1);
         assert!(matches!(
             greedy_search(&data, &spec, Validation::Fraction(0.3), limit(Some(0)), &()),
-            Err(IdentifyError::Spec(_))
+            Err(IdentifyError::Spec(SpecError::ZeroTermLimit))
         ));
         // the unstable record of `unstable_candidates_never_win`: every first step is unstable
         let (data, spec) = unstable_record();

@@ -143,10 +143,7 @@ pub(crate) fn fit(
 /// invertible if the search is ([`SearchSpec::invertible`]: a model for the controller stays one).
 pub(crate) fn checked(oe: &OutputError, spec: &SearchSpec) -> Result<OutputError, MultiFitError> {
     if !(oe.shrink.is_finite() && oe.shrink >= 0.0) {
-        return Err(search_error(format!(
-            "the shrinkage μ must be finite and ≥ 0 (got {})",
-            oe.shrink
-        )));
+        return Err(MultiFitError::Shrinkage { mu: oe.shrink });
     }
     Ok(OutputError {
         refine: Refine {
@@ -255,8 +252,4 @@ pub(crate) fn with_indices(
         };
     }
     model
-}
-
-pub(crate) fn search_error(message: String) -> MultiFitError {
-    crate::identify::IdentifyError::Spec(message).into()
 }

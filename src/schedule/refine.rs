@@ -43,7 +43,7 @@ pub enum RefineError {
     },
     /// The starting model's free run is not finite on the data.
     #[error(
-        "the least-squares model diverges in free run on the refinement rows (RMS error {rmse}): nothing to refine from; try other orders or --local"
+        "the least-squares model diverges in free run on the refinement rows (RMS error {rmse}): nothing to refine from; try other orders or other local fits"
     )]
     Diverged {
         /// The starting free-run RMS error (∞ or NaN).

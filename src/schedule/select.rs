@@ -18,7 +18,7 @@ use rayon::prelude::*;
 
 use super::local_fit::{dispatch, fit_multi, place};
 use super::mixing::{MultiModel, Switching};
-use super::output_error::{chain, checked, global_search, polished, search_error};
+use super::output_error::{chain, checked, global_search, polished};
 use super::spec::{
     MultiFitError, MultiSpec, Start, mode_weights, scheduled, with_schedule_signals,
 };
@@ -87,11 +87,10 @@ pub fn rolling_origin(
 ) -> Result<CvScore, MultiFitError> {
     let n = data.len();
     if cv.folds == 0 || !(cv.first > 0.0 && cv.first < 1.0) {
-        return Err(IdentifyError::Spec(format!(
-            "rolling-origin validation needs at least one fold and a first share strictly between 0 and 1 (got {} folds, share {})",
-            cv.folds, cv.first
-        ))
-        .into());
+        return Err(MultiFitError::RollingOrigin {
+            folds: cv.folds,
+            share: cv.first,
+        });
     }
     let start = (n as f64 * cv.first).round() as usize;
     let block = (n - start) / cv.folds;
@@ -182,9 +181,11 @@ pub fn cross_validate(
     let n = data.len();
     let lag = problem.lag;
     if folds < 2 || n < lag + 2 * folds {
-        return Err(search_error(format!(
-            "blocked cross-validation needs at least 2 folds of 2 rows after the first {lag} (got {folds} folds of {n} rows)"
-        )));
+        return Err(MultiFitError::BlockedFolds {
+            folds,
+            lag,
+            rows: n,
+        });
     }
     let scheduled = if placed.axes.is_empty() {
         None
@@ -218,11 +219,7 @@ pub fn cross_validate(
             let to = if i + 1 == folds { n } else { from + block };
             // least squares without the rows whose regressors read the block
             let held = |k: usize, upto: usize| k >= from && k < upto;
-            let refit_failed = || {
-                search_error(format!(
-                    "fold {i}: the least-squares refit without rows {from}..{to} failed (collinear or unstable)"
-                ))
-            };
+            let refit_failed = || MultiFitError::FoldRefit { fold: i, from, to };
             let oe_rows: Vec<f64> = (0..n)
                 .map(|k| if held(k, to) { 0.0 } else { 1.0 })
                 .collect();

@@ -81,7 +81,7 @@ pub enum MultiFitError {
     Mixing(#[from] MixingError),
     /// The scheduling variable is not one of the model's signals.
     #[error(
-        "schedule column '{column}' is not one of the model's signals [{signals}]: schedule on the output, the control or one of --inputs"
+        "schedule column '{column}' is not one of the model's signals [{signals}]: schedule on the output, the control or one of the inputs"
     )]
     UnknownSchedule {
         /// The column.
@@ -124,6 +124,47 @@ pub enum MultiFitError {
         modes: usize,
         /// Why.
         reason: PartitionError,
+    },
+    /// Rolling-origin settings ([`RollingOrigin`](super::select::RollingOrigin)) with no fold or a
+    /// first share outside `(0, 1)`.
+    #[error(
+        "rolling-origin validation needs at least one fold and a first share strictly between 0 and 1 (got {folds} folds, share {share})"
+    )]
+    RollingOrigin {
+        /// The folds.
+        folds: usize,
+        /// The first share.
+        share: f64,
+    },
+    /// Blocked cross-validation with fewer than 2 folds, or fewer than 2 rows per fold.
+    #[error(
+        "blocked cross-validation needs at least 2 folds of 2 rows after the first {lag} (got {folds} folds of {rows} rows)"
+    )]
+    BlockedFolds {
+        /// The folds.
+        folds: usize,
+        /// The largest lag (rows before the first fold).
+        lag: usize,
+        /// The record's rows.
+        rows: usize,
+    },
+    /// The least-squares refit of a cross-validation fold failed.
+    #[error(
+        "fold {fold}: the least-squares refit without rows {from}..{to} failed (collinear or unstable)"
+    )]
+    FoldRefit {
+        /// The fold (0-based).
+        fold: usize,
+        /// Its first row.
+        from: usize,
+        /// The row after its last.
+        to: usize,
+    },
+    /// A shrinkage ([`OutputError::shrink`]) that is negative or not finite.
+    #[error("the shrinkage μ must be finite and ≥ 0 (got {mu})")]
+    Shrinkage {
+        /// The shrinkage.
+        mu: f64,
     },
     /// No candidate of a mode could be scored.
     #[error("mode {mode} ({description}): {reason}")]
