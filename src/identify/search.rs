@@ -6,6 +6,11 @@
 //! (method.md §3); candidates run in parallel. κ is scored by default on a validation part of
 //! the record that the candidate was not fitted on, with free-run simulation errors. Unstable
 //! candidates (η = −∞) are never scored and can never win.
+//!
+//! The same engine fits a weighted problem: one search per weighting of the rows, every
+//! weighting's Gram matrix built in the same pass, least squares (4) and κ (5) weighted. The
+//! single search is the case of one weighting of 1 on every row; the multiple-model fit
+//! ([`crate::schedule::local_fit`]) gives each mode its weights.
 
 use std::borrow::Cow;
 use std::collections::HashMap;
@@ -352,8 +357,8 @@ pub struct SearchResult {
 }
 
 /// A search problem in signal-index form: the full dictionary, the full regressor set and the
-/// columns. Built by [`Problem::new`] from a dataset and a spec; the multiple-model stage builds
-/// one per mode with its own weights.
+/// columns. Built by [`Problem::new`] from a spec; a multiple model's modes share one problem,
+/// each fitting it with its own row weights.
 #[derive(Debug, Clone)]
 pub struct Problem {
     /// Model signals (0 output, 1 control, 2.. inputs).
