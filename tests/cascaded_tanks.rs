@@ -314,7 +314,7 @@ fn output_error_models_chosen_on_the_validation_tail() {
 }
 
 /// The same grid with zones, buffer and μ chosen by blocked cross-validation of the free run
-/// (`output_error::cross_validate`, 4 blocks of the training record, each held out once): it
+/// (`select::cross_validate`, 4 blocks of the training record, each held out once): it
 /// prefers the multiple models to the single one and chooses an overflow mode y ≥ 9 V, which
 /// tests well below the single model. Other block counts choose other settings: 5 blocks
 /// {5, 8}, buffer 1, μ 0.001 (0.3766 V) also beats the single model; 3, 6, 8 and 10 blocks
