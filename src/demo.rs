@@ -24,10 +24,11 @@ use std::path::{Path, PathBuf};
 
 use thiserror::Error;
 
-use crate::closed_loop::{self, ClosedLoopError, ControlLaw, MemoryLog, Row};
+use crate::closed_loop::{self, ClosedLoopError, MemoryLog, Row};
 use crate::control::ControlError;
 use crate::control::anti_windup::Bounds;
 use crate::control::controller::{Controller, Settings, Weighting};
+use crate::control::law::ControlLaw;
 use crate::identify::IdentifyError;
 use crate::identify::data::{DataError, Dataset};
 use crate::identify::metrics::KappaWeights;
@@ -39,11 +40,11 @@ use crate::report::ReportError;
 use crate::report::html::{Block, Report, Section};
 use crate::report::plot::{Band, Chart, Series, Style, render_stacked_svg, render_svg};
 use crate::report::table::{Table, fmt_sig};
-use crate::schedule::local_fit::{
-    LocalFit, MultiFitError, MultiSpec, ScheduleSpec, Zones, fit_multi,
-};
+use crate::schedule::local_fit::fit_multi;
 use crate::schedule::mixing::{MultiModel, Switching};
-use crate::schedule::output_error::{OutputError, Start};
+use crate::schedule::spec::{
+    LocalFit, MultiFitError, MultiSpec, OutputError, ScheduleSpec, Start, Zones,
+};
 use crate::tune::baseline::{MapPi, StaticMap};
 use crate::tune::{TuneError, TuneOptions, Tuning, tune_from};
 
@@ -273,7 +274,7 @@ pub fn run(opts: &DemoOptions, progress: &mut dyn FnMut(&str)) -> Result<DemoRes
                 search: Default::default(),
                 output_error: None,
             };
-            let fitted = fit_multi(&train, &spec, &multi, Validation::Fraction(0.3), &|| {})?;
+            let fitted = fit_multi(&train, &spec, &multi, Validation::Fraction(0.3), &())?;
             let path = out.join(format!("models/table1_{}.json", identification.len() + 1));
             model_file::save(&path, &ModelBody::multiple(fitted.model.clone()))?;
             identification.push(IdentRow {
@@ -302,7 +303,7 @@ pub fn run(opts: &DemoOptions, progress: &mut dyn FnMut(&str)) -> Result<DemoRes
             }),
             ..multi.clone()
         };
-        let fitted = fit_multi(&train, &spec, &refined, Validation::Fraction(0.3), &|| {})?;
+        let fitted = fit_multi(&train, &spec, &refined, Validation::Fraction(0.3), &())?;
         let path = out.join("models/table1_output_error.json");
         model_file::save(&path, &ModelBody::multiple(fitted.model.clone()))?;
         identification.push(IdentRow {
@@ -317,7 +318,7 @@ pub fn run(opts: &DemoOptions, progress: &mut dyn FnMut(&str)) -> Result<DemoRes
         models.push(fitted.model);
     }
     progress("Table 1: single model");
-    let single = crate::identify::search::search(&train, &spec, Validation::Fraction(0.3), &|| {})?;
+    let single = crate::identify::search::search(&train, &spec, Validation::Fraction(0.3), &())?;
     let single_path = out.join("models/single.json");
     model_file::save(&single_path, &ModelBody::single(single.model.clone()))?;
     identification.push(IdentRow {

@@ -27,6 +27,7 @@ pub mod json_float;
 pub mod model_file;
 pub mod output_file;
 pub mod plants;
+pub mod progress;
 pub mod report;
 pub mod schedule;
 pub mod text;

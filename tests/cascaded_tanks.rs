@@ -22,12 +22,13 @@ use std::path::Path;
 use mmnarx::identify::data::Dataset;
 use mmnarx::identify::metrics::{KappaWeights, rmse};
 use mmnarx::identify::model::{ErrorKind, LocalModel};
-use mmnarx::identify::search::{OrderRange, SearchSpec, Validation, model_errors, search};
-use mmnarx::schedule::local_fit::{
-    LocalFit, ModeSearch, MultiSpec, ScheduleSpec, Zones, fit_multi,
+use mmnarx::identify::search::{
+    OrderRange, SearchKind, SearchSpec, Validation, model_errors, search,
 };
+use mmnarx::schedule::local_fit::fit_multi;
 use mmnarx::schedule::mixing::{MultiModel, Switching};
 use mmnarx::schedule::select::{RollingOrigin, rolling_origin};
+use mmnarx::schedule::spec::{LocalFit, MultiSpec, ScheduleSpec, Zones};
 
 const INIT: usize = 50;
 
@@ -77,7 +78,7 @@ fn spec(inputs: &[&str], smax: u32) -> SearchSpec {
 fn linear_arx_reproduces_the_published_baseline() {
     // Published LTI ARX baseline 0.685 V (nonlinear-benchmarks); within 10 %.
     let train = load("train.csv");
-    let found = search(&train, &spec(&[], 1), Validation::Fraction(0.3), &|| {}).unwrap();
+    let found = search(&train, &spec(&[], 1), Validation::Fraction(0.3), &()).unwrap();
     let r = test_rmse(&found.model);
     assert!((r - 0.685).abs() < 0.0685, "ARX test RMSE {r}");
 }
@@ -91,14 +92,9 @@ fn best_single_narx_beats_the_target() {
     let best = grid
         .iter()
         .map(|(inputs, smax)| {
-            search(
-                &train,
-                &spec(inputs, *smax),
-                Validation::Fraction(0.3),
-                &|| {},
-            )
-            .unwrap()
-            .model
+            search(&train, &spec(inputs, *smax), Validation::Fraction(0.3), &())
+                .unwrap()
+                .model
         })
         .min_by(|a, b| a.indices.j.total_cmp(&b.indices.j))
         .unwrap();
@@ -139,7 +135,7 @@ fn least_squares_grid(overflow: bool) -> Vec<(SearchSpec, MultiSpec)> {
                             }],
                             local,
                             joint_nk: false,
-                            search: ModeSearch::Exhaustive,
+                            search: SearchKind::Exhaustive,
                             output_error: None,
                         };
                         grid.push((spec, multi));
@@ -168,7 +164,7 @@ fn choose(
 fn multiple_model_chosen_on_the_validation_tail() {
     let train = load("train.csv");
     let tail = Validation::Fraction(0.3);
-    let fit = |spec: &SearchSpec, multi: &MultiSpec| fit_multi(&train, spec, multi, tail, &|| {});
+    let fit = |spec: &SearchSpec, multi: &MultiSpec| fit_multi(&train, spec, multi, tail, &());
     let (_, spec, multi) = choose(least_squares_grid(false), |s, m| {
         fit(s, m).ok().map(|r| r.j)
     });
@@ -194,7 +190,7 @@ fn multiple_model_chosen_by_rolling_origin_validation() {
     });
     assert_eq!(multi.schedule[0].zones, Zones::Given(vec![9.0]));
     assert_eq!(multi.local, LocalFit::Weighted);
-    let fitted = fit_multi(&train, &spec, &multi, Validation::Fraction(0.3), &|| {}).unwrap();
+    let fitted = fit_multi(&train, &spec, &multi, Validation::Fraction(0.3), &()).unwrap();
     let r = multi_test_rmse(&fitted.model);
     // pinned: measured 0.5905 V (CV J 0.5084; s_max 2 with y in d, overflow zone y ≥ 9 with the
     // default buffer, weighted fits, free-run per-mode κ). Per-mode least squares does NOT beat
@@ -219,7 +215,7 @@ fn greedy_selection_beats_the_exhaustive_single_model() {
                 &spec(&inputs, smax),
                 Validation::Fraction(0.3),
                 Greedy::default(),
-                &|| {},
+                &(),
             )
             .unwrap()
             .model;
@@ -247,12 +243,12 @@ fn greedy_selection_beats_the_exhaustive_single_model() {
 /// refined global model.
 fn output_error_grid() -> (SearchSpec, MultiSpec, Vec<MultiSpec>) {
     use mmnarx::identify::search::Greedy;
-    use mmnarx::schedule::output_error::OutputError;
+    use mmnarx::schedule::spec::OutputError;
     let with = |schedule: Vec<ScheduleSpec>, shrink: f64| MultiSpec {
         schedule,
         local: LocalFit::Weighted,
         joint_nk: false,
-        search: ModeSearch::Greedy(Greedy::default()),
+        search: SearchKind::Greedy(Greedy::default()),
         output_error: Some(OutputError {
             shrink,
             ..OutputError::default()
@@ -300,7 +296,7 @@ fn output_error_models_chosen_on_the_validation_tail() {
     let train = load("train.csv");
     let (spec, single, grid) = output_error_grid();
     let tail = Validation::Fraction(0.3);
-    let fit = |multi: &MultiSpec| fit_multi(&train, &spec, multi, tail, &|| {}).unwrap();
+    let fit = |multi: &MultiSpec| fit_multi(&train, &spec, multi, tail, &()).unwrap();
     let single = fit(&single);
     let single_rmse = multi_test_rmse(&single.model);
     // pinned: 0.3952 V (validation J 1.0894); the same structure by least squares: 0.5061 V
@@ -318,7 +314,7 @@ fn output_error_models_chosen_on_the_validation_tail() {
 }
 
 /// The same grid with zones, buffer and μ chosen by blocked cross-validation of the free run
-/// (`output_error::cross_validate`, 4 blocks of the training record, each held out once): it
+/// (`select::cross_validate`, 4 blocks of the training record, each held out once): it
 /// prefers the multiple models to the single one and chooses an overflow mode y ≥ 9 V, which
 /// tests well below the single model. Other block counts choose other settings: 5 blocks
 /// {5, 8}, buffer 1, μ 0.001 (0.3766 V) also beats the single model; 3, 6, 8 and 10 blocks
@@ -326,7 +322,7 @@ fn output_error_models_chosen_on_the_validation_tail() {
 /// the converged output-error fits; see the issue-3 notes).
 #[test]
 fn output_error_multiple_model_chosen_by_blocked_cross_validation() {
-    use mmnarx::schedule::output_error::cross_validate;
+    use mmnarx::schedule::select::cross_validate;
     let train = load("train.csv");
     let (spec, single, grid) = output_error_grid();
     let cv = |multi: &MultiSpec| cross_validate(&train, &spec, multi, 4).unwrap().j;
@@ -340,7 +336,7 @@ fn output_error_multiple_model_chosen_by_blocked_cross_validation() {
         j < single_cv,
         "cross-validation prefers the multiple model: {j} vs {single_cv}"
     );
-    let fitted = fit_multi(&train, &spec, &multi, Validation::Fraction(0.3), &|| {}).unwrap();
+    let fitted = fit_multi(&train, &spec, &multi, Validation::Fraction(0.3), &()).unwrap();
     let multi_rmse = multi_test_rmse(&fitted.model);
     // pinned: 0.3524 V (J_cv 0.8471 against the single model's 0.9255 V; single test 0.3952 V)
     assert!((multi_rmse - 0.3524).abs() < 1e-3, "multiple {multi_rmse}");
@@ -357,7 +353,8 @@ fn output_error_multiple_model_chosen_by_blocked_cross_validation() {
 /// 7.3–9.4 V, toward the overflow, where k-means cuts at 4.93 and 7.61 V.)
 #[test]
 fn output_error_split_boundaries_chosen_by_blocked_cross_validation() {
-    use mmnarx::schedule::output_error::{OutputError, cross_validate};
+    use mmnarx::schedule::select::cross_validate;
+    use mmnarx::schedule::spec::OutputError;
     let train = load("train.csv");
     let (spec, single, _) = output_error_grid();
     let mut grid = Vec::new();
@@ -387,7 +384,7 @@ fn output_error_split_boundaries_chosen_by_blocked_cross_validation() {
     let s = &multi.schedule[0];
     assert_eq!((&s.zones, s.buffer), (&Zones::Split(2), Some(1.0)));
     assert_eq!(multi.output_error.map(|oe| oe.shrink), Some(0.01));
-    let fitted = fit_multi(&train, &spec, &multi, Validation::Fraction(0.3), &|| {}).unwrap();
+    let fitted = fit_multi(&train, &spec, &multi, Validation::Fraction(0.3), &()).unwrap();
     let z = &fitted.boundaries[0];
     assert!(z.len() == 1 && (z[0] - 6.058).abs() < 1e-3, "{z:?}");
     let multi_rmse = multi_test_rmse(&fitted.model);

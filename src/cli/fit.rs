@@ -7,15 +7,17 @@ use anyhow::Context;
 use clap::{Args, ValueEnum};
 use serde_json::json;
 
+use mmnarx::identify::IdentifyError;
 use mmnarx::identify::data::Dataset;
 use mmnarx::identify::metrics::KappaWeights;
 use mmnarx::identify::model::ErrorKind;
-use mmnarx::identify::search::{self, OrderRange, SearchSpec, Validation};
+use mmnarx::identify::search::{self, OrderRange, SearchKind, SearchSpec, SpecError, Validation};
 use mmnarx::model_file::{self, ModelBody};
-use mmnarx::schedule::local_fit::{self, LocalFit, ModeSearch, MultiSpec, ScheduleSpec, Zones};
-use mmnarx::schedule::output_error::{self, OutputError, Start};
-use mmnarx::schedule::select::{RollingOrigin, rolling_origin};
-use mmnarx::schedule::split::SPLIT_CANDIDATES;
+use mmnarx::schedule::local_fit;
+use mmnarx::schedule::select::{RollingOrigin, cross_validate, rolling_origin};
+use mmnarx::schedule::spec::{
+    LocalFit, MultiFitError, MultiSpec, OutputError, ScheduleSpec, Start, Zones,
+};
 
 use super::output::say;
 use mmnarx::json_float::value as num;
@@ -332,15 +334,42 @@ impl FitArgs {
         }))
     }
 
-    fn mode_search(&self) -> ModeSearch {
+    fn mode_search(&self) -> SearchKind {
         match self.greedy() {
-            Some(g) => ModeSearch::Greedy(g),
-            None => ModeSearch::Exhaustive,
+            Some(g) => SearchKind::Greedy(g),
+            None => SearchKind::Exhaustive,
         }
     }
 }
 
+/// `mmnarx fit`: [`fit`], library errors followed by the flags they concern.
 pub fn run(args: FitArgs) -> anyhow::Result<()> {
+    fit(args).map_err(with_flags)
+}
+
+/// `e`, followed by the flags of the settings when it is a library error that asks for other
+/// settings.
+fn with_flags(e: anyhow::Error) -> anyhow::Error {
+    let spec = match (
+        e.downcast_ref::<IdentifyError>(),
+        e.downcast_ref::<MultiFitError>(),
+    ) {
+        (Some(IdentifyError::Spec(s)), _)
+        | (_, Some(MultiFitError::Identify(IdentifyError::Spec(s)))) => s,
+        _ => return e,
+    };
+    let flags = match spec {
+        SpecError::OrderRule { .. } => "--p, or --no-order-rule",
+        SpecError::DictionaryTooLarge { .. }
+        | SpecError::TooManyRegressors { .. }
+        | SpecError::TooManyCandidates => "--n, --p, --nk, --smax, --inputs",
+        _ => return e,
+    };
+    anyhow::anyhow!("{e} (flags: {flags})")
+}
+
+/// `mmnarx fit`.
+fn fit(args: FitArgs) -> anyhow::Result<()> {
     output::ensure_not_an_input(
         &args.out,
         &[
@@ -369,18 +398,12 @@ pub fn run(args: FitArgs) -> anyhow::Result<()> {
     if let Some(multi) = args.multi()? {
         return run_multi(&args, &data, &spec, &multi, validation, start);
     }
-    let problem = search::Problem::new(&spec)?;
-    let result = if let Some(settings) = greedy {
-        let progress = LateProgress::new(problem.orders().len() as u64, "greedy term selection");
-        let r = search::greedy_search(&data, &spec, validation, settings, &|| progress.tick());
-        progress.finish();
-        r
-    } else {
-        let progress = LateProgress::new(problem.structures.len() as u64, "structure search");
-        let r = search::search(&data, &spec, validation, &|| progress.tick());
-        progress.finish();
-        r
+    let progress = LateProgress::new();
+    let result = match greedy {
+        Some(settings) => search::greedy_search(&data, &spec, validation, settings, &progress),
+        None => search::search(&data, &spec, validation, &progress),
     };
+    progress.finish();
     let result = result?;
     let seconds = start.elapsed().as_secs_f64();
     let model = result.model;
@@ -486,42 +509,13 @@ fn run_multi(
     validation: Validation<'_>,
     start: Instant,
 ) -> anyhow::Result<()> {
-    let problem = search::Problem::new(spec)?;
-    // an output-error fit from the global model runs one search, any other fit one per mode
-    let global = multi
-        .output_error
-        .is_some_and(|oe| oe.start == Start::Global || multi.schedule.is_empty());
-    let modes = |z: &Zones| match z {
-        Zones::Given(z) => z.len() + 1,
-        Zones::Auto(k) | Zones::Split(k) => *k,
-    };
-    let total: usize = if global {
-        1
-    } else {
-        multi.schedule.iter().map(|s| modes(&s.zones)).product()
-    };
-    // every split boundary is one (unreported) fit per candidate
-    let splits: usize = multi
-        .schedule
-        .iter()
-        .filter(|s| matches!(s.zones, Zones::Split(_)))
-        .map(|s| (modes(&s.zones).saturating_sub(1)) * SPLIT_CANDIDATES)
-        .sum();
-    let (per_mode, kind) = match multi.search {
-        ModeSearch::Exhaustive => (problem.structures.len(), "structure search"),
-        ModeSearch::Greedy(_) => (problem.orders().len(), "greedy term selection"),
-    };
-    let mut what = format!("{} {kind}", if global { "global" } else { "per-mode" });
-    if splits > 0 {
-        what = format!("split candidates, then {what}");
-    }
-    let progress = LateProgress::new((per_mode * total + splits) as u64, &what);
-    let result = local_fit::fit_multi(data, spec, multi, validation, &|| progress.tick());
+    let progress = LateProgress::new();
+    let result = local_fit::fit_multi(data, spec, multi, validation, &progress);
     progress.finish();
     let result = result?;
     let cv = match args.cv {
         Some(folds) if multi.output_error.is_some() => {
-            Some(output_error::cross_validate(data, spec, multi, folds)?)
+            Some(cross_validate(data, spec, multi, folds)?)
         }
         Some(folds) => {
             let inner = match validation {
@@ -561,8 +555,8 @@ fn run_multi(
     if args.json {
         json_line(&json!({
             "search": match multi.search {
-                ModeSearch::Exhaustive => "exhaustive",
-                ModeSearch::Greedy(_) => "greedy",
+                SearchKind::Exhaustive => "exhaustive",
+                SearchKind::Greedy(_) => "greedy",
             },
             // shrinkage and start concern the modes: an empty object for a single model
             "output_error": multi.output_error.map(|oe| if multi.schedule.is_empty() {

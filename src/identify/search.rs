@@ -6,6 +6,11 @@
 //! (method.md §3); candidates run in parallel. κ is scored by default on a validation part of
 //! the record that the candidate was not fitted on, with free-run simulation errors. Unstable
 //! candidates (η = −∞) are never scored and can never win.
+//!
+//! The same engine fits a weighted problem: one search per weighting of the rows, every
+//! weighting's Gram matrix built in the same pass, least squares (4) and κ (5) weighted. The
+//! single search is the case of one weighting of 1 on every row; the multiple-model fit
+//! ([`crate::schedule::local_fit`]) gives each mode its weights.
 
 use std::borrow::Cow;
 use std::collections::HashMap;
@@ -13,14 +18,16 @@ use std::ops::Range as Rows;
 
 use rayon::prelude::*;
 use serde::Serialize;
+use thiserror::Error;
 
 use super::IdentifyError;
 use super::data::Dataset;
 use super::fit::{self, Columns, FitError, Gram, LazyQr};
-use super::metrics::{self, KappaWeights};
+use super::metrics::{self, ErrorIndices, KappaWeights};
 use super::model::{ErrorKind, Indices, LocalModel, Range, TermColumns};
 use super::regressors::{MAX_LAG, Monomial, Regressor, Role, Signal, Structure, dictionary_within};
 use super::scored_rows::ScoredRows;
+use crate::progress::Progress;
 
 /// The most regressors the candidates of one search may span together: the Gram matrix of
 /// them all (8 MB at this size, one per mode) is built in one pass over the data.
@@ -28,6 +35,111 @@ pub const MAX_REGRESSORS: usize = 1000;
 
 /// The most candidate structures one search tries.
 pub const MAX_CANDIDATES: usize = 1_000_000;
+
+/// An invalid search setting, with the value that is wrong.
+#[derive(Debug, Clone, PartialEq, Error)]
+pub enum SpecError {
+    /// An order range whose [`OrderRange::min`] is above its [`OrderRange::max`].
+    #[error("range {min}..{max}: MIN is above MAX")]
+    RangeOrder {
+        /// The smallest value given.
+        min: usize,
+        /// The largest value given.
+        max: usize,
+    },
+    /// Text that [`OrderRange::parse`] cannot read.
+    #[error("'{text}' is not a range: expected A..B or A with whole numbers A ≤ B")]
+    NotARange {
+        /// The text.
+        text: String,
+    },
+    /// [`SearchSpec::n`] starts at 0.
+    #[error("n must be at least 1 (a NARX model has at least one output lag)")]
+    NoOutputLag,
+    /// [`SearchSpec::smax`] is 0.
+    #[error("s_max must be at least 1")]
+    ZeroDegree,
+    /// [`SearchSpec::y`] and [`SearchSpec::u`] name the same column.
+    #[error("the output and the control are the same column '{column}'")]
+    OutputIsControl {
+        /// The column.
+        column: String,
+    },
+    /// An input or carried signal is a delayed copy (`NAME@D`) of the output.
+    #[error(
+        "'{name}' is a delayed copy of the measured output: its lags are the model's own (y(k-1) … come with n and with '{output}' in the inputs), and a measured copy would leak into free-run simulation"
+    )]
+    DelayedOutput {
+        /// The signal.
+        name: String,
+        /// The output column.
+        output: String,
+    },
+    /// A signal named twice in [`SearchSpec::inputs`].
+    #[error("input '{name}' is named twice")]
+    RepeatedInput {
+        /// The signal.
+        name: String,
+    },
+    /// Lags beyond [`MAX_LAG`]: the largest of `n`, or of `nk + p`.
+    #[error("lags beyond the largest, {max}: n up to {n}, nk + p up to {delay}", max = MAX_LAG)]
+    LagTooLarge {
+        /// The largest `n`.
+        n: usize,
+        /// The largest `nk + p`.
+        delay: usize,
+    },
+    /// [`SearchSpec::smax`] gives a dictionary of more than [`MAX_REGRESSORS`] terms.
+    #[error(
+        "s_max {smax} gives a dictionary d_f of more than {max} terms: narrow n, p or nk, or lower s_max or the inputs",
+        max = MAX_REGRESSORS
+    )]
+    DictionaryTooLarge {
+        /// The degree.
+        smax: u32,
+    },
+    /// The candidates span more than [`MAX_REGRESSORS`] regressors.
+    #[error(
+        "the candidates span up to {regressors} regressors, more than the {max} a search fits: narrow n, p or nk, or lower s_max or the inputs",
+        max = MAX_REGRESSORS
+    )]
+    TooManyRegressors {
+        /// The regressors of the largest candidate set.
+        regressors: usize,
+    },
+    /// More than [`MAX_CANDIDATES`] candidate structures.
+    #[error(
+        "more than {max} candidate structures: narrow n, p or nk, or lower s_max or the inputs",
+        max = MAX_CANDIDATES
+    )]
+    TooManyCandidates,
+    /// Every `n` breaks the order rule `p ≥ n − 1` ([`SearchSpec::order_rule`]).
+    #[error(
+        "no candidate: every n in {}..{} breaks the rule p ≥ n − 1 for p in {}..{} (widen p, or turn the order rule off)",
+        n.min, n.max, p.min, p.max
+    )]
+    OrderRule {
+        /// The output lags.
+        n: OrderRange,
+        /// The input lags.
+        p: OrderRange,
+    },
+    /// A greedy term limit ([`Greedy::max_terms`]) of 0.
+    #[error("the greedy search needs a term limit of at least 1")]
+    ZeroTermLimit,
+    /// A greedy least relative gain ([`Greedy::min_gain`]) that is negative or not finite.
+    #[error("the greedy search's least relative gain {gain} must be a non-negative number")]
+    NegativeGain {
+        /// The gain.
+        gain: f64,
+    },
+    /// A validation fraction ([`Validation::Fraction`]) outside `(0, 1)`.
+    #[error("validation fraction {fraction} must lie strictly between 0 and 1")]
+    ValidationFraction {
+        /// The fraction.
+        fraction: f64,
+    },
+}
 
 /// An inclusive range of orders `min..=max`.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
@@ -42,9 +154,7 @@ impl OrderRange {
     /// `min..=max`, checked.
     pub fn new(min: usize, max: usize) -> Result<Self, IdentifyError> {
         if min > max {
-            return Err(IdentifyError::Spec(format!(
-                "range {min}..{max}: MIN is above MAX"
-            )));
+            return Err(SpecError::RangeOrder { min, max }.into());
         }
         Ok(Self { min, max })
     }
@@ -65,10 +175,8 @@ impl OrderRange {
     /// ```
     pub fn parse(text: &str) -> Result<Self, IdentifyError> {
         let num = |s: &str| {
-            s.trim().parse::<usize>().map_err(|_| {
-                IdentifyError::Spec(format!(
-                    "'{text}' is not a range: expected A..B or A with whole numbers A ≤ B"
-                ))
+            s.trim().parse::<usize>().map_err(|_| SpecError::NotARange {
+                text: text.to_owned(),
             })
         };
         match text.split_once("..") {
@@ -150,6 +258,13 @@ impl SearchSpec {
             invertible: false,
         }
     }
+
+    /// Whether the winner is refitted on the whole record: with [`SearchSpec::refit`] on and a
+    /// validation tail held out ([`Validation::Fraction`]), the only case where the fitting
+    /// rows are not already every row the validation leaves.
+    pub fn refits_whole_record(&self, validation: Validation<'_>) -> bool {
+        self.refit && matches!(validation, Validation::Fraction(_))
+    }
 }
 
 /// What became of one candidate.
@@ -162,12 +277,48 @@ pub enum Status {
     Unstable,
     /// The named regressor is collinear with the ones before it.
     Collinear(String),
+    /// Fewer fitting rows than the candidate's parameters.
+    TooFewRows {
+        /// Fitting rows.
+        rows: usize,
+        /// The candidate's parameters.
+        params: usize,
+    },
     /// The simulation produced a non-finite value.
     Diverged,
     /// The model's inverse is unstable: a zero of its control polynomial of this modulus (≥ 1)
     /// at some training operating point, the first of [`control_rows`] where there is one (only
     /// with [`SearchSpec::invertible`]).
     NotInvertible(f64),
+}
+
+/// Why [`Problem::fit_with`] found no parameters for a candidate.
+#[derive(Debug, Clone, PartialEq, Error)]
+pub enum CandidateError {
+    /// The orders and terms name a regressor outside [`Problem::full`].
+    #[error(
+        "structure {structure:?} with dictionary terms {terms:?} is not a candidate of this problem"
+    )]
+    NotACandidate {
+        /// The orders.
+        structure: Structure,
+        /// The dictionary terms (positions in [`Problem::dictionary`]).
+        terms: Vec<usize>,
+    },
+    /// Fewer fitting rows than parameters.
+    #[error("{rows} fitting rows for {params} parameters")]
+    TooFewRows {
+        /// Fitting rows.
+        rows: usize,
+        /// The candidate's parameters.
+        params: usize,
+    },
+    /// A regressor is collinear with the ones before it, for QR too.
+    #[error("regressor {term} is collinear with the ones before it")]
+    Collinear {
+        /// Its name (as [`Regressor::name`] writes it).
+        term: String,
+    },
 }
 
 /// One row of the leaderboard.
@@ -206,8 +357,8 @@ pub struct SearchResult {
 }
 
 /// A search problem in signal-index form: the full dictionary, the full regressor set and the
-/// columns. Built by [`Problem::new`] from a dataset and a spec; the multiple-model stage builds
-/// one per mode with its own weights.
+/// columns. Built by [`Problem::new`] from a spec; a multiple model's modes share one problem,
+/// each fitting it with its own row weights.
 #[derive(Debug, Clone)]
 pub struct Problem {
     /// Model signals (0 output, 1 control, 2.. inputs).
@@ -228,18 +379,16 @@ impl Problem {
     /// names here).
     pub fn new(spec: &SearchSpec) -> Result<Self, IdentifyError> {
         if spec.n.min == 0 {
-            return Err(IdentifyError::Spec(
-                "n must be at least 1 (a NARX model has at least one output lag)".into(),
-            ));
+            return Err(SpecError::NoOutputLag.into());
         }
         if spec.smax == 0 {
-            return Err(IdentifyError::Spec("s_max must be at least 1".into()));
+            return Err(SpecError::ZeroDegree.into());
         }
         if spec.y == spec.u {
-            return Err(IdentifyError::Spec(format!(
-                "the output and the control are the same column '{}'",
-                spec.y
-            )));
+            return Err(SpecError::OutputIsControl {
+                column: spec.y.clone(),
+            }
+            .into());
         }
         let mut signals = vec![
             Signal {
@@ -255,10 +404,11 @@ impl Problem {
             if let Ok(Some((base, _))) = super::data::split_delayed(name)
                 && base == spec.y
             {
-                return Err(IdentifyError::Spec(format!(
-                    "'{name}' is a delayed copy of the measured output: its lags are the model's own (y(k-1) … come with n and with '{}' in the inputs), and a measured copy would leak into free-run simulation",
-                    spec.y
-                )));
+                return Err(SpecError::DelayedOutput {
+                    name: name.clone(),
+                    output: spec.y.clone(),
+                }
+                .into());
             }
         }
         let mut d_signals = vec![1];
@@ -279,9 +429,7 @@ impl Problem {
                 }
             };
             if d_signals.contains(&idx) {
-                return Err(IdentifyError::Spec(format!(
-                    "input '{name}' is named twice"
-                )));
+                return Err(SpecError::RepeatedInput { name: name.clone() }.into());
             }
             d_signals.push(idx);
         }
@@ -295,23 +443,14 @@ impl Problem {
         }
         let (n, p, nk) = (spec.n, spec.p, spec.nk);
         if n.max > MAX_LAG || nk.max.saturating_add(p.max) > MAX_LAG {
-            return Err(IdentifyError::Spec(format!(
-                "lags beyond the largest, {MAX_LAG}: n up to {}, nk + p up to {}",
-                n.max,
-                nk.max.saturating_add(p.max)
-            )));
+            return Err(SpecError::LagTooLarge {
+                n: n.max,
+                delay: nk.max.saturating_add(p.max),
+            }
+            .into());
         }
-        let too_large = |what: String| {
-            IdentifyError::Spec(format!(
-                "{what}: narrow --n, --p or --nk, or lower --smax or the inputs"
-            ))
-        };
-        let dict = dictionary_within(&d_signals, spec.smax, MAX_REGRESSORS).ok_or_else(|| {
-            too_large(format!(
-                "s_max {} gives a dictionary d_f of more than {MAX_REGRESSORS} terms",
-                spec.smax
-            ))
-        })?;
+        let dict = dictionary_within(&d_signals, spec.smax, MAX_REGRESSORS)
+            .ok_or(SpecError::DictionaryTooLarge { smax: spec.smax })?;
         // the largest n tried with input lags p (the order rule n ≤ p + 1)
         let n_top = |p: usize| {
             if spec.order_rule {
@@ -324,18 +463,14 @@ impl Problem {
         let lags = nk.max.saturating_sub(nk.min) + p.max + 1;
         let regressors = n_top(p.max) + dict.len() * lags + usize::from(spec.intercept);
         if regressors > MAX_REGRESSORS {
-            return Err(too_large(format!(
-                "the candidates span up to {regressors} regressors, more than the {MAX_REGRESSORS} a search fits"
-            )));
+            return Err(SpecError::TooManyRegressors { regressors }.into());
         }
         let mut structures = Vec::new();
         for nk in nk.iter() {
             for p in p.iter() {
                 for n in n.min..=n_top(p) {
                     if structures.len() >= MAX_CANDIDATES {
-                        return Err(too_large(format!(
-                            "more than {MAX_CANDIDATES} candidate structures"
-                        )));
+                        return Err(SpecError::TooManyCandidates.into());
                     }
                     for l in 1..=dict.len() {
                         structures.push(Structure {
@@ -350,10 +485,11 @@ impl Problem {
             }
         }
         if structures.is_empty() {
-            return Err(IdentifyError::Spec(format!(
-                "no candidate: every n in {}..{} breaks the rule p ≥ n − 1 for p in {}..{} (widen p, or pass --no-order-rule)",
-                spec.n.min, spec.n.max, spec.p.min, spec.p.max
-            )));
+            return Err(SpecError::OrderRule {
+                n: spec.n,
+                p: spec.p,
+            }
+            .into());
         }
         Ok(Self::from_parts(signals, dict, structures))
     }
@@ -474,40 +610,71 @@ impl Problem {
         }
     }
 
-    /// Fits structure `s` from the Gram sub-block, falling back to a QR fit ([`LazyQr`]: the
-    /// factor of the full set on the Gram's rows, with its weights) when the block is too
-    /// ill-conditioned for Cholesky. A regressor that is collinear even for QR is named.
-    pub fn fit(&self, s: &Structure, gram: &Gram, qr: &LazyQr<'_>) -> Result<Vec<f64>, String> {
+    /// Fits structure `s`, `θ = (Φ_Sᵀ W Φ_S)⁻¹ Φ_Sᵀ W y` from the Gram sub-block of its
+    /// regressors `S`, falling back to a QR fit ([`LazyQr`]: the factor of the full set on the
+    /// Gram's rows, with its weights) when the block is too ill-conditioned for Cholesky. A
+    /// regressor that is collinear even for QR is named ([`CandidateError::Collinear`]).
+    pub fn fit(
+        &self,
+        s: &Structure,
+        gram: &Gram,
+        qr: &LazyQr<'_>,
+    ) -> Result<Vec<f64>, CandidateError> {
         self.fit_with(s, &self.prefix(s), gram, qr)
     }
 
     /// [`Problem::fit`] for orders `s` with the dictionary terms `terms`
     /// ([`Structure::regressors_with`]).
+    ///
+    /// ```
+    /// use mmnarx::identify::fit::{self, Columns, LazyQr};
+    /// use mmnarx::identify::model::TermColumns;
+    /// use mmnarx::identify::regressors::Structure;
+    /// use mmnarx::identify::search::{CandidateError, OrderRange, Problem, SearchSpec};
+    /// // y(k-1) and u(k-1) (d_f is u alone): two parameters, one fitting row
+    /// let spec = SearchSpec { n: OrderRange::single(1), p: OrderRange::single(0), ..SearchSpec::new("y", "u") };
+    /// let problem = Problem::new(&spec)?;
+    /// let (y, u) = (vec![0.0, 1.0, -1.0], vec![1.0, -1.0, 2.0]);
+    /// let cols: Vec<&[f64]> = vec![&y, &u];
+    /// let columns = Columns { dict: &problem.dictionary, columns: &cols };
+    /// let rows = problem.lag..2;
+    /// let gram = fit::grams(&problem.full, columns, rows.clone(), &[None]).remove(0);
+    /// let terms = TermColumns::new(&cols, &problem.dictionary);
+    /// let qr = LazyQr::new(&problem.full, columns, &terms, rows, None);
+    /// let s = Structure { n: 1, p: 0, nk: 1, l: 1, intercept: false };
+    /// assert_eq!(problem.fit_with(&s, &[0], &gram, &qr), Err(CandidateError::TooFewRows { rows: 1, params: 2 }));
+    /// let other = Structure { n: 2, ..s };
+    /// assert!(matches!(problem.fit_with(&other, &[0], &gram, &qr), Err(CandidateError::NotACandidate { .. })));
+    /// # Ok::<(), mmnarx::identify::IdentifyError>(())
+    /// ```
     pub fn fit_with(
         &self,
         s: &Structure,
         terms: &[usize],
         gram: &Gram,
         qr: &LazyQr<'_>,
-    ) -> Result<Vec<f64>, String> {
-        let subset = self.subset_with(s, terms).ok_or_else(|| {
-            format!("structure {s:?} with terms {terms:?} is not a candidate of this problem")
-        })?;
-        let too_few = |rows, params| format!("{rows} rows for {params} parameters");
+    ) -> Result<Vec<f64>, CandidateError> {
+        let subset = self
+            .subset_with(s, terms)
+            .ok_or_else(|| CandidateError::NotACandidate {
+                structure: *s,
+                terms: terms.to_vec(),
+            })?;
+        let failed = |e| match e {
+            FitError::Collinear { index } => CandidateError::Collinear {
+                term: s
+                    .regressors_with(&self.dictionary, terms)
+                    .get(index)
+                    .map_or_else(String::new, |r| r.name(&self.signals, &self.dictionary)),
+            },
+            FitError::TooFewRows { rows, params } => CandidateError::TooFewRows { rows, params },
+        };
         match fit::solve_gram(gram, &subset) {
             Ok(sol) => Ok(sol.theta),
-            Err(FitError::TooFewRows { rows, params }) => Err(too_few(rows, params)),
-            Err(FitError::Collinear { .. }) => qr
-                .get()
-                .solve(&subset)
-                .map(|sol| sol.theta)
-                .map_err(|e| match e {
-                    FitError::Collinear { index } => s
-                        .regressors_with(&self.dictionary, terms)
-                        .get(index)
-                        .map_or_else(String::new, |r| r.name(&self.signals, &self.dictionary)),
-                    FitError::TooFewRows { rows, params } => too_few(rows, params),
-                }),
+            Err(FitError::Collinear { .. }) => {
+                qr.get().solve(&subset).map(|sol| sol.theta).map_err(failed)
+            }
+            Err(e) => Err(failed(e)),
         }
     }
 }
@@ -543,118 +710,8 @@ pub fn ranges(columns: &[&[f64]]) -> Vec<Range> {
         .collect()
 }
 
-/// Errors of a candidate on its scoring rows, with optional non-negative weights (a mode's
-/// salience in the multiple-model search): `J = sqrt(Σ w e² / Σ w)` and `e_m = max w |e|` over
-/// the rows, the plain (5) when there are no weights.
-#[derive(Debug, Clone, Default, PartialEq)]
-pub struct ScoredErrors {
-    /// `e(k) = y*(k) − y(k)`.
-    pub errors: Vec<f64>,
-    /// One weight per error, or `None` for all 1.
-    pub weights: Option<Vec<f64>>,
-}
-
-impl From<Vec<f64>> for ScoredErrors {
-    fn from(errors: Vec<f64>) -> Self {
-        Self {
-            errors,
-            weights: None,
-        }
-    }
-}
-
-impl ScoredErrors {
-    /// The weighted indices above and `Σ w` (rounded down; the row count without weights).
-    ///
-    /// ```
-    /// use mmnarx::identify::search::ScoredErrors;
-    /// let e = ScoredErrors { errors: vec![1.0, 3.0], weights: Some(vec![1.0, 0.5]) };
-    /// let i = e.indices();
-    /// assert!((i.j - ((1.0 + 0.5 * 9.0) / 1.5f64).sqrt()).abs() < 1e-15);
-    /// assert_eq!((i.e_m, i.samples, i.rows), (1.5, 1, 2));
-    /// ```
-    pub fn indices(&self) -> ErrorIndices {
-        match &self.weights {
-            None => ErrorIndices {
-                j: metrics::rmse(&self.errors),
-                e_m: metrics::max_abs(&self.errors),
-                samples: self.errors.len(),
-                rows: self.errors.len(),
-            },
-            Some(w) => {
-                let mut acc = WeightedErrors::default();
-                for (e, w) in self.errors.iter().zip(w) {
-                    acc.push(*e, *w);
-                }
-                acc.indices()
-            }
-        }
-    }
-}
-
-/// What [`score`] reads of a candidate's errors.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct ErrorIndices {
-    /// `J` of (5), weighted as [`ScoredErrors`] says.
-    pub j: f64,
-    /// `e_m` of (5), weighted likewise.
-    pub e_m: f64,
-    /// Effective samples `Σ w`, rounded down.
-    pub samples: usize,
-    /// Scored rows (0: nothing could be scored).
-    pub rows: usize,
-}
-
-impl From<Vec<f64>> for ErrorIndices {
-    /// The plain indices (5) of unweighted errors.
-    fn from(errors: Vec<f64>) -> Self {
-        ScoredErrors::from(errors).indices()
-    }
-}
-
-/// The weighted indices of [`ScoredErrors`] accumulated one error at a time, in row order (the
-/// same sums, so the same values to the last bit), for scorers that do not keep the errors.
-///
-/// ```
-/// use mmnarx::identify::search::WeightedErrors;
-/// let mut acc = WeightedErrors::default();
-/// acc.push(1.0, 1.0);
-/// acc.push(-3.0, 0.5);
-/// let i = acc.indices();
-/// assert!((i.j - ((1.0 + 0.5 * 9.0) / 1.5f64).sqrt()).abs() < 1e-15);
-/// assert_eq!((i.e_m, i.samples, i.rows), (1.5, 1, 2));
-/// ```
-#[derive(Debug, Clone, Copy, Default, PartialEq)]
-pub struct WeightedErrors {
-    total: f64,
-    squares: f64,
-    e_m: f64,
-    rows: usize,
-}
-
-impl WeightedErrors {
-    /// Adds error `e` of weight `w ≥ 0`.
-    #[inline]
-    pub fn push(&mut self, e: f64, w: f64) {
-        self.total += w;
-        self.squares += w * e * e;
-        self.e_m = self.e_m.max(w * e.abs());
-        self.rows += 1;
-    }
-
-    /// `J = sqrt(Σ w e² / Σ w)`, `e_m = max w |e|`, `Σ w` and the rows pushed.
-    pub fn indices(&self) -> ErrorIndices {
-        ErrorIndices {
-            j: (self.squares / self.total).sqrt(),
-            e_m: self.e_m,
-            samples: self.total as usize,
-            rows: self.rows,
-        }
-    }
-}
-
 /// Scores one fitted candidate: η first (unstable ones are not simulated), then the errors from
-/// `errors` ([`ScoredErrors::indices`]), then κ.
+/// `errors` ([`ScoredErrors::indices`](metrics::ScoredErrors::indices)), then κ.
 pub fn score(
     model: &mut LocalModel,
     kappa_w: KappaWeights,
@@ -727,7 +784,8 @@ pub fn no_winner(entries: &[Entry]) -> IdentifyError {
 }
 
 /// The exhaustive structure search (steps 1–11) on `data` with κ scored as `validation` says.
-/// `progress` is called once per finished candidate (from worker threads).
+/// `progress` is told the number of candidates, then ticks once per finished candidate (from
+/// worker threads).
 ///
 /// ```
 /// use mmnarx::identify::data::Dataset;
@@ -737,7 +795,7 @@ pub fn no_winner(entries: &[Entry]) -> IdentifyError {
 /// let mut y = vec![0.0; 400];
 /// for k in 1..400 { y[k] = 0.5 * y[k - 1] + u[k - 1]; }
 /// let data = Dataset::new("doc", vec!["u".into(), "y".into()], vec![u, y])?;
-/// let found = search(&data, &SearchSpec::new("y", "u"), Validation::Fraction(0.3), &|| {})?;
+/// let found = search(&data, &SearchSpec::new("y", "u"), Validation::Fraction(0.3), &())?;
 /// assert_eq!((found.model.structure.n, found.model.structure.p), (1, 0));
 /// assert!((found.model.theta[0] - 0.5).abs() < 1e-9);
 /// # Ok::<(), mmnarx::identify::IdentifyError>(())
@@ -746,20 +804,9 @@ pub fn search(
     data: &Dataset,
     spec: &SearchSpec,
     validation: Validation<'_>,
-    progress: &(dyn Fn() + Sync),
+    progress: &dyn Progress,
 ) -> Result<SearchResult, IdentifyError> {
-    run_search(data, spec, validation, |sc| {
-        let problem = sc.fit.problem;
-        problem
-            .structures
-            .par_iter()
-            .map(|s| {
-                let out = sc.fit.prefix(s, |m| sc.errors(m));
-                progress();
-                out
-            })
-            .collect()
-    })
+    single(data, spec, validation, SearchKind::Exhaustive, progress)
 }
 
 /// When the forward selection of [`greedy_search`] stops.
@@ -794,15 +841,13 @@ impl Greedy {
     /// ```
     pub fn check(&self) -> Result<(), IdentifyError> {
         if self.max_terms == Some(0) {
-            return Err(IdentifyError::Spec(
-                "the greedy search needs a term limit of at least 1".into(),
-            ));
+            return Err(SpecError::ZeroTermLimit.into());
         }
         if !(self.min_gain >= 0.0 && self.min_gain.is_finite()) {
-            return Err(IdentifyError::Spec(format!(
-                "the greedy search's least relative gain {} must be a non-negative number",
-                self.min_gain
-            )));
+            return Err(SpecError::NegativeGain {
+                gain: self.min_gain,
+            }
+            .into());
         }
         Ok(())
     }
@@ -851,7 +896,7 @@ impl Greedy {
 /// leaderboard holds one row per triple, with the chosen terms in [`Entry::terms`] (all of a
 /// triple's first-step failures when none of them could be scored). The returned model's own
 /// dictionary is the chosen terms in `d_f` order, so it reads and runs like any other model.
-/// `progress` is called once per finished triple ([`Problem::orders`]).
+/// `progress` ticks once per finished triple ([`Problem::orders`]).
 ///
 /// ```
 /// use mmnarx::identify::data::Dataset;
@@ -867,7 +912,7 @@ impl Greedy {
 ///     inputs: vec!["x".into()], n: OrderRange::single(1), p: OrderRange::single(0),
 ///     ..SearchSpec::new("y", "u")
 /// };
-/// let found = greedy_search(&data, &spec, Validation::Fraction(0.3), Greedy::default(), &|| {})?;
+/// let found = greedy_search(&data, &spec, Validation::Fraction(0.3), Greedy::default(), &())?;
 /// assert_eq!(found.model.term_names(), ["y(k-1)", "u(k-1)", "x(k-1)^2"]);
 /// assert!((found.model.theta[2] - 0.4).abs() < 1e-2);
 /// # Ok::<(), mmnarx::identify::IdentifyError>(())
@@ -877,137 +922,341 @@ pub fn greedy_search(
     spec: &SearchSpec,
     validation: Validation<'_>,
     greedy: Greedy,
-    progress: &(dyn Fn() + Sync),
+    progress: &dyn Progress,
 ) -> Result<SearchResult, IdentifyError> {
     greedy.check()?;
-    run_search(data, spec, validation, |sc| {
-        sc.fit
-            .problem
-            .orders()
-            .par_iter()
-            .flat_map_iter(|s| {
-                let out = sc.fit.greedy(s, greedy, |m| sc.errors(m));
-                progress();
-                out
-            })
-            .collect()
-    })
+    single(data, spec, validation, SearchKind::Greedy(greedy), progress)
 }
 
 /// A leaderboard row and its model (when it could be fitted).
 pub type Scored = (Entry, Option<LocalModel>);
 
-/// A candidate scorer: the fit plus the validation rows, shared by [`search`] and
-/// [`greedy_search`].
-struct Scoring<'a> {
-    fit: Fitting<'a>,
-    rows: &'a ScoredRows<'a>,
+/// The structure search run on every weighting of a fit: the single search's one, or each
+/// mode's of a multiple model.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub enum SearchKind {
+    /// Every `(nk, p, n, l)`: the first `l` terms of `d_f` ([`search`]).
+    #[default]
+    Exhaustive,
+    /// Per `(nk, p, n)`, greedy forward term selection ([`greedy_search`]), one leaderboard row
+    /// per order triple.
+    Greedy(Greedy),
 }
 
-impl Scoring<'_> {
-    /// The errors of `model` on the validation rows.
-    fn errors(&self, model: &LocalModel) -> ErrorIndices {
-        self.rows.errors(model, self.fit.spec.error)
+impl SearchKind {
+    /// The structures tried: every candidate of `problem`, or its order triples
+    /// ([`Problem::orders`]).
+    fn candidates(self, problem: &Problem) -> Vec<Structure> {
+        match self {
+            SearchKind::Exhaustive => problem.structures.clone(),
+            SearchKind::Greedy(_) => problem.orders(),
+        }
+    }
+
+    /// What the search of `weightings` weightings is called in a progress report.
+    fn work(self, weightings: usize) -> &'static str {
+        match (self, weightings) {
+            (SearchKind::Exhaustive, 1) => "structure search",
+            (SearchKind::Greedy(_), 1) => "greedy term selection",
+            (SearchKind::Exhaustive, _) => "per-mode structure search",
+            (SearchKind::Greedy(_), _) => "per-mode greedy term selection",
+        }
+    }
+
+    /// The largest parameter count a candidate of `problem` can reach:
+    /// [`Problem::max_params`], or [`Greedy::max_params`].
+    pub fn max_params(self, problem: &Problem) -> usize {
+        match self {
+            SearchKind::Exhaustive => problem.max_params(),
+            SearchKind::Greedy(greedy) => greedy.max_params(problem),
+        }
     }
 }
 
-/// The frame of both searches: the problem, the split, the one Gram matrix; `candidates`
-/// scores whatever it tries; then the leaderboard, the winner (best κ, fewest parameters) and
-/// its final refit from the Gram matrix of the refit rows ([`refit_from_gram`]). The terms of
-/// `d_f` are evaluated once on the record (read by the Gram passes and the refit), and the
-/// output-free regressors once on the validation rows ([`ScoredRows`], read by every
-/// candidate's simulation).
-fn run_search(
+/// The single search ([`search`], [`greedy_search`]): the weighted fit of one weighting of
+/// weight 1 on every row.
+fn single(
     data: &Dataset,
     spec: &SearchSpec,
     validation: Validation<'_>,
-    candidates: impl FnOnce(&Scoring<'_>) -> Vec<Scored>,
+    kind: SearchKind,
+    progress: &dyn Progress,
 ) -> Result<SearchResult, IdentifyError> {
     let problem = Problem::new(spec)?;
     let cols = problem.columns(data)?;
-    let n = data.len();
-    let lag = problem.lag;
     let split = Split::new(&problem, &cols, validation, problem.max_params())?;
-    let Split {
-        fit_rows,
-        val_cols,
-        val_from,
-        ..
-    } = &split;
-    let (fit_rows, val_from) = (fit_rows.clone(), *val_from);
-    let columns = Columns {
-        dict: &problem.dictionary,
-        columns: &cols,
+    let weighted = WeightedFit {
+        problem: &problem,
+        spec,
+        cols: &cols,
+        split: &split,
+        validation,
+        kind,
+        joint_nk: false,
     };
-    let terms = TermColumns::new(&cols, &problem.dictionary);
-    // the Gram matrices of the fitting rows and (for the final refit on the whole record, when
-    // a validation tail is held out and refit is on) of the tail, in one pass
-    let whole = matches!(validation, Validation::Fraction(_)) && spec.refit;
-    let mut parts = vec![fit_rows.clone()];
-    if whole {
-        parts.push(fit_rows.end..n);
-    }
-    let mut grams = fit::grams_over(&problem.full, columns, &terms, &parts, &[None])
-        .into_iter()
-        .flatten();
-    let (Some(gram), tail) = (grams.next(), grams.next()) else {
-        unreachable!("one Gram matrix per range")
+    let found = weighted
+        .fit(&[Weighting::default()], progress, |_| ())
+        .map_err(|e| e.reason)?;
+    let (Some(entries), Some(model)) = (
+        found.entries.into_iter().next(),
+        found.winners.into_iter().next(),
+    ) else {
+        unreachable!("one leaderboard and one winner per weighting")
     };
-    let (val_terms, offset) = split.val_terms(&terms, &problem.dictionary);
-    let val_rows = ScoredRows::new(
-        val_cols,
-        (&val_terms, offset),
-        val_from,
-        lag,
-        None,
-        &problem.dictionary,
-        &problem.full,
-    );
-    let ranges = ranges(&cols);
-    let control_rows = control_rows(spec.invertible, fit_rows.clone(), None);
-    let qr = LazyQr::new(&problem.full, columns, &terms, fit_rows.clone(), None);
-    let scoring = Scoring {
-        fit: Fitting {
-            problem: &problem,
-            gram: &gram,
-            qr: &qr,
-            columns,
-            ranges: &ranges,
-            spec,
-            control_rows: &control_rows,
-        },
-        rows: &val_rows,
-    };
-    let mut entries = candidates(&scoring);
-    entries.sort_by(|a, b| leaderboard_order(&a.0, &b.0));
-    let leaderboard: Vec<Entry> = entries.iter().map(|e| e.0.clone()).collect();
-    let Some(mut best) = entries
-        .into_iter()
-        .find_map(|(e, m)| (e.status == Status::Scored).then_some(m).flatten())
-    else {
-        return Err(no_winner(&leaderboard));
-    };
-    // Final parameters to the accuracy of QR (Gram solution refined against the data, or QR for
-    // ill-conditioned regressors), on the whole record when a validation tail was held out and
-    // refit is on: the Gram of the fitting rows plus that of the tail.
-    let (refit_rows, refit_gram) = match tail {
-        Some(tail) => (lag..n, gram.add(&tail)),
-        None => (fit_rows, gram),
-    };
-    let refitted = refit_from_gram(
-        &mut best,
-        &problem,
-        &refit_gram,
-        columns,
-        &terms,
-        refit_rows,
-        None,
-    ) && whole;
     Ok(SearchResult {
-        model: best,
-        leaderboard,
-        refitted,
+        model,
+        leaderboard: entries.into_iter().map(|e| e.0).collect(),
+        refitted: found.refitted,
     })
+}
+
+/// The row weights of one fit of a [`WeightedFit`]: on the training columns (least squares (4)
+/// weighted, `θ = (Φᵀ W Φ)⁻¹ Φᵀ W y`) and on the validation columns (κ (5) weighted,
+/// [`ScoredErrors`](metrics::ScoredErrors)); `None` is weight 1 on every row.
+#[derive(Debug, Clone, Copy, Default)]
+pub(crate) struct Weighting<'w> {
+    /// One weight per training row.
+    pub fit: Option<&'w [f64]>,
+    /// One weight per validation row.
+    pub val: Option<&'w [f64]>,
+}
+
+/// A weighted problem: the candidates of one problem searched once per weighting of the rows
+/// (a single search: one weighting of all 1; a multiple model: one per mode, its salience or its
+/// cell). Every weighting's Gram matrix is built in one pass over the data; a weighting's
+/// candidates are fitted from it and scored by its weighted κ on the validation rows (on its
+/// fitting rows when it has no positive weight on the validation rows).
+pub(crate) struct WeightedFit<'a> {
+    /// The candidates' problem.
+    pub problem: &'a Problem,
+    /// The search settings.
+    pub spec: &'a SearchSpec,
+    /// The training columns by signal index.
+    pub cols: &'a [&'a [f64]],
+    /// Fitting and validation rows.
+    pub split: &'a Split<'a>,
+    /// Where κ is scored (whether the winners are refitted on the whole record,
+    /// [`SearchSpec::refits_whole_record`]).
+    pub validation: Validation<'a>,
+    /// Exhaustive or greedy.
+    pub kind: SearchKind,
+    /// One input delay for every weighting: the one of the largest κ summed over their best
+    /// candidates of that delay ([`joint_nk`]).
+    pub joint_nk: bool,
+}
+
+/// What a [`WeightedFit`] found.
+pub(crate) struct Fitted<R> {
+    /// Every candidate of each weighting, best first ([`leaderboard_order`]).
+    pub entries: Vec<Vec<Scored>>,
+    /// Each weighting's winner, refitted ([`refit_from_gram`]).
+    pub winners: Vec<LocalModel>,
+    /// Whether every winner was refitted on the whole record.
+    pub refitted: bool,
+    /// What the `beside` closure of [`WeightedFit::fit`] returned.
+    pub beside: R,
+}
+
+/// A weighting of a [`WeightedFit`] with no candidate that could be scored.
+#[derive(Debug)]
+pub(crate) struct NoWinner {
+    /// The weighting (0-based).
+    pub weighting: usize,
+    /// Why ([`no_winner`]).
+    pub reason: IdentifyError,
+}
+
+impl WeightedFit<'_> {
+    /// Searches every weighting (steps 1–11 on its weighted Gram matrix and weighted κ; the
+    /// terms of `d_f` evaluated once on the record, read by the Gram pass and the refits, and the
+    /// output-free regressors once per weighting on its scored rows, [`ScoredRows`]), picks each
+    /// weighting's winner (best κ, fewest parameters; of the joint delay with
+    /// [`WeightedFit::joint_nk`]) and refits it to the accuracy of QR: from the Gram matrix of
+    /// the refit rows, the fitting rows plus the validation tail when the whole record is refitted
+    /// ([`SearchSpec::refits_whole_record`]), refined against the data. `beside` runs on the
+    /// winners before their refit, beside the refits. `progress` is told the candidates of all
+    /// weightings, then ticks once per finished candidate (per order triple with the greedy
+    /// search).
+    pub(crate) fn fit<R: Send>(
+        &self,
+        weightings: &[Weighting<'_>],
+        progress: &dyn Progress,
+        beside: impl FnOnce(&[LocalModel]) -> R + Send,
+    ) -> Result<Fitted<R>, NoWinner> {
+        let WeightedFit {
+            problem,
+            spec,
+            cols,
+            split,
+            validation,
+            kind,
+            joint_nk,
+        } = *self;
+        let n = cols.first().map_or(0, |c| c.len());
+        let lag = problem.lag;
+        let fit_rows = split.fit_rows.clone();
+        let (dict, full) = (&problem.dictionary, &problem.full);
+        let columns = Columns {
+            dict,
+            columns: cols,
+        };
+        // every term of d_f on the whole record, read by the Gram pass and every refit
+        let terms = TermColumns::new(cols, dict);
+        let fit_weights: Vec<Option<&[f64]>> = weightings.iter().map(|w| w.fit).collect();
+        // the Gram matrices of the fitting rows and (for the refits on the whole record) of the
+        // validation tail, in one pass
+        let whole = spec.refits_whole_record(validation);
+        let mut parts = vec![fit_rows.clone()];
+        if whole {
+            parts.push(fit_rows.end..n);
+        }
+        let mut per_range =
+            fit::grams_over(full, columns, &terms, &parts, &fit_weights).into_iter();
+        let grams = per_range.next().unwrap_or_default();
+        let tail_grams = per_range.next();
+        let fit_cols: Vec<&[f64]> = cols.iter().map(|c| &c[..fit_rows.end]).collect();
+        let (val_terms, offset) = split.val_terms(&terms, dict);
+        let scored_rows: Vec<ScoredRows> = weightings
+            .par_iter()
+            .map(|w| {
+                let rows = ScoredRows::new(
+                    &split.val_cols,
+                    (&val_terms, offset),
+                    split.val_from,
+                    lag,
+                    w.val,
+                    dict,
+                    full,
+                );
+                if rows.is_empty() {
+                    let w_fit = w.fit.map(|w| &w[..fit_rows.end]);
+                    ScoredRows::new(
+                        &fit_cols,
+                        (&terms, 0),
+                        fit_rows.start,
+                        lag,
+                        w_fit,
+                        dict,
+                        full,
+                    )
+                } else {
+                    rows
+                }
+            })
+            .collect();
+        let ranges = ranges(cols);
+        let control_rows: Vec<Vec<usize>> = fit_weights
+            .iter()
+            .map(|w| control_rows(spec.invertible, fit_rows.clone(), *w))
+            .collect();
+        let qrs: Vec<LazyQr> = fit_weights
+            .iter()
+            .map(|w| LazyQr::new(full, columns, &terms, fit_rows.clone(), *w))
+            .collect();
+        let candidates = kind.candidates(problem);
+        let jobs: Vec<(usize, &Structure)> = (0..weightings.len())
+            .flat_map(|m| candidates.iter().map(move |s| (m, s)))
+            .collect();
+        progress.expect(jobs.len() as u64, kind.work(weightings.len()));
+        let results: Vec<(usize, Vec<Scored>)> = jobs
+            .par_iter()
+            .map(|&(m, s)| {
+                let fitting = Fitting {
+                    problem,
+                    gram: &grams[m],
+                    qr: &qrs[m],
+                    columns,
+                    ranges: &ranges,
+                    spec,
+                    control_rows: &control_rows[m],
+                };
+                let errors = |model: &LocalModel| scored_rows[m].errors(model, spec.error);
+                let out = match kind {
+                    SearchKind::Exhaustive => vec![fitting.prefix(s, errors)],
+                    SearchKind::Greedy(greedy) => fitting.greedy(s, greedy, errors),
+                };
+                progress.tick();
+                (m, out)
+            })
+            .collect();
+        let mut entries: Vec<Vec<Scored>> = vec![Vec::new(); weightings.len()];
+        for (m, out) in results {
+            entries[m].extend(out);
+        }
+        for e in &mut entries {
+            e.sort_by(|a, b| leaderboard_order(&a.0, &b.0));
+        }
+        let nk = joint_nk.then(|| self::joint_nk(&entries, spec));
+        let mut winners = Vec::new();
+        for (m, e) in entries.iter().enumerate() {
+            let best = e.iter().find_map(|(e, model)| {
+                (e.status == Status::Scored && nk.is_none_or(|nk| e.structure.nk == nk))
+                    .then(|| model.clone())
+                    .flatten()
+            });
+            let Some(best) = best else {
+                let leaderboard: Vec<Entry> = e.iter().map(|e| e.0.clone()).collect();
+                return Err(NoWinner {
+                    weighting: m,
+                    reason: no_winner(&leaderboard),
+                });
+            };
+            winners.push(best);
+        }
+        let refit_rows = if whole { lag..n } else { fit_rows };
+        let summed: Vec<Gram>;
+        let refit_grams = match &tail_grams {
+            Some(tail) => {
+                summed = grams.iter().zip(tail).map(|(a, b)| a.add(b)).collect();
+                &summed
+            }
+            None => &grams,
+        };
+        let chosen = winners.clone();
+        let (beside, kept) = rayon::join(
+            || beside(&chosen),
+            || {
+                // every refit runs (no short cut at the first one refused)
+                let kept: Vec<bool> = winners
+                    .par_iter_mut()
+                    .zip(fit_weights.par_iter().zip(refit_grams))
+                    .map(|(model, (w, gram))| {
+                        let rows = refit_rows.clone();
+                        refit_from_gram(model, problem, gram, columns, &terms, rows, *w)
+                    })
+                    .collect();
+                kept.into_iter().all(|ok| ok)
+            },
+        );
+        Ok(Fitted {
+            entries,
+            winners,
+            refitted: whole && kept,
+            beside,
+        })
+    }
+}
+
+/// The input delay with the largest κ summed over the weightings' best scored candidates of that
+/// delay (a delay some weighting cannot use scores −∞); the smallest delay on ties.
+fn joint_nk(per_weighting: &[Vec<Scored>], spec: &SearchSpec) -> usize {
+    let total = |nk: usize| -> f64 {
+        per_weighting
+            .iter()
+            .map(|entries| {
+                entries
+                    .iter()
+                    .find(|(e, _)| e.status == Status::Scored && e.structure.nk == nk)
+                    .map_or(f64::NEG_INFINITY, |(e, _)| e.kappa)
+            })
+            .sum()
+    };
+    (spec.nk.min..=spec.nk.max)
+        .map(|nk| (nk, total(nk)))
+        .fold((spec.nk.min, f64::NEG_INFINITY), |best, (nk, k)| {
+            if k > best.1 { (nk, k) } else { best }
+        })
+        .0
 }
 
 /// Where a search fits and where it scores: `fit_rows` of the record, and the validation
@@ -1043,9 +1292,7 @@ impl<'a> Split<'a> {
             match validation {
                 Validation::Fraction(f) => {
                     if !(f > 0.0 && f < 1.0) {
-                        return Err(IdentifyError::Spec(format!(
-                            "validation fraction {f} must lie strictly between 0 and 1"
-                        )));
+                        return Err(SpecError::ValidationFraction { fraction: f }.into());
                     }
                     let n_val = (n as f64 * f).round() as usize;
                     let split = n.saturating_sub(n_val);
@@ -1185,10 +1432,10 @@ fn keep_if_stable(model: &mut LocalModel, sol: Result<fit::Solution, FitError>) 
     true
 }
 
-/// Fitting and scoring candidates of one problem from one Gram matrix: the frame that
-/// [`search`] and [`greedy_search`] use on the whole record, and the multiple-model fit
-/// ([`crate::schedule::local_fit::fit_multi`]) once per mode, with the mode's weights. Only the
-/// error function, passed to each call, differs: validation rows, or a mode's weighted runs.
+/// Fitting and scoring candidates of one problem from one Gram matrix: the frame of every
+/// weighting of a weighted fit (the single search's one, or a mode's), with that weighting's
+/// Gram matrix and QR factor. Only the error function, passed to each call, differs: the
+/// weighting's scored rows.
 ///
 /// ```
 /// use mmnarx::identify::data::Dataset;
@@ -1348,8 +1595,16 @@ impl Fitting<'_> {
             terms: names,
         };
         match problem.fit_with(s, terms, gram, qr) {
-            Err(term) => {
-                entry.status = Status::Collinear(term);
+            Err(e) => {
+                entry.status = match e {
+                    CandidateError::Collinear { term } => Status::Collinear(term),
+                    CandidateError::TooFewRows { rows, params } => {
+                        Status::TooFewRows { rows, params }
+                    }
+                    CandidateError::NotACandidate { .. } => {
+                        unreachable!("a search fits only its own candidates: {e}")
+                    }
+                };
                 (entry, None)
             }
             Ok(theta) => {
@@ -1375,10 +1630,9 @@ impl Fitting<'_> {
     }
 }
 
-/// The rows the invertibility check of a search ([`SearchSpec::invertible`]) reads: 64 rows
-/// spread evenly over `rows` where `weights`, if given, is at least one half (the operating
-/// points the model is fitted for); none if `invertible` is off. The same for every candidate,
-/// so found once per search (or mode).
+/// The rows the invertibility check of a search ([`SearchSpec::invertible`]) reads: the
+/// [`operating_rows`] of `rows` by `weights` (every row of weight 1 without weights); none if
+/// `invertible` is off. The same for every candidate, so found once per search (or mode).
 ///
 /// ```
 /// use mmnarx::identify::search::control_rows;
@@ -1392,8 +1646,15 @@ pub fn control_rows(invertible: bool, rows: Rows<usize>, weights: Option<&[f64]>
     if !invertible {
         return Vec::new();
     }
+    operating_rows(rows, |k| weights.map_or(Some(1.0), |w| w.get(k).copied()))
+}
+
+/// The operating points a model's invertibility is judged at: the rows `k` of `rows` whose
+/// weight `weight(k)` is at least one half (the rows the model is fitted for), every
+/// `⌊count / 64⌋`-th of them (at least every one), so about 64 rows spread evenly over them.
+pub fn operating_rows(rows: Rows<usize>, weight: impl Fn(usize) -> Option<f64>) -> Vec<usize> {
     let inside: Vec<usize> = rows
-        .filter(|&k| weights.is_none_or(|w| w.get(k).is_some_and(|v| *v >= 0.5)))
+        .filter(|&k| weight(k).is_some_and(|v| v >= 0.5))
         .collect();
     let step = (inside.len() / 64).max(1);
     inside.into_iter().step_by(step).collect()
@@ -1546,7 +1807,7 @@ mod tests {
             },
             ..SearchSpec::new("y", "u")
         };
-        let found = search(&data, &spec, Validation::Fraction(0.3), &|| {}).unwrap();
+        let found = search(&data, &spec, Validation::Fraction(0.3), &()).unwrap();
         let s = found.model.structure;
         assert_eq!(
             (s.n, s.p, s.nk, s.l),
@@ -1610,7 +1871,7 @@ mod tests {
             &spec,
             Validation::Fraction(0.3),
             Greedy::default(),
-            &|| {},
+            &(),
         )
         .unwrap();
         let m = &greedy.model;
@@ -1633,7 +1894,7 @@ mod tests {
         assert!(m.validate().is_ok());
         // the prefix search needs all six terms to reach x³, and fits more parameters for a
         // κ that is no better
-        let exhaustive = search(&data, &spec, Validation::Fraction(0.3), &|| {}).unwrap();
+        let exhaustive = search(&data, &spec, Validation::Fraction(0.3), &()).unwrap();
         let e = &exhaustive.leaderboard[0];
         assert_eq!(e.structure.l, 6, "{e:?}");
         assert!(e.params > top.params, "{} vs {}", e.params, top.params);
@@ -1653,7 +1914,7 @@ mod tests {
             &spec,
             Validation::Fraction(0.3),
             Greedy::default(),
-            &|| {},
+            &(),
         )
         .unwrap();
         let mut model = found.model.clone();
@@ -1696,24 +1957,12 @@ mod tests {
     #[test]
     fn greedy_term_limit_and_failures_are_reported() {
         let (data, spec) = sparse_record(8, 1500);
-        let one = greedy_search(
-            &data,
-            &spec,
-            Validation::Fraction(0.3),
-            limit(Some(1)),
-            &|| {},
-        )
-        .unwrap();
+        let one =
+            greedy_search(&data, &spec, Validation::Fraction(0.3), limit(Some(1)), &()).unwrap();
         assert_eq!(one.model.structure.l, 1);
         assert!(matches!(
-            greedy_search(
-                &data,
-                &spec,
-                Validation::Fraction(0.3),
-                limit(Some(0)),
-                &|| {}
-            ),
-            Err(IdentifyError::Spec(_))
+            greedy_search(&data, &spec, Validation::Fraction(0.3), limit(Some(0)), &()),
+            Err(IdentifyError::Spec(SpecError::ZeroTermLimit))
         ));
         // the unstable record of `unstable_candidates_never_win`: every first step is unstable
         let (data, spec) = unstable_record();
@@ -1722,7 +1971,7 @@ mod tests {
             &spec,
             Validation::Fraction(0.3),
             Greedy::default(),
-            &|| {},
+            &(),
         )
         .unwrap_err();
         assert!(
@@ -1768,7 +2017,7 @@ mod tests {
         // An integrator-like record: y(k) = y(k-1) + u(k-1) drifts; every fit has a root ≥ 1
         // or near it. Force instability with data from an unstable system.
         let (data, spec) = unstable_record();
-        let err = search(&data, &spec, Validation::Fraction(0.3), &|| {}).unwrap_err();
+        let err = search(&data, &spec, Validation::Fraction(0.3), &()).unwrap_err();
         assert!(
             matches!(err, IdentifyError::AllUnstable { candidates: 1 }),
             "{err}"
@@ -1825,7 +2074,7 @@ mod tests {
         for (a, b) in theta.iter().zip(&own) {
             assert!((a - b).abs() < 1e-6 * b.abs().max(1.0), "{a} vs {b}");
         }
-        let found = search(&data, &spec, Validation::Fraction(0.3), &|| {}).unwrap();
+        let found = search(&data, &spec, Validation::Fraction(0.3), &()).unwrap();
         let row = found
             .leaderboard
             .iter()
@@ -1849,7 +2098,7 @@ mod tests {
             p: OrderRange::single(0),
             ..SearchSpec::new("y", "u")
         };
-        let err = search(&data, &spec, Validation::Fraction(0.3), &|| {}).unwrap_err();
+        let err = search(&data, &spec, Validation::Fraction(0.3), &()).unwrap_err();
         let text = err.to_string();
         assert!(text.contains("collinear") && text.contains('1'), "{text}");
     }
@@ -1891,7 +2140,7 @@ mod tests {
             &data,
             &SearchSpec::new("y", "u"),
             Validation::Fraction(0.3),
-            &|| {},
+            &(),
         )
         .unwrap_err();
         assert!(matches!(err, IdentifyError::TooFewSamples { .. }), "{err}");
