@@ -52,6 +52,28 @@ pub fn serialize<S: Serializer>(v: &f64, serializer: S) -> Result<S::Ok, S::Erro
     }
 }
 
+/// Serializes every element of `v` as [`serialize`] does (for
+/// `#[serde(serialize_with = "mmnarx::json_float::serialize_all")]` on a `Vec<f64>`).
+///
+/// ```
+/// #[derive(serde::Serialize)]
+/// struct R {
+///     #[serde(serialize_with = "mmnarx::json_float::serialize_all")]
+///     r: Vec<f64>,
+/// }
+/// let text = serde_json::to_string(&R { r: vec![1.0, f64::NAN] })?;
+/// assert_eq!(text, r#"{"r":[1.0,"NaN"]}"#);
+/// # Ok::<(), serde_json::Error>(())
+/// ```
+pub fn serialize_all<S: Serializer>(v: &[f64], serializer: S) -> Result<S::Ok, S::Error> {
+    use serde::ser::SerializeSeq;
+    let mut seq = serializer.serialize_seq(Some(v.len()))?;
+    for x in v {
+        seq.serialize_element(&value(*x))?;
+    }
+    seq.end()
+}
+
 /// Reads a number, `"inf"`, `"-inf"`, `"NaN"`, or `null` (NaN).
 pub fn deserialize<'de, D: Deserializer<'de>>(deserializer: D) -> Result<f64, D::Error> {
     #[derive(Deserialize)]

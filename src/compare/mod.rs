@@ -48,13 +48,17 @@ pub enum CompareError {
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
 pub struct Fit {
     /// Root-mean-square error, the paper's `J` (5).
+    #[serde(with = "crate::json_float")]
     pub rmse: f64,
     /// Largest absolute error, the paper's `e_m` (5).
+    #[serde(with = "crate::json_float")]
     pub max_abs_error: f64,
     /// RMSE over the measured output's standard deviation.
+    #[serde(with = "crate::json_float")]
     pub nrmse: f64,
     /// `100 (1 − ‖y − ŷ‖ / ‖y − ȳ‖) = 100 (1 − NRMSE)`, the fit percentage of system
     /// identification tools (100 is a perfect fit, 0 no better than the mean).
+    #[serde(with = "crate::json_float")]
     pub fit_percent: f64,
 }
 
@@ -88,6 +92,7 @@ pub struct CrossCorrelation {
     /// The input's name.
     pub input: String,
     /// `r(τ)` for `τ = −lags … lags` ([`correlation::cross_correlation`]).
+    #[serde(serialize_with = "crate::json_float::serialize_all")]
     pub r: Vec<f64>,
     /// Lags whose `|r|` exceeds the band.
     pub outside: usize,
@@ -132,10 +137,12 @@ pub struct Comparison {
     /// Half-width of the 95 % band of a white sequence, `1.96/√N`.
     pub band: f64,
     /// Autocorrelation `r(τ)`, `τ = 0 … lags`, of the one-step residuals.
+    #[serde(serialize_with = "crate::json_float::serialize_all")]
     pub autocorrelation: Vec<f64>,
     /// Lags `τ ≥ 1` whose autocorrelation leaves the band.
     pub outside: usize,
     /// Ljung–Box statistic of the one-step residuals over `lags` lags.
+    #[serde(with = "crate::json_float")]
     pub ljung_box: f64,
     /// Its 95 % critical value, the χ² quantile with `lags` degrees of freedom.
     pub ljung_box_critical: f64,
