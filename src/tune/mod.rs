@@ -354,17 +354,20 @@ impl Tuning {
     }
 }
 
-/// Writes a tuning file: pretty JSON, to a temporary file beside it first, then renamed over
-/// the target (a failed write leaves what was there).
+/// Writes a tuning file: pretty JSON, whole or not at all ([`crate::output_file::write`]: a failed
+/// write leaves what was there).
 pub fn save(path: &std::path::Path, tuning: &Tuning) -> Result<(), TuneError> {
     let fail = |p: &std::path::Path, e: &dyn std::fmt::Display| TuneError::File {
         path: p.to_path_buf(),
         message: format!("cannot write: {e}"),
     };
     let text = serde_json::to_string_pretty(tuning).map_err(|e| fail(path, &e))?;
-    let tmp = path.with_extension("json.tmp");
-    std::fs::write(&tmp, text + "\n").map_err(|e| fail(&tmp, &e))?;
-    std::fs::rename(&tmp, path).map_err(|e| fail(path, &e))
+    crate::output_file::write(path, |out| {
+        use std::io::Write;
+        out.write_all(text.as_bytes())?;
+        out.write_all(b"\n")
+    })
+    .map_err(|e| fail(path, &e))
 }
 
 /// Reads a tuning file written by [`save`].
