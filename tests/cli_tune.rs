@@ -302,3 +302,74 @@ fn hostile_settings_and_files_are_refused_in_one_line() {
     ]));
     assert_eq!(v["tuning"], "self-tuned on the model file");
 }
+
+#[test]
+fn tune_says_how_many_runs_the_record_held() {
+    let (train, reference) = engine_data();
+    let m = fit_plain("runs.json");
+    // the first 3 000 rows of the record: three runs of 1 000 fit, not the 500 asked for
+    let text = std::fs::read_to_string(&train).unwrap();
+    let short: Vec<&str> = text.lines().take(3001).collect();
+    let record = common::cli::write("runs-record.csv", &(short.join("\n") + "\n"));
+    let v = json_ok(&run(&[
+        "tune",
+        "--model",
+        m.to_str().unwrap(),
+        "--data",
+        record.to_str().unwrap(),
+        "--reference",
+        reference.to_str().unwrap(),
+        "--u-min",
+        "0.5",
+        "--u-max",
+        "20",
+        "--run-length",
+        "1000",
+        "--runs",
+        "500",
+        "--out",
+        tmp("runs-tuning.json").to_str().unwrap(),
+        "--json",
+    ]));
+    assert_eq!(v["tuning"]["runs"], 3, "{}", v["tuning"]);
+    assert_eq!(v["tuning"]["run_length"], 1000);
+}
+
+#[test]
+fn re_weighting_and_switching_on_a_single_model_are_refused() {
+    let (train, reference) = engine_data();
+    let m = tmp("single.json");
+    json_ok(&run(&[
+        "fit",
+        "--data",
+        train.to_str().unwrap(),
+        "--y",
+        "lambda",
+        "--u",
+        "u",
+        "--inputs",
+        "map",
+        "--n",
+        "1",
+        "--p",
+        "0",
+        "--nk",
+        "3",
+        "--out",
+        m.to_str().unwrap(),
+        "--json",
+    ]));
+    let m = m.to_str().unwrap();
+    for extra in [["--adapt", "2,5"], ["--switching", "hierarchical"]] {
+        let out = control(m, &extra);
+        fails_with(&out, "holds a single model");
+    }
+    // `--adapt off` asks for nothing a single model lacks
+    let out = control(m, &["--adapt", "off"]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let _ = reference;
+}

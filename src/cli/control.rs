@@ -312,6 +312,25 @@ pub fn run_cmd(args: ControlArgs) -> anyhow::Result<()> {
         Some(p) => Some(model_file::load(p)?.into_multi()),
         None => None,
     };
+    if let (Some(m), Some(p)) = (&model, &args.model) {
+        // weights belong to a partition: on a single model these options would do nothing
+        for (given, option) in [
+            (
+                args.adapt.as_deref().is_some_and(|a| a.trim() != "off"),
+                "--adapt",
+            ),
+            (
+                matches!(args.switching, SwitchingArg::Hierarchical),
+                "--switching hierarchical",
+            ),
+        ] {
+            anyhow::ensure!(
+                !given || m.partition().is_some(),
+                "{option} applies to a multiple model, but {} holds a single model",
+                p.display()
+            );
+        }
+    }
     if let Some(m) = &model {
         // a model the controller cannot use is an error before any warning
         mmnarx::control::feedforward::UnionModel::new(m.modes())?;

@@ -43,7 +43,8 @@ pub struct TuneArgs {
     /// Samples per tuning run taken from the record.
     #[arg(long, default_value_t = 2000)]
     run_length: usize,
-    /// Tuning runs taken from the record, spread over it.
+    /// Tuning runs taken from the record, spread over it (at most as many as fit in it without
+    /// overlap; the summary says how many were used).
     #[arg(long, default_value_t = 3)]
     runs: usize,
     /// Tuning file to write.
@@ -86,12 +87,15 @@ pub fn describe(name: &str, t: &LawTuning) -> String {
 /// The human summary of a tuning.
 pub fn print_summary(t: &Tuning) -> anyhow::Result<()> {
     say!(
-        "tuned on the {}, uncertainty: delay ±{} samples, gain ×/÷ {:.3}",
+        "tuned on the {} ({} run{} of {} samples), uncertainty: delay ±{} samples, gain ×/÷ {:.3}",
         if t.source == "record" {
             "validation record"
         } else {
             "model file alone"
         },
+        t.runs,
+        if t.runs == 1 { "" } else { "s" },
+        t.run_length,
         t.uncertainty.delay,
         1.0 + t.uncertainty.gain
     )?;

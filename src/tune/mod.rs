@@ -301,6 +301,13 @@ pub struct Tuning {
     pub u_max: f64,
     /// What the scenarios came from: `"record"` or `"model"`.
     pub source: String,
+    /// Simulated runs per setting and case (a record holds as many runs of the asked length as
+    /// fit in it without overlap, at most the number asked for).
+    #[serde(default)]
+    pub runs: usize,
+    /// Samples of the longest run.
+    #[serde(default)]
+    pub run_length: usize,
     /// The uncertainty set.
     pub uncertainty: Uncertainty,
     /// Mixing (or the single model).
@@ -903,6 +910,13 @@ pub fn tune(model: &MultiModel, input: &TuneInput<'_>) -> Result<Tuning, TuneErr
         u_min: input.bounds.min(),
         u_max: input.bounds.max(),
         source: input.source.into(),
+        runs: input.scenarios.len(),
+        run_length: input
+            .scenarios
+            .iter()
+            .map(|s| s.reference.len())
+            .max()
+            .unwrap_or(0),
         uncertainty: input.uncertainty,
         mixing,
         hierarchical,
