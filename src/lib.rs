@@ -21,6 +21,7 @@
 pub mod closed_loop;
 pub mod compare;
 pub mod control;
+#[cfg(feature = "report")]
 pub mod demo;
 pub mod identify;
 pub mod json_float;
@@ -28,6 +29,7 @@ pub mod model_file;
 pub mod output_file;
 pub mod plants;
 pub mod progress;
+#[cfg(feature = "report")]
 pub mod report;
 pub mod schedule;
 pub mod text;
