@@ -354,7 +354,12 @@ pub fn run(opts: &DemoOptions, progress: &mut dyn FnMut(&str)) -> Result<DemoRes
         Some(&map),
     )?;
     crate::tune::save(&out.join("tuning.json"), &tuning)?;
-    let hierarchical = tuning.hierarchical.as_ref().unwrap_or(&tuning.mixing);
+    let hierarchical = tuning.hierarchical.as_ref().ok_or_else(|| {
+        DemoError::Tune(TuneError::Model(format!(
+            "no hierarchical setting: {}",
+            tuning.unstable.join("; ")
+        )))
+    })?;
 
     // Table 2 on the test cycle
     Dataset::new(

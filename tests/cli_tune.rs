@@ -373,3 +373,43 @@ fn re_weighting_and_switching_on_a_single_model_are_refused() {
     );
     let _ = reference;
 }
+
+#[test]
+fn a_tuning_without_a_stable_hierarchical_setting_refuses_that_switching_only() {
+    let (train, reference) = engine_data();
+    let m = fit_plain("nohier.json");
+    let text = std::fs::read_to_string(&train).unwrap();
+    let short: Vec<&str> = text.lines().take(3001).collect();
+    let record = common::cli::write("nohier-record.csv", &(short.join("\n") + "\n"));
+    let t = tmp("nohier-tuning.json");
+    json_ok(&run(&[
+        "tune",
+        "--model",
+        m.to_str().unwrap(),
+        "--data",
+        record.to_str().unwrap(),
+        "--reference",
+        reference.to_str().unwrap(),
+        "--u-min",
+        "0.5",
+        "--u-max",
+        "20",
+        "--run-length",
+        "1000",
+        "--out",
+        t.to_str().unwrap(),
+        "--json",
+    ]));
+    // what tune writes when no hierarchical setting is stable over the uncertainty set
+    let mut v: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&t).unwrap()).unwrap();
+    v["hierarchical"] = serde_json::Value::Null;
+    v["unstable"] = serde_json::json!(["no hierarchical setting keeps the loop stable"]);
+    std::fs::write(&t, v.to_string()).unwrap();
+    let (ms, ts) = (m.to_str().unwrap(), t.to_str().unwrap());
+    fails_with(
+        &control(ms, &["--tuning", ts, "--switching", "hierarchical"]),
+        "the tuning has no hierarchical setting: no hierarchical setting keeps the loop stable",
+    );
+    json_ok(&control(ms, &["--tuning", ts]));
+}

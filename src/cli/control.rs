@@ -126,7 +126,15 @@ pub fn settings(args: &ControlArgs, bounds: Bounds, tuning: &Tuning) -> anyhow::
         SwitchingArg::Hierarchical => Weighting::Hierarchical,
     };
     let law = match weighting {
-        Weighting::Hierarchical => tuning.hierarchical.as_ref().unwrap_or(&tuning.mixing),
+        Weighting::Hierarchical => tuning.hierarchical.as_ref().ok_or_else(|| {
+            anyhow::anyhow!(
+                "the tuning has no hierarchical setting: {}",
+                tuning
+                    .unstable
+                    .first()
+                    .map_or("the model has one mode", String::as_str)
+            )
+        })?,
         Weighting::Mixing => &tuning.mixing,
     };
     let mut s = law.settings(bounds, weighting, tuning.pi.fallback());

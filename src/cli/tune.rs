@@ -103,6 +103,9 @@ pub fn print_summary(t: &Tuning) -> anyhow::Result<()> {
     if let Some(h) = &t.hierarchical {
         say!("  {}", describe("hierarchical", h))?;
     }
+    for reason in &t.unstable {
+        say!("  {reason} (control --switching hierarchical refuses this tuning)")?;
+    }
     let (kp, ki) = t.pi.gains();
     say!(
         "  PI + map: KP {kp:.6}, KI {ki:.6} (loop gains {} / {} over the model's steady gain {:.6}); robust J {:.6}",

@@ -312,8 +312,14 @@ pub struct Tuning {
     pub uncertainty: Uncertainty,
     /// Mixing (or the single model).
     pub mixing: LawTuning,
-    /// Hierarchical switching (models with several modes).
+    /// Hierarchical switching (models with several modes; `None` for one mode, or where no
+    /// setting keeps the loop stable over the uncertainty set, see `unstable`).
     pub hierarchical: Option<LawTuning>,
+    /// The laws for which no setting was stable over the uncertainty set, each with the reason
+    /// (today only hierarchical switching can be missing this way: mixing and the PI are needed
+    /// and their failure fails the tuning).
+    #[serde(default)]
+    pub unstable: Vec<String>,
     /// The PI baseline.
     pub pi: PiTuning,
 }
@@ -893,13 +899,16 @@ pub fn tune(model: &MultiModel, input: &TuneInput<'_>) -> Result<Tuning, TuneErr
     let pi = tune_pi(&bench, input.bounds, input.map.unwrap_or(&own))?;
     let fallback = pi.fallback();
     let mixing = tune_law(&bench, input.bounds, Weighting::Mixing, fallback)?;
+    let mut unstable = Vec::new();
     let hierarchical = if model.modes().len() > 1 {
-        Some(tune_law(
-            &bench,
-            input.bounds,
-            Weighting::Hierarchical,
-            fallback,
-        )?)
+        match tune_law(&bench, input.bounds, Weighting::Hierarchical, fallback) {
+            Ok(law) => Some(law),
+            Err(e @ TuneError::NoStableSetting { .. }) => {
+                unstable.push(e.to_string());
+                None
+            }
+            Err(e) => return Err(e),
+        }
     } else {
         None
     };
@@ -920,6 +929,7 @@ pub fn tune(model: &MultiModel, input: &TuneInput<'_>) -> Result<Tuning, TuneErr
         uncertainty: input.uncertainty,
         mixing,
         hierarchical,
+        unstable,
         pi,
     })
 }
