@@ -6,7 +6,7 @@ mod common;
 use std::path::PathBuf;
 use std::sync::OnceLock;
 
-use common::cli::{fails_with, json_ok, run, tmp};
+use common::cli::{fails_with, fails_with_all, json_ok, run, tmp};
 
 /// The three-mode record of tests/multi_model.rs as CSV, written once for all the tests of this
 /// binary (they run in parallel: rewriting it under a reading test would truncate its input).
@@ -372,4 +372,75 @@ fn a_huge_cv_fold_count_is_refused_not_a_hang() {
         let out = run_limited("-v unlimited", &args, std::process::Stdio::null(), 30);
         fails_with(&out, needle);
     }
+}
+
+/// Two stable second-order modes switched by the sign of u: `y(k) = ±1.8 y(k−1) − 0.9 y(k−2) +
+/// u(k−1)`, u held for 50 samples per sign (the training record); alternating every sample (the
+/// validation record), the mixed model's free run grows by the spectral radius 4.87 of the
+/// product of the two companion matrices every two steps, past the largest `f64`.
+fn write_switching() -> (PathBuf, PathBuf) {
+    let mut state = 11u64;
+    let mut uniform = || {
+        state = state
+            .wrapping_mul(6364136223846793005)
+            .wrapping_add(1442695040888963407);
+        (state >> 11) as f64 / (1u64 << 53) as f64
+    };
+    let mut train = String::from("u,y\n");
+    let (mut y1, mut y2, mut u_prev) = (0.0, 0.0, 0.0);
+    for k in 0..2000 {
+        let sign = if (k / 50) % 2 == 0 { -1.0 } else { 1.0 };
+        let u = sign * (0.2 + 0.8 * uniform());
+        let a1 = if u < 0.0 { 1.8 } else { -1.8 };
+        let y = a1 * y1 - 0.9 * y2 + u_prev + 0.01 * (uniform() - 0.5);
+        (y2, y1, u_prev) = (y1, y, u);
+        train.push_str(&format!("{u},{y}\n"));
+    }
+    let mut alternating = String::from("u,y\n");
+    for k in 0..1200 {
+        alternating.push_str(if k % 2 == 0 { "-0.6,0\n" } else { "0.6,0\n" });
+    }
+    let (t, v) = (tmp("switching.csv"), tmp("alternating.csv"));
+    std::fs::write(&t, train).unwrap();
+    std::fs::write(&v, alternating).unwrap();
+    (t, v)
+}
+
+#[test]
+fn a_fit_whose_validation_free_run_diverges_is_an_error_and_writes_no_model() {
+    let (train, val) = write_switching();
+    let out = tmp("diverging.json");
+    let (t, v, o) = (
+        train.to_str().unwrap(),
+        val.to_str().unwrap(),
+        out.to_str().unwrap(),
+    );
+    let fit = [
+        "fit",
+        "--data",
+        t,
+        "--validation",
+        v,
+        "--y",
+        "y",
+        "--u",
+        "u",
+        "--n",
+        "2",
+        "--p",
+        "0",
+        "--smax",
+        "1",
+        "--no-order-rule",
+        "--schedule",
+        "u",
+        "--zones",
+        "0",
+        "--buffer",
+        "0.1",
+        "--out",
+        o,
+    ];
+    fails_with_all(&run(&fit), &["diverges on the validation rows", "J = inf"]);
+    assert!(!out.exists(), "a model file was written");
 }

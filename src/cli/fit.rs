@@ -513,6 +513,9 @@ fn run_multi(
     let result = local_fit::fit_multi(data, spec, multi, validation, &progress);
     progress.finish();
     let result = result?;
+    if let Some(why) = &result.rejected {
+        eprintln!("warning: {why}");
+    }
     let cv = match args.cv {
         Some(folds) if multi.output_error.is_some() => {
             Some(cross_validate(data, spec, multi, folds)?)
@@ -573,6 +576,7 @@ fn run_multi(
             "modes": modes, "zones": result.boundaries, "buffers": result.buffers,
             "J": num(result.j), "e_m": num(result.e_m), "scored_samples": result.samples,
             "refitted": result.refitted, "seconds": seconds, "model": args.out,
+            "output_error_kept_start": result.rejected.map(|why| why.to_string()),
             "cv_J": cv.map(|c| num(c.j)), "cv_e_m": cv.map(|c| num(c.e_m)),
             "cv_samples": cv.map(|c| c.samples),
         }))?;

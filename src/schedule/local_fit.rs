@@ -27,8 +27,8 @@ use super::mixing::MultiModel;
 use super::output_error;
 use super::partition::Axis;
 use super::spec::{
-    ModeReport, MultiFitError, MultiResult, MultiSpec, Placed, Scheduled, Start, mode_weights,
-    needed_samples, schedule_values, scheduled, signal_indices, validation_errors,
+    ModeReport, MultiFitError, MultiResult, MultiSpec, Placed, Scheduled, Start, finite_indices,
+    mode_weights, needed_samples, schedule_values, scheduled, signal_indices, validation_errors,
     with_schedule_signals,
 };
 use super::split;
@@ -236,18 +236,20 @@ fn least_squares(
     let found = weighted
         .fit(&weightings, progress, |winners| {
             let mut fitted = MultiModel::new(partition.clone(), winners.to_vec())?;
+            let mut rejected = None;
             if let Some(oe) = &polish {
-                fitted = output_error::polish(&fitted, spec, &fit_cols, fit_rows.start, oe)?;
+                (fitted, rejected) =
+                    output_error::polish(&fitted, spec, &fit_cols, fit_rows.start, oe)?;
             }
             let e = validation_errors(&fitted, &split.val_cols, split.val_from)?;
-            Ok::<_, MultiFitError>((fitted, e))
+            Ok::<_, MultiFitError>((fitted, rejected, e))
         })
         .map_err(|e| MultiFitError::Mode {
             mode: e.weighting,
             description: describe(e.weighting),
             reason: e.reason,
         })?;
-    let (fitted, e) = found.beside?;
+    let (fitted, mut rejected, e) = found.beside?;
     let modes = found
         .entries
         .into_iter()
@@ -260,11 +262,13 @@ fn least_squares(
         })
         .collect();
     let model = MultiModel::new(partition, found.winners)?;
-    let (j, e_m) = (metrics::rmse(&e), metrics::max_abs(&e));
+    let (j, e_m) = finite_indices(&e)?;
     let model = match &polish {
         Some(oe) => {
             let polished = if found.refitted {
-                output_error::polish(&model, spec, &cols, problem.lag, oe)?
+                let (polished, whole) = output_error::polish(&model, spec, &cols, problem.lag, oe)?;
+                rejected = rejected.or(whole);
+                polished
             } else {
                 fitted
             };
@@ -281,6 +285,7 @@ fn least_squares(
         e_m,
         samples: e.len(),
         refitted: found.refitted,
+        rejected,
     })
 }
 

@@ -29,10 +29,10 @@
 
 use super::mixing::MultiModel;
 use super::partition::{Axis, Partition};
-use super::refine::{Prior, Refine, refine};
+use super::refine::{Prior, Refine, Rejection, refine};
 use super::spec::{
-    ModeReport, MultiFitError, MultiResult, OutputError, Placed, Scheduled, mode_weights,
-    scheduled, validation_errors,
+    ModeReport, MultiFitError, MultiResult, OutputError, Placed, Scheduled, finite_indices,
+    mode_weights, scheduled, validation_errors,
 };
 use crate::identify::data::Dataset;
 use crate::identify::fit::Columns;
@@ -87,7 +87,7 @@ pub(crate) fn fit(
         ..
     } = Split::new(&problem, &cols, validation, params)?;
     let fit_cols: Vec<&[f64]> = cols.iter().map(|c| &c[..fit_rows.end]).collect();
-    let fitted = chain(
+    let (fitted, mut rejected) = chain(
         &found.model,
         partition.as_ref(),
         &fit_cols,
@@ -104,11 +104,13 @@ pub(crate) fn fit(
     };
     let refitted = whole && search::refit(&mut global, columns, problem.lag..data.len(), None);
     let model = if refitted {
-        chain(&global, partition.as_ref(), &cols, problem.lag, oe, None)?
+        let (model, whole) = chain(&global, partition.as_ref(), &cols, problem.lag, oe, None)?;
+        rejected = rejected.or(whole);
+        model
     } else {
         fitted
     };
-    let (j, e_m) = (metrics::rmse(&e), metrics::max_abs(&e));
+    let (j, e_m) = finite_indices(&e)?;
     let model = with_indices(model, spec, j, e_m, e.len());
     let axes = partition.as_ref().map_or(&[][..], Partition::axes);
     let modes = model
@@ -136,6 +138,7 @@ pub(crate) fn fit(
         e_m,
         samples: e.len(),
         refitted,
+        rejected,
     })
 }
 
@@ -155,7 +158,9 @@ pub(crate) fn checked(oe: &OutputError, spec: &SearchSpec) -> Result<OutputError
 }
 
 /// Steps 1–2 of the module documentation on the record `cols` from row `start`: the refined
-/// global model, then (with a partition) the shrunk modes; `weights` as in [`refine`].
+/// global model, then (with a partition) the shrunk modes; `weights` as in [`refine`]. With the
+/// model, why a refinement kept its start ([`Refined::rejected`](super::refine::Refined), the
+/// first one's if both did).
 pub(crate) fn chain(
     global: &LocalModel,
     partition: Option<&Partition>,
@@ -163,11 +168,11 @@ pub(crate) fn chain(
     start: usize,
     oe: &OutputError,
     weights: Option<&[f64]>,
-) -> Result<MultiModel, MultiFitError> {
+) -> Result<(MultiModel, Option<Rejection>), MultiFitError> {
     let single = MultiModel::single(global.clone());
     let g = refine(&single, cols, start, oe.refine, None, weights)?;
     let Some(p) = partition else {
-        return Ok(g.model);
+        return Ok((g.model, g.rejected));
     };
     let copies = vec![g.model.modes()[0].clone(); p.modes()];
     let warm = MultiModel::new(p.clone(), copies)?;
@@ -176,7 +181,8 @@ pub(crate) fn chain(
         scale: g.information.repeat(p.modes()),
         mu: oe.shrink,
     };
-    Ok(refine(&warm, cols, start, oe.refine, Some(&prior), weights)?.model)
+    let modes = refine(&warm, cols, start, oe.refine, Some(&prior), weights)?;
+    Ok((modes.model, g.rejected.or(modes.rejected)))
 }
 
 /// The global model's structure search (of kind `kind`) with its winner fitted on the
@@ -200,14 +206,14 @@ pub(crate) fn global_search(
 
 /// [`Start::Modes`](super::spec::Start::Modes): the least-squares modes of `model` refined jointly on the record `cols` from
 /// row `start`, each parameter shrunk toward its least-squares value with the scale `d_j` of the
-/// starting free run.
+/// starting free run. With the model, why the refinement kept its start, if it did.
 pub(crate) fn polish(
     model: &MultiModel,
     spec: &SearchSpec,
     cols: &[&[f64]],
     start: usize,
     oe: &OutputError,
-) -> Result<MultiModel, MultiFitError> {
+) -> Result<(MultiModel, Option<Rejection>), MultiFitError> {
     polished(model, cols, start, &checked(oe, spec)?, None)
 }
 
@@ -218,7 +224,7 @@ pub(crate) fn polished(
     start: usize,
     oe: &OutputError,
     weights: Option<&[f64]>,
-) -> Result<MultiModel, MultiFitError> {
+) -> Result<(MultiModel, Option<Rejection>), MultiFitError> {
     let at_start = Refine {
         iterations: 0,
         ..oe.refine
@@ -228,7 +234,8 @@ pub(crate) fn polished(
         scale: refine(model, cols, start, at_start, None, weights)?.information,
         mu: oe.shrink,
     };
-    Ok(refine(model, cols, start, oe.refine, Some(&prior), weights)?.model)
+    let refined = refine(model, cols, start, oe.refine, Some(&prior), weights)?;
+    Ok((refined.model, refined.rejected))
 }
 
 /// Every mode's indices set to the mixed model's validation `J`, `e_m` (the modes are fitted

@@ -15,8 +15,22 @@
 //! gains `g_ℓ(k) = ∂ŷ(k)/∂ŷ(k−ℓ)` include the slope of output-scheduled weights; see
 //! `jacobian`), and is taken only if `V` falls, every local model keeps its
 //! characteristic roots inside the unit circle (η of (5) finite) and the free run stays finite;
-//! otherwise `λ` grows. The least-squares estimate is the starting point, so the result is never
-//! worse than it on the rows refined on. The structures (lags, terms) do not change.
+//! otherwise `λ` grows. The structures (lags, terms) do not change.
+//!
+//! The refined parameters are then kept only if they pass three checks against the start
+//! ([`Rejection`]); otherwise the start is returned unchanged, with the reason in
+//! [`Refined::rejected`]:
+//!
+//! * the weighted free-run error `V` on the refined rows fell;
+//! * every mode keeps a stability margin: its slowest time constant `1 / (1 − |λ|max)` at most
+//!   the `N` fitted rows (rows of positive weight), or the start's if that is slower already:
+//!   `η ≥ min(1 − ln N, η_start)` with η of (5). A pole slower than the record is not identified
+//!   by it: a free run judged on `N` rows cannot tell it from a drift that happens to fit them
+//!   (a pole at 1 that fits the rows and diverges after them);
+//! * the free run stays within the data's range widened by its own span on either side
+//!   (`[min − s, max + s]`, `s = max − min` of the measured output on the fitted rows).
+//!
+//! So the result is never worse than the start on the rows refined on.
 
 use faer::linalg::matmul::triangular::{self, BlockStructure};
 use faer::linalg::solvers::Solve;
@@ -68,6 +82,52 @@ pub enum RefineError {
     /// The model does not fit the data.
     #[error(transparent)]
     Mixing(#[from] MixingError),
+}
+
+/// Why [`refine`] returned its starting model instead of the refined parameters (module
+/// documentation).
+#[derive(Debug, Clone, Copy, PartialEq, Error)]
+pub enum Rejection {
+    /// The refined free-run error on the fitted rows is not below the start's.
+    #[error(
+        "output error did not lower the free-run RMS error on the fitting rows ({before} → {after}): the least-squares model is kept"
+    )]
+    NoGain {
+        /// Start's free-run RMS error.
+        before: f64,
+        /// Refined free-run RMS error.
+        after: f64,
+    },
+    /// A mode's stability margin fell below the floor `min(1 − ln N, η_start)`, `N` the fitted
+    /// rows: a time constant longer than the record.
+    #[error(
+        "output error brought mode {}'s pole near the unit circle (eta {eta:.4} below {floor:.4}: a time constant beyond the {rows} fitting rows): the least-squares model is kept",
+        .mode + 1
+    )]
+    Margin {
+        /// The mode (from 0; messages number modes from 1).
+        mode: usize,
+        /// Its refined η.
+        eta: f64,
+        /// `min(1 − ln N, η_start)` of that mode.
+        floor: f64,
+        /// `N`, the rows of positive weight.
+        rows: usize,
+    },
+    /// The refined free run left `[min − s, max + s]` of the measured output.
+    #[error(
+        "output error's free run reaches {value} at row {row}, far outside the data's range [{min}, {max}]: the least-squares model is kept"
+    )]
+    Range {
+        /// The first row outside.
+        row: usize,
+        /// The free-run value there.
+        value: f64,
+        /// Smallest measured output on the fitted rows.
+        min: f64,
+        /// Largest measured output on the fitted rows.
+        max: f64,
+    },
 }
 
 /// Settings of [`refine`].
@@ -146,6 +206,9 @@ pub struct Refined {
     pub rmse_before: f64,
     /// Free-run RMS error on the refinement rows after (≤ `rmse_before`).
     pub rmse_after: f64,
+    /// `Some` if the refined parameters failed a check of the module documentation: then
+    /// `model` is the start and `rmse_after` equals `rmse_before`.
+    pub rejected: Option<Rejection>,
     /// Jacobian evaluations made.
     pub iterations: usize,
     /// `Σ_k w_k (∂ŷ(k)/∂θ_j)²` per parameter (`w_k` the row weights, 1 without) at the last
@@ -279,6 +342,7 @@ pub fn refine(
     let mut iterations = 0;
     let mut slow = 0;
     let mut information = Vec::new();
+    let mut start_information = Vec::new();
     let mut work = Workspace::default();
     while iterations < settings.iterations && total > 0.0 {
         iterations += 1;
@@ -291,6 +355,9 @@ pub fn refine(
             .collect();
         let (mut a, mut g) = normal_equations(jac, &residual, &w);
         information = (0..params).map(|j| a[(j, j)]).collect();
+        if iterations == 1 {
+            start_information.clone_from(&information);
+        }
         if let Some(p) = prior {
             for (j, gj) in g.iter_mut().enumerate() {
                 a[(j, j)] += p.mu * p.scale[j];
@@ -335,12 +402,74 @@ pub fn refine(
             .map(|c| c.iter().zip(&w).map(|(v, w)| w * v * v).sum())
             .collect();
     }
+    let refined = model.with_parameters(&theta)?;
+    let rejected = rejection(
+        model,
+        &refined,
+        (&sim, start),
+        (y, &w),
+        (rms(before), rms(v)),
+    );
+    if rejected.is_some() {
+        information = start_information;
+    }
     Ok(Refined {
         information,
-        model: model.with_parameters(&theta)?,
+        model: if rejected.is_some() {
+            model.clone()
+        } else {
+            refined
+        },
         rmse_before: rms(before),
-        rmse_after: rms(v),
+        rmse_after: rms(if rejected.is_some() { before } else { v }),
         iterations,
+        rejected,
+    })
+}
+
+/// The first check of the module documentation that `refined` (free run `sim` from row `start`)
+/// fails against its start `model`, judged on the measured output `y` and the row weights `w`
+/// of rows `start..` (`rmse`: the start's and the refined free-run RMS errors); `None` if it
+/// passes all three.
+fn rejection(
+    model: &MultiModel,
+    refined: &MultiModel,
+    (sim, start): (&Mixed, usize),
+    (y, w): (&[f64], &[f64]),
+    (before, after): (f64, f64),
+) -> Option<Rejection> {
+    if refined.parameters() == model.parameters() {
+        return None;
+    }
+    if after >= before {
+        return Some(Rejection::NoGain { before, after });
+    }
+    let rows = w.iter().filter(|w| **w > 0.0).count();
+    let slowest = 1.0 - (rows as f64).ln();
+    for (mode, (old, new)) in model.modes().iter().zip(refined.modes()).enumerate() {
+        let (floor, eta) = (slowest.min(old.eta()), new.eta());
+        if eta < floor {
+            return Some(Rejection::Margin {
+                mode,
+                eta,
+                floor,
+                rows,
+            });
+        }
+    }
+    let fitted = || y[start..].iter().zip(w).filter(|(_, w)| **w > 0.0);
+    let min = fitted().fold(f64::INFINITY, |a, (v, _)| a.min(*v));
+    let max = fitted().fold(f64::NEG_INFINITY, |a, (v, _)| a.max(*v));
+    let span = max - min;
+    let (row, value) = sim.y[start..]
+        .iter()
+        .enumerate()
+        .find(|(_, v)| !(**v >= min - span && **v <= max + span))?;
+    Some(Rejection::Range {
+        row: start + row,
+        value: *value,
+        min,
+        max,
     })
 }
 
@@ -1094,5 +1223,66 @@ mod tests {
             None,
         );
         assert!(matches!(err, Err(RefineError::Diverged { .. })), "{err:?}");
+    }
+
+    /// The free-run RMS error of `model` on `cols` from row 1.
+    fn free_run_rmse(model: &MultiModel, cols: &[&[f64]]) -> f64 {
+        let sim = model.simulate(cols, 1, Switching::Mixing, None).unwrap();
+        let e: Vec<f64> = cols[0][1..]
+            .iter()
+            .zip(&sim.y[1..])
+            .map(|(a, b)| a - b)
+            .collect();
+        crate::identify::metrics::rmse(&e)
+    }
+
+    proptest::proptest! {
+        #![proptest_config(proptest::prelude::ProptestConfig {
+            cases: 48,
+            ..proptest::prelude::ProptestConfig::default()
+        })]
+
+        /// On random first-order records with output noise and a drift (a random walk, which a
+        /// free run can chase with a pole at 1), the model refine returns from the least-squares
+        /// start is never worse on the fitted rows: its free-run error is not above the
+        /// start's, its time constant is not beyond the record's length (or the start's) and its free
+        /// run stays within the data's range widened by its span.
+        #[test]
+        fn output_error_never_makes_the_least_squares_start_worse(
+            a in 0.3f64..0.97,
+            b in 0.2f64..1.0,
+            white in 0.0f64..0.5,
+            drift in 0.0f64..0.3,
+            seed in 0u64..1_000_000,
+        ) {
+            let n = 240;
+            let u: Vec<f64> = noise(n / 6 + 1, seed).iter().flat_map(|v| [*v; 6]).take(n).collect();
+            let (e, w) = (noise(n, seed + 1), noise(n, seed + 2));
+            let (mut y, mut walk) = (vec![0.0; n], 0.0);
+            let mut clean = 0.0;
+            for k in 1..n {
+                clean = a * clean + b * u[k - 1];
+                walk += drift * w[k];
+                y[k] = clean + walk + white * e[k];
+            }
+            let (a_ls, b_ls) = arx_least_squares(&y, &u);
+            proptest::prop_assume!(a_ls.abs() < 1.0);
+            let start = first_order(a_ls, b_ls);
+            let cols: [&[f64]; 2] = [&y, &u];
+            let out = refine(&start, &cols, 1, Refine::default(), None, None).unwrap();
+            let (before, after) = (free_run_rmse(&start, &cols), free_run_rmse(&out.model, &cols));
+            proptest::prop_assert!(after <= before, "free-run RMSE {before} → {after}");
+            proptest::prop_assert!(out.rmse_after <= out.rmse_before);
+            let (eta0, eta) = (start.modes()[0].eta(), out.model.modes()[0].eta());
+            let floor = (1.0 - ((n - 1) as f64).ln()).min(eta0);
+            proptest::prop_assert!(
+                eta >= floor,
+                "eta {eta0} → {eta}: {:?}", out.model.modes()[0].theta
+            );
+            let (min, max) = y[1..].iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(l, h), v| (l.min(*v), h.max(*v)));
+            let sim = out.model.simulate(&cols, 1, Switching::Mixing, None).unwrap();
+            let span = max - min;
+            proptest::prop_assert!(sim.y[1..].iter().all(|v| *v >= min - span && *v <= max + span));
+        }
     }
 }

@@ -233,7 +233,7 @@ pub fn cross_validate(
                     if !search::refit(&mut global, columns, lag..n, Some(&ls)) {
                         return Err(refit_failed());
                     }
-                    chain(&global, partition, &cols, lag, &oe, Some(&oe_rows))?
+                    chain(&global, partition, &cols, lag, &oe, Some(&oe_rows))?.0
                 }
                 Structures::Modes(found, weights) => {
                     // the refits keep every mode's structure, so the mixed model stays valid
@@ -246,7 +246,7 @@ pub fn cross_validate(
                             return Err(refit_failed());
                         }
                     }
-                    polished(&least_squares, &cols, lag, &oe, Some(&oe_rows))?
+                    polished(&least_squares, &cols, lag, &oe, Some(&oe_rows))?.0
                 }
             };
             let out = model.simulate(&cols, lag, Switching::Mixing, None)?;

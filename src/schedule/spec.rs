@@ -7,8 +7,9 @@ use thiserror::Error;
 use super::auto::auto_boundaries;
 use super::mixing::{MixingError, MultiModel, Switching};
 use super::partition::{Axis, Partition, PartitionError, default_buffer};
-use super::refine::{Refine, RefineError};
+use super::refine::{Refine, RefineError, Rejection};
 use crate::identify::IdentifyError;
+use crate::identify::metrics;
 use crate::identify::search::{Entry, Problem, SearchKind, SearchSpec};
 
 /// Boundaries of one scheduling variable.
@@ -167,6 +168,17 @@ pub enum MultiFitError {
         /// The shrinkage.
         mu: f64,
     },
+    /// The fitted model's validation `J` or `e_m` is not finite (its free run diverges on the
+    /// validation rows): there is no model to write.
+    #[error(
+        "the fitted model's free run diverges on the validation rows (J = {j}, e_m = {e_m}): no model written; try other orders or fewer zones"
+    )]
+    NotFinite {
+        /// Validation `J`.
+        j: f64,
+        /// Validation `e_m`.
+        e_m: f64,
+    },
     /// No candidate of a mode could be scored.
     #[error("mode {} ({description}): {reason}", .mode + 1)]
     Mode {
@@ -209,6 +221,10 @@ pub struct MultiResult {
     pub samples: usize,
     /// Whether the local models were refitted on the whole record.
     pub refitted: bool,
+    /// With output error: why a refinement returned its least-squares start instead of the
+    /// refined parameters ([`Rejection`]), the first such refinement's if several did; `None`
+    /// if every refinement was kept, and without output error.
+    pub rejected: Option<Rejection>,
 }
 
 /// Effective fitting rows a mode needs for `params` parameters: `2 · params + 10`.
@@ -349,6 +365,17 @@ pub(crate) fn validation_errors(
         .zip(&out.y[start..])
         .map(|(a, b)| a - b)
         .collect())
+}
+
+/// `J` and `e_m` of (5) of the validation errors `e`, or [`MultiFitError::NotFinite`] if either
+/// is not finite.
+pub(crate) fn finite_indices(e: &[f64]) -> Result<(f64, f64), MultiFitError> {
+    let (j, e_m) = (metrics::rmse(e), metrics::max_abs(e));
+    if j.is_finite() && e_m.is_finite() {
+        Ok((j, e_m))
+    } else {
+        Err(MultiFitError::NotFinite { j, e_m })
+    }
 }
 
 /// `spec` with every scheduling column that does not enter the polynomial terms (the paper's
