@@ -444,3 +444,24 @@ fn a_fit_whose_validation_free_run_diverges_is_an_error_and_writes_no_model() {
     fails_with_all(&run(&fit), &["diverges on the validation rows", "J = inf"]);
     assert!(!out.exists(), "a model file was written");
 }
+
+#[test]
+fn a_model_file_with_a_non_finite_index_names_it() {
+    let d = data();
+    let m = tmp("finite.json");
+    let (d, m) = (d.to_str().unwrap(), m.to_str().unwrap());
+    let mut args = base(d, m);
+    args.extend(["--schedule", "u", "--zones=-0.4,0.4"]);
+    assert!(run(&args).status.success());
+    let text = std::fs::read_to_string(m).unwrap();
+    for (index, value) in [("J", "NaN"), ("e_m", "inf")] {
+        let mut v: serde_json::Value = serde_json::from_str(&text).unwrap();
+        v["model"]["modes"][1]["indices"][index] = value.into();
+        let bad = tmp(&format!("non-finite-{index}.json"));
+        std::fs::write(&bad, v.to_string()).unwrap();
+        fails_with(
+            &run(&["simulate", "--model", bad.to_str().unwrap(), "--data", d]),
+            &format!("{index} is not finite ({value})"),
+        );
+    }
+}

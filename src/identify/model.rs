@@ -87,8 +87,8 @@ impl LocalModel {
         self.structure.max_lag() + signal_delay(&self.signals)
     }
 
-    /// Checks internal consistency (θ length, dictionary size, signal roles, finite values):
-    /// what a model read from a file must satisfy before use.
+    /// Checks internal consistency (θ length, dictionary size, signal roles, finite parameters,
+    /// a finite `J` and `e_m`): what a model read from a file must satisfy before use.
     pub fn validate(&self) -> Result<(), IdentifyError> {
         let bad = |m: String| Err(IdentifyError::InvalidModel(m));
         if self.signals.len() < 2
@@ -145,6 +145,14 @@ impl LocalModel {
         }
         if self.theta.iter().any(|t| !t.is_finite()) {
             return bad("a parameter is not finite".into());
+        }
+        // `fit` writes no model whose J or e_m is not finite (`MultiFitError::NotFinite`)
+        for (name, v) in [("J", self.indices.j), ("e_m", self.indices.e_m)] {
+            if !v.is_finite() {
+                return bad(format!(
+                    "{name} is not finite ({v}): the fit that wrote this model diverged on its validation rows"
+                ));
+            }
         }
         if self.ranges.len() != self.signals.len() {
             return bad("one training range per signal is required".into());
