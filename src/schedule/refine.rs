@@ -85,7 +85,14 @@ pub enum RefineError {
 }
 
 /// Why [`refine`] returned its starting model instead of the refined parameters (module
-/// documentation).
+/// documentation); its message is the warning `mmnarx fit` prints.
+///
+/// ```
+/// use mmnarx::schedule::refine::Rejection;
+/// let why = Rejection::Margin { mode: 1, eta: -20.8, floor: -7.9, rows: 7000 };
+/// let line = why.to_string();
+/// assert!(line.contains("mode 2") && line.ends_with("the least-squares model is kept"), "{line}");
+/// ```
 #[derive(Debug, Clone, Copy, PartialEq, Error)]
 pub enum Rejection {
     /// The refined free-run error on the fitted rows is not below the start's.
