@@ -8,7 +8,7 @@
 //! `Q(Θ) = ½ δ(Θ)² + φ(Θ)`, `φ(Θ) = e^{−β(Θ−u_min)} + e^{−β(u_max−Θ)}`   (16), (14)
 //!
 //! which is strictly convex and one-dimensional. The projection onto the bounds is what guarantees
-//! the bound (method.md §6); the barrier only keeps the iterate off it.
+//! the bound (the barrier of (14) alone does not); the barrier only keeps the iterate off it.
 //!
 //! **Step size.** The fixed-step iteration (18) converges only for
 //! `Γ < 2 / (G² + φ''(Θ))` ([`max_stable_gamma`]); with the paper's `β = Γ = 100` this is violated
@@ -288,7 +288,8 @@ fn usable(residual: Residual, beta: f64) -> bool {
     residual.is_finite() && beta.is_finite() && beta > 0.0
 }
 
-/// Projected gradient (18) with the projection method.md §6 requires:
+/// Projected gradient (18), the projection `P` onto the bounds applied to the start and after
+/// every step:
 /// `Θ_0 = P[θ_0]`, `Θ_{S+1} = P[Θ_S − Γ (G δ(Θ_S) + φ'(Θ_S))]`, `S = 0..K−1`, returns `Θ_K`.
 ///
 /// Converges when `Γ < 2 / (G² + φ''(Θ))` ([`max_stable_gamma`]); a larger `Γ` still returns an

@@ -9,7 +9,7 @@
 //!   `z^{z+1} − A_0 z^z − … − A_z` lie inside the unit circle; [`poles`] builds the `A_i` from
 //!   desired error poles.
 //! * **Feedback (13).** A nonlinear PID, `u_fb = k_1 e + k_2 Σe + k_3 (e(k) − e(k−1)) +
-//!   k_4 sign(e) + k_5 e³`, with the derivative term corrected as in method.md §6 and an integrator
+//!   k_4 sign(e) + k_5 e³`, with the derivative term corrected to a first difference and an integrator
 //!   that does not wind up at a bound: [`pid`].
 //! * **Anti-windup (14)–(18).** The control is the minimiser over `[u_min, u_max]` of
 //!   `Q(Θ) = ½ δ(Θ)² + φ(Θ)`, `δ` the residual of the inverted model and `φ` an exponential

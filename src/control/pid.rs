@@ -1,4 +1,4 @@
-//! Nonlinear PID feedback (13), with the derivative term corrected as in method.md §6.
+//! Nonlinear PID feedback (13), with the derivative term corrected to a first difference.
 
 use super::ControlError;
 
@@ -52,7 +52,7 @@ impl Default for PidGains {
     }
 }
 
-/// Nonlinear PID (13), with the corrected derivative term of method.md §6:
+/// Nonlinear PID (13), with the derivative term corrected to a first difference:
 /// `u_fb(k) = k_1 e(k) + k_2 Σ_{i=0..k} e(i) + k_3 (e(k) − e(k−1)) + k_4 sign(e(k)) + k_5 e(k)³`.
 ///
 /// * The derivative is the difference of the last two errors (the paper's printed sum telescopes

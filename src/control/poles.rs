@@ -3,8 +3,8 @@
 //! The inversion targets `y^r(k+1) + Σ_{i=0..z} A_i (y(k−i) − y^r(k−i))`, which imposes on the
 //! tracking error `ε = y − y^r` the recursion `ε(k+1) = Σ_{i=0..z} A_i ε(k−i)`. Its characteristic
 //! polynomial is `z^{z+1} − A_0 z^z − … − A_z`; the paper calls the `A_i` "Hurwitz", but for a
-//! sampled loop its roots must lie **inside the unit circle** (method.md §6). Rather than choosing
-//! the `A_i` directly, give the roots you want: each pole `p` contributes a mode `p^k` to the error,
+//! sampled loop its roots must lie **inside the unit circle**. Rather than choosing the `A_i`
+//! directly, give the roots you want: each pole `p` contributes a mode `p^k` to the error,
 //! so `|p|` is the per-sample decay factor (0 = dead-beat, 0.5 = halves each sample, close to 1 =
 //! slow) and a negative or complex pole makes the error oscillate while it decays.
 

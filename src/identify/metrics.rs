@@ -22,7 +22,7 @@ pub fn max_abs(errors: &[f64]) -> f64 {
 }
 
 /// Stability margin `η = min_i (1 + ln(1 − |λ_i|))` over the moduli `|λ_i|` of the roots of the
-/// characteristic polynomial (method.md §2). A root with `|λ| ≥ 1` gives `η = −∞` (unstable).
+/// characteristic polynomial. A root with `|λ| ≥ 1` gives `η = −∞` (unstable).
 /// With no roots (a static model) η is 1, its largest value.
 ///
 /// ```

@@ -369,7 +369,7 @@ impl LocalModel {
         characteristic_root_moduli(&self.ar_coefficients())
     }
 
-    /// Stability margin η of (5) (method.md §2). Output-holding polynomial terms of `d` are not
+    /// Stability margin η of (5). Output-holding polynomial terms of `d` are not
     /// part of the characteristic polynomial; a free-run simulation that diverges because of them
     /// is caught by the search's error indices instead.
     pub fn eta(&self) -> f64 {

@@ -3,7 +3,7 @@
 //!
 //! Every candidate's regressors are a subset of one full regressor set, so all candidates are
 //! fitted from principal sub-blocks of one Gram matrix built in a single pass over the data
-//! (method.md §3); candidates run in parallel. κ is scored by default on a validation part of
+//! (each candidate a subset of the regressors); candidates run in parallel. κ is scored by default on a validation part of
 //! the record that the candidate was not fitted on, with free-run simulation errors. Unstable
 //! candidates (η = −∞) are never scored and can never win.
 //!
@@ -882,8 +882,8 @@ impl Greedy {
     }
 }
 
-/// Greedy forward term selection, a faster and sparser alternative to [`search`] (Remark 2,
-/// method.md §3): for every order triple `(nk, p, n)` of the spec it starts from the model
+/// Greedy forward term selection, a faster and sparser alternative to [`search`] (the paper's
+/// Remark 2): for every order triple `(nk, p, n)` of the spec it starts from the model
 /// without dictionary terms and adds, one at a time, the term of `d_f` whose model (the term
 /// entering at every lag `k − nk − j`, `j = 0..p`, as in (1)) has the largest κ (5) — scored
 /// exactly as [`search`] scores a candidate: fitted from the sub-block of the one Gram matrix,

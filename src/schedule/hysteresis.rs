@@ -1,4 +1,4 @@
-//! Hierarchical (hard) switching, the baseline of the paper's Table 2 (method.md §5): one local
+//! Hierarchical (hard) switching, the baseline of the paper's Table 2: one local
 //! model at a time, the one whose zone holds the schedule, with a hysteresis band per axis so the
 //! choice does not chatter when the schedule dithers on a boundary.
 

@@ -1,4 +1,4 @@
-//! Per-mode local models (method.md §4, last paragraph): one structure search per mode of the
+//! Per-mode local models: one structure search per mode of the
 //! partition, every mode's Gram matrix built in **one** pass over the data ([`fit::grams`](crate::identify::fit::grams) with
 //! one weight vector per mode), then the winners mixed into a [`MultiModel`].
 //!

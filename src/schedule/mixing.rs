@@ -1,5 +1,5 @@
 //! [`MultiModel`]: local models mixed by the schedule, the mixed output (9) with the online
-//! re-weighting (8), and hierarchical switching (method.md §5).
+//! re-weighting (8), and hierarchical switching.
 //!
 //! Each axis of the partition reads its scheduling variable from a [`ScheduleSource`]: an input
 //! signal at step `k`, or the output at `k − 1` (the measured one in prediction, the model's own
@@ -124,7 +124,7 @@ pub enum Switching {
     Hierarchical,
 }
 
-/// The online re-weighting (8), renormalised (method.md §5): rate `α` and window `M`.
+/// The online re-weighting (8), renormalised to sum 1: rate `α` and window `M`.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Adapt {
     /// `α > 0`.

@@ -1,14 +1,14 @@
 //! The schedule stage: which local model speaks when, (6)–(9) of the paper.
 //!
 //! * [`partition`]: boundaries and buffers of the scheduling (characteristic) variables, the
-//!   trapezoidal salience (6) with the corrected ramps of method.md §4, its normalisation (7),
+//!   trapezoidal salience (6) with corrected ramps, its normalisation (7),
 //!   and grids of several variables (Remark 3);
 //! * [`auto`]: boundaries chosen by clustering the scheduling variable (the paper's future work);
 //! * [`split`]: boundaries placed one by one where they lower the fitted model's training
 //!   free-run error most, as local model trees place theirs;
 //! * [`hysteresis`]: hierarchical (hard) switching with a hysteresis band, the paper's baseline;
 //! * [`reweight`]: the online re-weighting (8) by recent one-step prediction errors, renormalised
-//!   to sum 1 (method.md §5), ready for the mixed output (9);
+//!   to sum 1, ready for the mixed output (9);
 //! * [`mixing`]: [`mixing::MultiModel`], the local models mixed by the schedule (9), with (8) and
 //!   hierarchical switching;
 //! * [`spec`]: the multiple-model settings, their errors and results, and the partition and mode

@@ -325,7 +325,7 @@ impl TryFrom<AxisFile> for Axis {
 
 impl Axis {
     /// Builds the axis of scheduling variable `column` with boundaries `Z_1 < … < Z_{Nz−1}` and
-    /// buffer `Δ_Z`, checking the conditions of (6) (method.md §4): boundaries finite and strictly
+    /// buffer `Δ_Z`, checking the conditions of (6): boundaries finite and strictly
     /// increasing, `0 < Δ_Z < min_{m} (Z_m − Z_{m−1})` over the interior zones; with one boundary
     /// (no interior zone) only `Δ_Z > 0`.
     ///
@@ -430,7 +430,7 @@ impl Axis {
 
     /// The zone (0-based) whose range `[Z_{m−1}, Z_m]` contains `x`. At a boundary `x = Z_m`, which
     /// lies in both neighbouring zones, the upper one is returned (the zone of `x` is the number
-    /// of boundaries `≤ x`), so the last zone is `x ≥ Z_{Nz−1}` as in method.md §4. `±∞` lie in
+    /// of boundaries `≤ x`), so the last zone is `x ≥ Z_{Nz−1}`. `±∞` lie in
     /// the end zones; NaN is an error.
     ///
     /// ```
@@ -447,7 +447,8 @@ impl Axis {
         Ok(self.zone_unchecked(x))
     }
 
-    /// Raw salience (6) of zone `zone` (0-based) at `x`, with the corrected ramps of method.md §4:
+    /// Raw salience (6) of zone `zone` (0-based) at `x`, with the corrected ramps (from 1 at the
+    /// zone's edges down to 0 one buffer `Δ_Z` beyond them):
     /// 1 on `[Z_{m−1}, Z_m]`, `1 − (Z_{m−1} − x)/Δ_Z` on `[Z_{m−1} − Δ_Z, Z_{m−1}]`,
     /// `1 − (x − Z_m)/Δ_Z` on `[Z_m, Z_m + Δ_Z]`, 0 elsewhere; the first zone is open to `−∞`, the
     /// last to `+∞`.
@@ -670,7 +671,7 @@ impl Partition {
 
     /// Writes the raw saliences of all cells at the scheduling values `xs` (one per axis) into
     /// `out` (one per mode): the product over the axes of the 1-D raw saliences (6) with the
-    /// corrected ramps of method.md §4 (Remark 3). Allocation-free.
+    /// corrected ramps (Remark 3). Allocation-free.
     ///
     /// ```
     /// # use mmnarx::schedule::partition::{Axis, Partition};

@@ -1,5 +1,5 @@
 //! Online re-weighting (8) of the normalised saliences by each local model's recent one-step
-//! prediction error, renormalised to sum 1 (method.md §5).
+//! prediction error, renormalised to sum 1.
 
 use thiserror::Error;
 
@@ -55,7 +55,7 @@ pub enum ReweightError {
 ///
 /// The weights are `s̃_m = s̄_m · J_m⁰ / Σ_i s̄_i · J_i⁰` with
 /// `J_m⁰ = exp(−α · sqrt(mean of the window's squared errors of mode m))`: the paper's (8) followed
-/// by the renormalisation of method.md §5.
+/// by the renormalisation to sum 1.
 ///
 /// * **Window.** The paper writes `M⁻¹ Σ_{i=0..M}`, `M + 1` terms over `M`; this reads it as the
 ///   mean over the last `M` samples. Until `M` errors have been pushed, the mean is over those
@@ -204,7 +204,7 @@ impl Reweighting {
         self.filled = 0;
     }
 
-    /// Writes the re-weighted saliences (8), renormalised to sum 1 (method.md §5), of the
+    /// Writes the re-weighted saliences (8), renormalised to sum 1, of the
     /// normalised saliences `sbar` (7) into `out`, and returns whether it fell back to `out = s̄`
     /// because no mode has both `s̄_m > 0` and a finite window error (see [`Reweighting`]). With
     /// no errors pushed yet, `out = s̄` and it returns `false`. Allocation-free.

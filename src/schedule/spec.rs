@@ -55,7 +55,7 @@ pub struct MultiSpec {
     pub schedule: Vec<ScheduleSpec>,
     /// Hard or weighted local fits.
     pub local: LocalFit,
-    /// One input delay for all modes, chosen by the summed κ (method.md §6, for control).
+    /// One input delay for all modes, chosen by the summed κ (the controller inverts all modes at one delay).
     pub joint_nk: bool,
     /// Each mode's structure search (with `output_error`: the global model's).
     pub search: SearchKind,
