@@ -127,7 +127,7 @@ fn default_variant() -> String {
     "default".to_owned()
 }
 
-/// The files [`write_data_set`] (and so [`crate::plants::generate`]) writes into its directory.
+/// The files the data-set writer (and so [`crate::plants::generate`]) writes into its directory.
 pub const FILES: [&str; 4] = ["train.csv", "test.csv", "reference.csv", "meta.json"];
 
 /// Which of [`FILES`] exist in `dir` already (writing the data set there would replace them).

@@ -154,10 +154,9 @@ pub struct Refine {
 }
 
 impl Default for Refine {
-    /// 500 iterations, relative tolerance 1e-8, invertibility not required. Converged this
-    /// tightly, the fit no longer depends on rounding: on Cascaded Tanks the output-error model's
-    /// validation J moved between 1.066 and 1.096 V with the block size of the normal equations
-    /// under the former 50 iterations / 1e-6 (one slow step stopped it), and agrees to 1e-5 now.
+    /// 500 iterations, relative tolerance 1e-8, invertibility not required: converged tightly
+    /// enough that the fit does not depend on rounding (such as the block size of the normal
+    /// equations).
     fn default() -> Self {
         Self {
             iterations: 500,

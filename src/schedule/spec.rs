@@ -40,10 +40,8 @@ pub struct ScheduleSpec {
 pub enum LocalFit {
     /// The rows inside the mode's cell.
     Hard,
-    /// All rows, weighted by the mode's normalised salience. The default: on the engine data of
-    /// `mmnarx demo` (six torque modes, buffer 12 N·m) it gave a mixed free-run validation J of
-    /// 0.01766 against 0.01848 for hard fits; on Cascaded Tanks the rolling-origin selection also
-    /// chose weighted fits. Compare both on your own validation data.
+    /// All rows, weighted by the mode's normalised salience (the default). Compare both on your
+    /// own validation data.
     #[default]
     Weighted,
 }
@@ -322,8 +320,7 @@ pub enum Start {
     #[default]
     Global,
     /// The paper's per-mode structure searches and least-squares estimates, refined jointly:
-    /// for records long enough to identify every mode on its own (the engine of `mmnarx demo`:
-    /// free-run test RMSE 0.0191 → 0.0110 with μ = 0, 0.0147 kept invertible).
+    /// for records long enough to identify every mode on its own (the engine of `mmnarx demo`).
     Modes,
 }
 
@@ -339,9 +336,7 @@ pub struct OutputError {
 }
 
 impl Default for OutputError {
-    /// [`Start::Global`], `μ = 0.01` (Cascaded Tanks: with a boundary in the overflow region,
-    /// every `μ` in 0.001–0.1 gave a mixed model better than the output-error global model, see
-    /// `tests/cascaded_tanks.rs`), default [`Refine`].
+    /// [`Start::Global`], `μ = 0.01`, default [`Refine`].
     fn default() -> Self {
         Self {
             start: Start::Global,

@@ -11,26 +11,28 @@
 //! **Uncertainty set.** The plant is taken to be the identified mixed model with its input delay
 //! off by up to `±Δ` samples and its control gain off by a factor up to `1 + ε` either way
 //! ([`perturbed`]). `ε` is the model's relative free-run error on the record (`J / std(y)`,
-//! [`scenario::record_nrmse`]), held to `[0.1, 0.5]`; `Δ` defaults to 2 samples. The cases run
+//! [`scenario::record_nrmse`]), held to `[0.1, 0.5]`; `Δ` defaults to the modes' largest
+//! input-lag count `p` held to `[2, 6]` samples ([`delay_spread`]). The cases run
 //! are the nominal model, every delay `δ ∈ [−Δ, Δ]` with `nk + δ ≥ 1` at the nominal gain, the
 //! gains `1 + ε` and `1 / (1 + ε)` at the nominal delay, and the two corners of the longest delay
 //! with either gain ([`Uncertainty::cases`]).
 //!
 //! **Score.** A setting's robust score is the worst case, over the uncertainty set, of the mean
-//! over the scenarios of the closed-loop `J` (RMS of `r − y`). A run whose output leaves the
-//! model's trained output range by more than twice its width, or is not finite, diverged: its
-//! score is infinite.
+//! over the scenarios of the closed-loop `J` (RMS of `r − y`). A run whose tracking error exceeds
+//! twice the width of the model's trained output range, or is not finite, diverged: its score is
+//! infinite.
 //!
 //! **Search.** For the model-based controller, coordinate by coordinate ([`tune_law`]): one
 //! real error pole `p ∈ {0} ∪ {e^{−1/τ}: τ = 1, 2, 3, 5, 8, 13, 21, 34 samples}` (the
 //! disturbance filter pole is `p` too) with the one-step inversion (`H = 0`), then the
 //! inversion horizons `H ∈ {1, 2, 4}`, then the PID's proportional and integral gains in output
-//! units `k_1 ∈ {0, 0.1, 0.3}`, `k_2 ∈ {0, 0.01, 0.03, 0.1}` (`k_3 = k_4 = k_5 = 0`), then, for
+//! units `k_1 ∈ {0, 0.3}` × `k_2 ∈ {0.01, 0.03, 0.1}` against none (`k_3 = k_4 = k_5 = 0`), then, for
 //! mixing with several modes, the re-weighting (8) `α ∈ {0.5, 2} / J̄` (`J̄` the modes' median
 //! validation J) with a window of 5 samples or none, then the poles next to the one chosen
-//! again. For the PI baseline ([`tune_pi`]): `k_p ∈ {0, 0.1, 0.3, 1}` × `k_i ∈ {0.003, 0.01,
-//! 0.03, 0.1, 0.3}` as loop gains, their sign from the model's steady gain. Ties go to the
-//! earlier (gentler) setting.
+//! again. For the PI baseline ([`tune_pi`]), tuned first: `k_p ∈ {0, 0.3, 1}` × `k_i ∈ {0.01,
+//! 0.03, 0.1, 0.3}` as loop gains, their sign from the model's steady gain; its gains are every
+//! model-based law's [`Fallback`] while it is tuned and after. Ties go to the earlier (gentler)
+//! setting.
 //!
 //! **Margins.** For the setting chosen, the delay offsets and gain factors over which the loop
 //! stays within twice its robust score without diverging ([`Margins`]).
