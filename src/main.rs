@@ -3,6 +3,7 @@
 
 mod cli;
 
+use std::io::Write;
 use std::process::ExitCode;
 
 fn main() -> ExitCode {
@@ -18,7 +19,8 @@ fn main() -> ExitCode {
                     line.push_str(&format!(": {cause}"));
                 }
             }
-            eprintln!("{line}");
+            // a closed stderr must not turn the error into a panic
+            let _ = writeln!(std::io::stderr().lock(), "{line}");
             // a plant ended by SIGINT/SIGTERM/SIGHUP: the status a shell expects of that signal
             match mmnarx::plants::protocol::interrupting_signal() {
                 Some(signal) => ExitCode::from(u8::try_from(128 + signal).unwrap_or(1)),

@@ -635,6 +635,57 @@ fn a_closed_stdout_is_not_a_panic() {
     assert!(model.exists() && sim.exists() && reference.exists());
 }
 
+/// A stderr whose reader is gone (EPIPE on every write): an error still exits 1, not a panic's
+/// 101, and a warning is dropped.
+#[cfg(unix)]
+#[test]
+fn a_closed_stderr_is_not_a_panic() {
+    let closed = |args: &str| {
+        let mut child = std::process::Command::new("sh")
+            .arg("-c")
+            // the shell's own stderr stays; the command's goes to a pipe closed before it writes
+            .arg(format!("exec '{}' {args}", env!("CARGO_BIN_EXE_mmnarx")))
+            .stdout(std::process::Stdio::null())
+            .stderr(std::process::Stdio::piped())
+            .spawn()
+            .unwrap();
+        drop(child.stderr.take());
+        child.wait().unwrap().code()
+    };
+    let missing = tmp("closed-stderr-missing.json");
+    assert_eq!(
+        closed(&format!("simulate --model '{}' --data x.csv", s(&missing))),
+        Some(1)
+    );
+    // data beyond the training range: simulate warns on stderr and succeeds
+    let (data, model) = fitted("closed-stderr");
+    let text = std::fs::read_to_string(&data).unwrap();
+    let mut lines = text.lines();
+    let header = lines.next().unwrap();
+    let wide: Vec<String> = lines
+        .map(|l| {
+            l.split(',')
+                .map(|v| (v.parse::<f64>().unwrap() * 3.0).to_string())
+                .collect::<Vec<_>>()
+                .join(",")
+        })
+        .collect();
+    let far = common::cli::write(
+        "closed-stderr-far.csv",
+        &format!("{header}\n{}\n", wide.join("\n")),
+    );
+    let warned = run(&["simulate", "--model", s(&model), "--data", s(&far)]);
+    assert!(String::from_utf8_lossy(&warned.stderr).contains("extrapolates"));
+    assert_eq!(
+        closed(&format!(
+            "simulate --model '{}' --data '{}'",
+            s(&model),
+            s(&far)
+        )),
+        Some(0)
+    );
+}
+
 /// An output that is a hard link (or a symlink) to an input is the input: refused, the input
 /// kept (the paths differ, the file is the same).
 #[cfg(unix)]

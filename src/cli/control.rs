@@ -20,8 +20,8 @@ use mmnarx::text::Short;
 use mmnarx::tune::baseline::MapPi;
 use mmnarx::tune::{TuneOptions, Tuning, model_map, tune_from};
 
-use super::output::say;
 use super::output::{self, json_line, parse_list};
+use super::output::{say, tell};
 use super::tune as tune_cmd;
 
 /// The longest `--plant-timeout`, in seconds.
@@ -343,7 +343,7 @@ pub fn run_cmd(args: ControlArgs) -> anyhow::Result<()> {
         // a model the controller cannot use is an error before any warning
         mmnarx::control::feedforward::UnionModel::new(m.modes())?;
         for w in mmnarx::tune::preflight::warnings(m, bounds, &r) {
-            eprintln!("warning: {w}");
+            tell!("warning: {w}");
         }
     }
     // tune before the plant starts: nothing of the plant is used

@@ -19,7 +19,7 @@ use mmnarx::schedule::spec::{
     LocalFit, MultiFitError, MultiSpec, OutputError, ScheduleSpec, Start, Zones,
 };
 
-use super::output::say;
+use super::output::{say, tell};
 use mmnarx::json_float::value as num;
 
 use super::output::{self, LateProgress, json_line, parse_list};
@@ -514,7 +514,7 @@ fn run_multi(
     progress.finish();
     let result = result?;
     if let Some(why) = &result.rejected {
-        eprintln!("warning: {why}");
+        tell!("warning: {why}");
     }
     let cv = match args.cv {
         Some(folds) if multi.output_error.is_some() => {

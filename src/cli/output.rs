@@ -30,6 +30,20 @@ pub fn print_line(line: std::fmt::Arguments<'_>) -> anyhow::Result<()> {
     }
 }
 
+/// Prints one line on stderr, with `eprintln!`'s arguments, and never panics: a closed or
+/// failing stderr drops the line (a warning must not turn into a crash).
+macro_rules! tell {
+    ($($arg:tt)*) => {
+        $crate::cli::output::warn_line(format_args!($($arg)*))
+    };
+}
+pub(crate) use tell;
+
+/// Writes `line` and a newline to stderr, ignoring a failure (see [`tell!`]).
+pub fn warn_line(line: std::fmt::Arguments<'_>) {
+    let _ = writeln!(std::io::stderr().lock(), "{line}");
+}
+
 /// Prints `value` as one line of JSON on stdout.
 pub fn json_line(value: &serde_json::Value) -> anyhow::Result<()> {
     say!("{value}")

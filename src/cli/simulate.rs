@@ -14,8 +14,8 @@ use mmnarx::model_file;
 use mmnarx::schedule::mixing::{Adapt, Switching};
 use mmnarx::text::Short;
 
-use super::output::say;
 use super::output::{self, json_line};
+use super::output::{say, tell};
 
 /// How the local models of a multiple model are combined.
 #[derive(Debug, Clone, Copy, ValueEnum)]
@@ -127,7 +127,7 @@ pub fn run(args: SimArgs, kind: ErrorKind) -> anyhow::Result<()> {
         multi.max_lag()
     );
     for w in range_warnings(model, &columns) {
-        eprintln!("{w}");
+        tell!("{w}");
     }
     let mixed = match kind {
         ErrorKind::Simulation => multi.simulate(&columns, start, switching, adapt),

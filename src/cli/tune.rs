@@ -10,8 +10,8 @@ use mmnarx::identify::data::Dataset;
 use mmnarx::model_file;
 use mmnarx::tune::{LawTuning, TuneOptions, Tuning, tune_from};
 
-use super::output::say;
 use super::output::{self, json_line};
+use super::output::{say, tell};
 
 #[derive(Debug, Args)]
 pub struct TuneArgs {
@@ -142,7 +142,7 @@ pub fn run(args: TuneArgs) -> anyhow::Result<()> {
     mmnarx::control::feedforward::UnionModel::new(model.modes())?;
     if let Some(r) = &r {
         for w in mmnarx::tune::preflight::warnings(&model, bounds, r) {
-            eprintln!("warning: {w}");
+            tell!("warning: {w}");
         }
     }
     let options = TuneOptions {
