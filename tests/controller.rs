@@ -156,6 +156,23 @@ fn missing_measurement_and_bad_models_are_clear_errors() {
     let direct = common::model(1, 0, 0, 1, false, vec![0.5, 1.0]);
     let e = Controller::new(&[direct], None, s, &names()).unwrap_err();
     assert!(e.to_string().contains("nk ≥ 1"), "{e}");
+    // modes of delays 1 and 2 cannot be inverted at one instant
+    let (one, two) = (
+        common::model(1, 0, 1, 1, false, vec![0.5, 1.0]),
+        common::model(1, 0, 2, 1, false, vec![0.5, 1.0]),
+    );
+    let e = mmnarx::control::feedforward::UnionModel::new(&[one, two]).unwrap_err();
+    assert!(
+        matches!(
+            e,
+            mmnarx::control::ControlError::DelaysDiffer { first: 1, other: 2 }
+        ),
+        "{e}"
+    );
+    assert!(
+        !e.to_string().contains("--"),
+        "a library message names no flag: {e}"
+    );
 }
 
 #[test]

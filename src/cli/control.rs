@@ -341,7 +341,12 @@ pub fn run_cmd(args: ControlArgs) -> anyhow::Result<()> {
     }
     if let Some(m) = &model {
         // a model the controller cannot use is an error before any warning
-        mmnarx::control::feedforward::UnionModel::new(m.modes())?;
+        mmnarx::control::feedforward::UnionModel::new(m.modes()).map_err(|e| match e {
+            mmnarx::control::ControlError::DelaysDiffer { .. } => {
+                anyhow::anyhow!("{e} (mmnarx fit --joint-nk)")
+            }
+            e => e.into(),
+        })?;
         for w in mmnarx::tune::preflight::warnings(m, bounds, &r) {
             tell!("warning: {w}");
         }

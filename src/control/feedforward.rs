@@ -78,10 +78,10 @@ impl UnionModel {
                 )));
             }
             if model.structure.nk != nk {
-                return Err(ControlError::Model(format!(
-                    "local models have different input delays (nk = {} and {}); fit them with one nk for all modes (--joint-nk) for control",
-                    nk, model.structure.nk
-                )));
+                return Err(ControlError::DelaysDiffer {
+                    first: nk,
+                    other: model.structure.nk,
+                });
             }
             let (short, long) = if model.dictionary.len() <= dictionary.len() {
                 (&model.dictionary, &dictionary)

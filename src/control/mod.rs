@@ -45,6 +45,17 @@ pub enum ControlError {
         /// Its modulus `|p|` (NaN when the pole is not finite).
         modulus: f64,
     },
+    /// The local models have different input delays: the inversion needs one instant at which
+    /// the control first acts.
+    #[error(
+        "local models have different input delays (nk = {first} and {other}); fit them with one input delay searched jointly for all modes for control"
+    )]
+    DelaysDiffer {
+        /// The first model's delay.
+        first: usize,
+        /// Another model's delay.
+        other: usize,
+    },
     /// No error pole was given.
     #[error("at least one error pole is needed (give 0 for dead-beat error dynamics)")]
     NoPoles,
