@@ -6,8 +6,8 @@ use anyhow::Context;
 use clap::{Args, ValueEnum};
 use serde_json::json;
 
+use mmnarx::compare::Fit;
 use mmnarx::identify::data::Dataset;
-use mmnarx::identify::metrics;
 use mmnarx::identify::model::{ErrorKind, LocalModel};
 use mmnarx::json_float::value as num;
 use mmnarx::model_file;
@@ -147,17 +147,13 @@ pub fn run(args: SimArgs, kind: ErrorKind) -> anyhow::Result<()> {
         );
     }
     let y = columns[0];
-    let errors: Vec<f64> = y[start..]
-        .iter()
-        .zip(&y_model[start..])
-        .map(|(a, b)| a - b)
-        .collect();
-    let rmse = metrics::rmse(&errors);
-    let max_abs = metrics::max_abs(&errors);
-    let scored = &y[start..];
-    let mean = scored.iter().sum::<f64>() / scored.len() as f64;
-    let std = (scored.iter().map(|v| (v - mean).powi(2)).sum::<f64>() / scored.len() as f64).sqrt();
-    let nrmse = rmse / std;
+    let Fit {
+        rmse,
+        max_abs_error: max_abs,
+        nrmse,
+        ..
+    } = Fit::of(&y[start..], &y_model[start..]);
+    let samples = y.len() - start;
     if let Some(out) = &args.out {
         let mut names = vec!["y".to_owned(), "y_sim".to_owned()];
         let mut values = vec![y.to_vec(), y_model.clone()];
@@ -183,7 +179,7 @@ pub fn run(args: SimArgs, kind: ErrorKind) -> anyhow::Result<()> {
     if args.json {
         json_line(&json!({
             "rmse": num(rmse), "max_abs_error": num(max_abs), "nrmse": num(nrmse),
-            "samples": errors.len(),
+            "samples": samples,
             "skip": start, "error": kind,
         }))?;
     } else {
@@ -191,7 +187,7 @@ pub fn run(args: SimArgs, kind: ErrorKind) -> anyhow::Result<()> {
             "{what} of '{}' on {} ({} scored samples after {start} initial rows):",
             model.signals[0].name,
             args.data.display(),
-            errors.len()
+            samples
         )?;
         say!("  RMSE = {rmse:.6}   max |e| = {max_abs:.6}   NRMSE = {nrmse:.4}")?;
         if let Some(out) = &args.out {
