@@ -4,7 +4,7 @@
 
 mod common;
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 
 use common::cli::{fails_with, json_ok, run, tmp};
 
@@ -68,6 +68,35 @@ fn fit_plain(out: &str) -> PathBuf {
         "--json",
     ]));
     m
+}
+
+/// `tune` of `model` on the first 3 000 rows of the engine record, in runs of 1 000 samples,
+/// writing `out`, with `extra` options; its JSON line.
+fn tune_short(model: &Path, out: &Path, extra: &[&str]) -> serde_json::Value {
+    let (train, reference) = engine_data();
+    let text = std::fs::read_to_string(&train).unwrap();
+    let head: Vec<&str> = text.lines().take(3001).collect();
+    let record = common::cli::write("short-record.csv", &(head.join("\n") + "\n"));
+    let mut args = vec![
+        "tune",
+        "--model",
+        model.to_str().unwrap(),
+        "--data",
+        record.to_str().unwrap(),
+        "--reference",
+        reference.to_str().unwrap(),
+        "--u-min",
+        "0.5",
+        "--u-max",
+        "20",
+        "--run-length",
+        "1000",
+        "--out",
+        out.to_str().unwrap(),
+        "--json",
+    ];
+    args.extend_from_slice(extra);
+    json_ok(&run(&args))
 }
 
 fn control(model: &str, extra: &[&str]) -> std::process::Output {
@@ -305,39 +334,16 @@ fn hostile_settings_and_files_are_refused_in_one_line() {
 
 #[test]
 fn tune_says_how_many_runs_the_record_held() {
-    let (train, reference) = engine_data();
     let m = fit_plain("runs.json");
-    // the first 3 000 rows of the record: three runs of 1 000 fit, not the 500 asked for
-    let text = std::fs::read_to_string(&train).unwrap();
-    let short: Vec<&str> = text.lines().take(3001).collect();
-    let record = common::cli::write("runs-record.csv", &(short.join("\n") + "\n"));
-    let v = json_ok(&run(&[
-        "tune",
-        "--model",
-        m.to_str().unwrap(),
-        "--data",
-        record.to_str().unwrap(),
-        "--reference",
-        reference.to_str().unwrap(),
-        "--u-min",
-        "0.5",
-        "--u-max",
-        "20",
-        "--run-length",
-        "1000",
-        "--runs",
-        "500",
-        "--out",
-        tmp("runs-tuning.json").to_str().unwrap(),
-        "--json",
-    ]));
+    // three runs of 1 000 fit in 3 000 rows, not the 500 asked for
+    let v = tune_short(&m, &tmp("runs-tuning.json"), &["--runs", "500"]);
     assert_eq!(v["tuning"]["runs"], 3, "{}", v["tuning"]);
     assert_eq!(v["tuning"]["run_length"], 1000);
 }
 
 #[test]
 fn re_weighting_and_switching_on_a_single_model_are_refused() {
-    let (train, reference) = engine_data();
+    let (train, _) = engine_data();
     let m = tmp("single.json");
     json_ok(&run(&[
         "fit",
@@ -371,35 +377,13 @@ fn re_weighting_and_switching_on_a_single_model_are_refused() {
         "{}",
         String::from_utf8_lossy(&out.stderr)
     );
-    let _ = reference;
 }
 
 #[test]
 fn a_tuning_without_a_stable_hierarchical_setting_refuses_that_switching_only() {
-    let (train, reference) = engine_data();
     let m = fit_plain("nohier.json");
-    let text = std::fs::read_to_string(&train).unwrap();
-    let short: Vec<&str> = text.lines().take(3001).collect();
-    let record = common::cli::write("nohier-record.csv", &(short.join("\n") + "\n"));
     let t = tmp("nohier-tuning.json");
-    json_ok(&run(&[
-        "tune",
-        "--model",
-        m.to_str().unwrap(),
-        "--data",
-        record.to_str().unwrap(),
-        "--reference",
-        reference.to_str().unwrap(),
-        "--u-min",
-        "0.5",
-        "--u-max",
-        "20",
-        "--run-length",
-        "1000",
-        "--out",
-        t.to_str().unwrap(),
-        "--json",
-    ]));
+    tune_short(&m, &t, &[]);
     // what tune writes when no hierarchical setting is stable over the uncertainty set
     let mut v: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(&t).unwrap()).unwrap();
