@@ -31,8 +31,8 @@
 //! the model knows and leans on the feedback (the PID reads the output as measured), and the
 //! clamp lets go continuously when the signal comes back (bumpless). With a [`Fallback`] set,
 //! a PI on the measured error takes over from the last control while the output is outside its
-//! trained range and the inversion does not move the control the way that brings it back (or
-//! sits at the bound in that direction already), and where the gain is too small to invert.
+//! trained range and the inversion neither moves the control the way that brings it back nor
+//! already sits at the bound in that direction, and where the gain is too small to invert.
 //!
 //! `step` allocates nothing and always returns a finite control within the bounds; a non-finite
 //! measurement holds the last control and is counted (the signal's history keeps its last finite
