@@ -32,5 +32,6 @@ pub mod progress;
 #[cfg(feature = "report")]
 pub mod report;
 pub mod schedule;
+pub mod settings_search;
 pub mod text;
 pub mod tune;

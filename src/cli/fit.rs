@@ -18,6 +18,7 @@ use mmnarx::schedule::select::{RollingOrigin, cross_validate, rolling_origin};
 use mmnarx::schedule::spec::{
     LocalFit, MultiFitError, MultiSpec, OutputError, ScheduleSpec, Start, Zones,
 };
+use mmnarx::settings_search::{self, AutoResult, AutoSpec, Outcome, Setting, Stage};
 
 use super::output::{say, tell};
 use mmnarx::json_float::value as num;
@@ -60,6 +61,27 @@ pub enum FromArg {
     Modes,
 }
 
+/// The flags `--auto` chooses itself.
+const AUTO_CONFLICTS: [&str; 17] = [
+    "smax",
+    "intercept",
+    "error",
+    "validation",
+    "validation_fraction",
+    "in_sample",
+    "no_refit",
+    "search",
+    "max_terms",
+    "min_gain",
+    "zones",
+    "buffer",
+    "local",
+    "cv",
+    "output_error",
+    "shrink",
+    "output_error_from",
+];
+
 #[derive(Debug, Args)]
 pub struct FitArgs {
     /// Training data: CSV with a header row (.csv or .csv.gz).
@@ -77,24 +99,25 @@ pub struct FitArgs {
     /// with delayed copies is for simulation, not for `mmnarx control`.
     #[arg(long, value_delimiter = ',')]
     inputs: Vec<String>,
-    /// Output lags n, as MIN..MAX or N.
-    #[arg(long, default_value = "1..3")]
-    n: String,
-    /// Input lags p, as MIN..MAX or P.
-    #[arg(long, default_value = "0..3")]
-    p: String,
-    /// Input delay nk in samples, as MIN..MAX or NK.
-    #[arg(long, default_value = "1")]
-    nk: String,
+    /// Output lags n, as MIN..MAX or N [default: 1..3; with --auto 1..4].
+    #[arg(long)]
+    n: Option<String>,
+    /// Input lags p, as MIN..MAX or P [default: 0..3; with --auto 0..4].
+    #[arg(long)]
+    p: Option<String>,
+    /// Input delay nk in samples, as MIN..MAX or NK [default: 1; with --auto 0..3, or 1..4
+    /// with --invertible].
+    #[arg(long)]
+    nk: Option<String>,
     /// Largest degree of the polynomial input terms.
     #[arg(long, default_value_t = 2)]
     smax: u32,
     /// Add a constant term.
     #[arg(long)]
     intercept: bool,
-    /// κ weights K1,K2,K3 of κ = K1/J + K2/e_m + K3·η.
-    #[arg(long, default_value = "1,1,1")]
-    kappa: String,
+    /// κ weights K1,K2,K3 of κ = K1/J + K2/e_m + K3·η [default: 1,1,1; with --auto 1,1,0].
+    #[arg(long)]
+    kappa: Option<String>,
     /// Errors κ is scored with.
     #[arg(long, value_enum, default_value = "simulation")]
     error: ErrorArg,
@@ -164,6 +187,19 @@ pub struct FitArgs {
     /// toward.
     #[arg(long, value_enum, value_name = "FROM")]
     output_error_from: Option<FromArg>,
+    /// Choose the dictionary, s_max, intercept, search, output error and (with --schedule) the
+    /// zones and local fit by blocked cross-validation of the free run on this record
+    /// (docs/auto.md); --n, --p, --nk, --kappa set the range every setting shares.
+    #[arg(long, conflicts_with_all = AUTO_CONFLICTS)]
+    auto: bool,
+    /// With --auto: settings are started while the time spent is below SECONDS.
+    #[arg(
+        long,
+        value_name = "SECONDS",
+        requires = "auto",
+        allow_hyphen_values = true
+    )]
+    budget: Option<f64>,
     /// Where to write the model (JSON).
     #[arg(long)]
     out: PathBuf,
@@ -181,43 +217,92 @@ impl FitArgs {
         })
     }
 
-    /// The search settings these arguments ask for.
-    pub fn spec(&self) -> anyhow::Result<SearchSpec> {
-        let k = parse_list(&self.kappa, "--kappa")?;
+    /// `--kappa`, or `default` if it is not given.
+    fn kappa(&self, default: KappaWeights) -> anyhow::Result<KappaWeights> {
+        let Some(text) = &self.kappa else {
+            return Ok(default);
+        };
+        let k = parse_list(text, "--kappa")?;
         anyhow::ensure!(
             k.len() == 3 && k.iter().all(|v| *v >= 0.0) && k.iter().any(|v| *v > 0.0),
             "--kappa takes three non-negative weights K1,K2,K3, not all zero (with κ = 0 for every candidate the winner would be arbitrary)"
         );
+        Ok(KappaWeights {
+            k1: k[0],
+            k2: k[1],
+            k3: k[2],
+        })
+    }
+
+    /// `spec` with `--inputs`, `--n`, `--p`, `--nk`, `--kappa`, `--no-order-rule` and
+    /// `--invertible` where given.
+    fn ranges(&self, mut spec: SearchSpec) -> anyhow::Result<SearchSpec> {
         // `--inputs ""` means none; an empty name inside a list is a typo (`map,,speed`, `map,`)
         anyhow::ensure!(
             self.inputs.len() < 2 || self.inputs.iter().all(|s| !s.is_empty()),
             "--inputs {}: an empty column name in the list",
             self.inputs.join(",")
         );
-        let mut spec = SearchSpec::new(&self.y, &self.u);
         spec.inputs = self
             .inputs
             .iter()
             .filter(|s| !s.is_empty())
             .cloned()
             .collect();
-        spec.n = OrderRange::parse(&self.n).context("--n")?;
-        spec.p = OrderRange::parse(&self.p).context("--p")?;
-        spec.nk = OrderRange::parse(&self.nk).context("--nk")?;
+        let range = |given: &Option<String>, default: OrderRange, flag: &str| match given {
+            Some(text) => OrderRange::parse(text).with_context(|| flag.to_owned()),
+            None => Ok(default),
+        };
+        spec.n = range(&self.n, spec.n, "--n")?;
+        spec.p = range(&self.p, spec.p, "--p")?;
+        spec.nk = range(&self.nk, spec.nk, "--nk")?;
+        spec.kappa = self.kappa(spec.kappa)?;
+        spec.order_rule = !self.no_order_rule;
+        spec.invertible = self.invertible;
+        Ok(spec)
+    }
+
+    /// The settings search these arguments ask for (`--auto`).
+    fn auto(&self) -> anyhow::Result<AutoSpec> {
+        let mut auto = AutoSpec::new(&self.y, &self.u, self.invertible);
+        auto.base = self.ranges(auto.base)?;
+        auto.schedule = self
+            .schedule
+            .iter()
+            .filter(|s| !s.is_empty())
+            .cloned()
+            .collect();
+        auto.joint_nk = self.joint_nk;
+        anyhow::ensure!(
+            !self.joint_nk || !auto.schedule.is_empty(),
+            "--joint-nk needs --schedule"
+        );
+        if let Some(b) = self.budget {
+            anyhow::ensure!(
+                b.is_finite() && b > 0.0 && b <= 1e9,
+                "--budget {b}: give a number of seconds > 0"
+            );
+            auto.budget = std::time::Duration::from_secs_f64(b);
+        }
+        Ok(auto)
+    }
+
+    /// The search settings these arguments ask for.
+    pub fn spec(&self) -> anyhow::Result<SearchSpec> {
+        let mut spec = self.ranges(SearchSpec {
+            n: OrderRange::new(1, 3)?,
+            p: OrderRange::new(0, 3)?,
+            nk: OrderRange::single(1),
+            kappa: KappaWeights::default(),
+            ..SearchSpec::new(&self.y, &self.u)
+        })?;
         spec.smax = self.smax;
         spec.intercept = self.intercept;
-        spec.kappa = KappaWeights {
-            k1: k[0],
-            k2: k[1],
-            k3: k[2],
-        };
         spec.error = match self.error {
             ErrorArg::Simulation => ErrorKind::Simulation,
             ErrorArg::Prediction => ErrorKind::Prediction,
         };
         spec.refit = !self.no_refit;
-        spec.order_rule = !self.no_order_rule;
-        spec.invertible = self.invertible;
         Ok(spec)
     }
 
@@ -342,6 +427,14 @@ impl FitArgs {
     }
 }
 
+/// `line` with the leaderboard of `--auto` under the key `auto`, if there is one.
+fn with_auto(mut line: serde_json::Value, auto: Option<serde_json::Value>) -> serde_json::Value {
+    if let (Some(board), Some(object)) = (auto, line.as_object_mut()) {
+        object.insert("auto".to_owned(), board);
+    }
+    line
+}
+
 /// `mmnarx fit`: [`fit`], library errors followed by the flags they concern.
 pub fn run(args: FitArgs) -> anyhow::Result<()> {
     fit(args).map_err(with_flags)
@@ -377,6 +470,11 @@ fn fit(args: FitArgs) -> anyhow::Result<()> {
             ("--validation", args.validation.as_deref()),
         ],
     )?;
+    if args.auto {
+        let auto = args.auto()?;
+        let data = Dataset::load_with_delayed(&args.data, &args.columns())?;
+        return fit_auto(&args, &data, &auto);
+    }
     let spec = args.spec()?;
     let columns = args.columns();
     let data = Dataset::load_with_delayed(&args.data, &columns)?;
@@ -389,19 +487,244 @@ fn fit(args: FitArgs) -> anyhow::Result<()> {
         (None, _, true) => Validation::InSample,
         (None, f, false) => Validation::Fraction(f.unwrap_or(0.3)),
     };
-    let start = Instant::now();
     let greedy = args.greedy();
     anyhow::ensure!(
         greedy.is_some() || (args.max_terms.is_none() && args.min_gain.is_none()),
         "--max-terms and --min-gain need --search greedy"
     );
-    if let Some(multi) = args.multi()? {
-        return run_multi(&args, &data, &spec, &multi, validation, start);
+    let multi = args.multi()?;
+    let fitted = Fitted {
+        spec: &spec,
+        greedy,
+        multi: multi.as_ref(),
+        validation,
+        auto: None,
+    };
+    fit_with(&args, &data, fitted)
+}
+
+/// What [`fit_with`] fits: the settings, and the leaderboard of `--auto` for the JSON line.
+struct Fitted<'a> {
+    spec: &'a SearchSpec,
+    greedy: Option<search::Greedy>,
+    multi: Option<&'a MultiSpec>,
+    validation: Validation<'a>,
+    auto: Option<serde_json::Value>,
+}
+
+/// `mmnarx fit --auto`: the settings search, its leaderboard, then the chosen setting's fit.
+fn fit_auto(args: &FitArgs, data: &Dataset, auto: &AutoSpec) -> anyhow::Result<()> {
+    let progress = LateProgress::new();
+    let found = settings_search::run(data, auto, &progress);
+    progress.finish();
+    let found = found?;
+    let setting = found
+        .setting()
+        .context("the settings search chose no setting")?;
+    let range = range_flags(&setting.spec);
+    let board = leaderboard_json(&found, &range);
+    if !args.json {
+        print_leaderboard(&found, &range)?;
+    }
+    let greedy = match setting.multi.search {
+        SearchKind::Greedy(g) => Some(g),
+        SearchKind::Exhaustive => None,
+    };
+    let multi = (!setting.multi.schedule.is_empty() || setting.multi.output_error.is_some())
+        .then_some(&setting.multi);
+    let fitted = Fitted {
+        spec: &setting.spec,
+        greedy,
+        multi,
+        validation: Validation::Fraction(0.3),
+        auto: Some(board),
+    };
+    fit_with(args, data, fitted)
+}
+
+/// The flags of the range every setting of `--auto` shares.
+fn range_flags(spec: &SearchSpec) -> String {
+    let r = |o: OrderRange| format!("{}..{}", o.min, o.max);
+    let k = spec.kappa;
+    format!(
+        "--n {} --p {} --nk {} --kappa {},{},{}{}{}",
+        r(spec.n),
+        r(spec.p),
+        r(spec.nk),
+        k.k1,
+        k.k2,
+        k.k3,
+        if spec.order_rule {
+            ""
+        } else {
+            " --no-order-rule"
+        },
+        if spec.invertible { " --invertible" } else { "" }
+    )
+}
+
+/// The flags that make `fit` fit `setting` within the shared range.
+fn setting_flags(setting: &Setting) -> String {
+    let spec = &setting.spec;
+    let multi = &setting.multi;
+    let mut f = Vec::new();
+    if !spec.inputs.is_empty() {
+        f.push(format!("--inputs {}", spec.inputs.join(",")));
+    }
+    f.push(format!("--smax {}", spec.smax));
+    if spec.intercept {
+        f.push("--intercept".to_owned());
+    }
+    if let SearchKind::Greedy(_) = multi.search {
+        f.push("--search greedy".to_owned());
+    }
+    if multi.output_error.is_some() {
+        f.push("--output-error".to_owned());
+    }
+    if !multi.schedule.is_empty() {
+        let columns: Vec<&str> = multi.schedule.iter().map(|s| s.column.as_str()).collect();
+        f.push(format!("--schedule {}", columns.join(",")));
+        for s in &multi.schedule {
+            if let Zones::Auto(k) = s.zones {
+                f.push(format!("--zones auto:{k}"));
+            }
+        }
+        if multi.output_error.is_none() {
+            f.push(
+                match multi.local {
+                    LocalFit::Hard => "--local hard",
+                    LocalFit::Weighted => "--local weighted",
+                }
+                .to_owned(),
+            );
+        }
+        if multi.joint_nk {
+            f.push("--joint-nk".to_owned());
+        }
+    }
+    f.join(" ")
+}
+
+/// The stage of a leaderboard row, as printed.
+fn stage_name(stage: Stage) -> &'static str {
+    match stage {
+        Stage::LeastSquares => "least squares",
+        Stage::Greedy => "greedy",
+        Stage::OutputError => "output error",
+        Stage::Modes => "modes",
+    }
+}
+
+/// The leaderboard of `--auto` as the `auto` object of the JSON line.
+fn leaderboard_json(found: &AutoResult, range: &str) -> serde_json::Value {
+    let entries: Vec<serde_json::Value> = found
+        .entries
+        .iter()
+        .map(|e| {
+            let (status, score) = match &e.outcome {
+                Outcome::Scored(c) => ("scored", Some(*c)),
+                Outcome::Failed(_) => ("failed", None),
+                Outcome::Skipped => ("skipped", None),
+            };
+            json!({
+                "stage": stage_name(e.stage), "flags": setting_flags(&e.setting), "status": status,
+                "cv_J": score.map(|c| num(c.j)), "cv_e_m": score.map(|c| num(c.e_m)),
+                "params": score.map(|c| c.params), "seconds": e.seconds,
+                "reason": match &e.outcome {
+                    Outcome::Failed(why) => Some(why.to_string()),
+                    _ => None,
+                },
+            })
+        })
+        .collect();
+    json!({
+        "blocks": found.blocks, "range": range, "chosen": found.chosen,
+        "flags": found.entries.get(found.chosen).map(|e| setting_flags(&e.setting)),
+        "settings": entries,
+    })
+}
+
+/// The leaderboard of `--auto`, one row per setting in the order tried.
+fn print_leaderboard(found: &AutoResult, range: &str) -> anyhow::Result<()> {
+    let scored = found
+        .entries
+        .iter()
+        .filter(|e| matches!(e.outcome, Outcome::Scored(_)))
+        .count();
+    say!(
+        "settings search: {scored} of {} settings scored by blocked cross-validation of the free run ({} blocks); shared range {range}",
+        found.entries.len(),
+        found.blocks
+    )?;
+    say!(
+        "  {:>3} {:<14} {:>12} {:>12} {:>7} {:>8}  setting",
+        "#",
+        "stage",
+        "J_cv",
+        "e_m",
+        "params",
+        "seconds"
+    )?;
+    for (i, e) in found.entries.iter().enumerate() {
+        let mark = if i == found.chosen { " ← chosen" } else { "" };
+        let flags = setting_flags(&e.setting);
+        match &e.outcome {
+            Outcome::Scored(c) => say!(
+                "  {:>3} {:<14} {:>12.6} {:>12.6} {:>7} {:>8.2}  {flags}{mark}",
+                i + 1,
+                stage_name(e.stage),
+                c.j,
+                c.e_m,
+                c.params,
+                e.seconds
+            )?,
+            Outcome::Failed(why) => say!(
+                "  {:>3} {:<14} {:>12} {:>12} {:>7} {:>8.2}  {flags}: {}",
+                i + 1,
+                stage_name(e.stage),
+                "failed",
+                "",
+                "",
+                e.seconds,
+                why
+            )?,
+            Outcome::Skipped => say!(
+                "  {:>3} {:<14} {:>12} {:>12} {:>7} {:>8}  {flags}",
+                i + 1,
+                stage_name(e.stage),
+                "skipped",
+                "",
+                "",
+                ""
+            )?,
+        }
+    }
+    if let Some(e) = found.entries.get(found.chosen) {
+        say!(
+            "chosen: mmnarx fit {range} {}; fitted on the whole record:\n",
+            setting_flags(&e.setting)
+        )?;
+    }
+    Ok(())
+}
+
+/// The fit `fitted` asks for, reported and written to `--out`.
+fn fit_with(args: &FitArgs, data: &Dataset, fitted: Fitted<'_>) -> anyhow::Result<()> {
+    let Fitted {
+        spec,
+        greedy,
+        multi,
+        validation,
+        auto,
+    } = fitted;
+    let start = Instant::now();
+    if let Some(multi) = multi {
+        return run_multi(args, data, spec, multi, validation, start, auto);
     }
     let progress = LateProgress::new();
     let result = match greedy {
-        Some(settings) => search::greedy_search(&data, &spec, validation, settings, &progress),
-        None => search::search(&data, &spec, validation, &progress),
+        Some(settings) => search::greedy_search(data, spec, validation, settings, &progress),
+        None => search::search(data, spec, validation, &progress),
     };
     progress.finish();
     let result = result?;
@@ -413,15 +736,18 @@ fn fit(args: FitArgs) -> anyhow::Result<()> {
     let s = model.structure;
     let ix = model.indices;
     if args.json {
-        json_line(&json!({
-            "search": if greedy.is_some() { "greedy" } else { "exhaustive" },
-            "n": s.n, "p": s.p, "nk": s.nk, "l": s.l, "intercept": s.intercept,
-            "terms": terms, "theta": model.theta,
-            "kappa": num(ix.kappa), "J": num(ix.j), "e_m": num(ix.e_m), "eta": num(model.eta()),
-            "error": ix.error, "scored_samples": ix.samples,
-            "candidates": result.leaderboard.len(), "refitted": result.refitted,
-            "seconds": seconds, "model": args.out,
-        }))?;
+        json_line(&with_auto(
+            json!({
+                "search": if greedy.is_some() { "greedy" } else { "exhaustive" },
+                "n": s.n, "p": s.p, "nk": s.nk, "l": s.l, "intercept": s.intercept,
+                "terms": terms, "theta": model.theta,
+                "kappa": num(ix.kappa), "J": num(ix.j), "e_m": num(ix.e_m), "eta": num(model.eta()),
+                "error": ix.error, "scored_samples": ix.samples,
+                "candidates": result.leaderboard.len(), "refitted": result.refitted,
+                "seconds": seconds, "model": args.out,
+            }),
+            auto,
+        ))?;
         return Ok(());
     }
     let scored_on = match validation {
@@ -508,6 +834,7 @@ fn run_multi(
     multi: &MultiSpec,
     validation: Validation<'_>,
     start: Instant,
+    auto: Option<serde_json::Value>,
 ) -> anyhow::Result<()> {
     let progress = LateProgress::new();
     let result = local_fit::fit_multi(data, spec, multi, validation, &progress);
@@ -556,30 +883,33 @@ fn run_multi(
         })
         .collect();
     if args.json {
-        json_line(&json!({
-            "search": match multi.search {
-                SearchKind::Exhaustive => "exhaustive",
-                SearchKind::Greedy(_) => "greedy",
-            },
-            // shrinkage and start concern the modes: an empty object for a single model
-            "output_error": multi.output_error.map(|oe| if multi.schedule.is_empty() {
-                json!({})
-            } else {
-                json!({
-                    "shrink": oe.shrink,
-                    "from": match oe.start {
-                        Start::Global => "global",
-                        Start::Modes => "modes",
-                    },
-                })
+        json_line(&with_auto(
+            json!({
+                "search": match multi.search {
+                    SearchKind::Exhaustive => "exhaustive",
+                    SearchKind::Greedy(_) => "greedy",
+                },
+                // shrinkage and start concern the modes: an empty object for a single model
+                "output_error": multi.output_error.map(|oe| if multi.schedule.is_empty() {
+                    json!({})
+                } else {
+                    json!({
+                        "shrink": oe.shrink,
+                        "from": match oe.start {
+                            Start::Global => "global",
+                            Start::Modes => "modes",
+                        },
+                    })
+                }),
+                "modes": modes, "zones": result.boundaries, "buffers": result.buffers,
+                "J": num(result.j), "e_m": num(result.e_m), "scored_samples": result.samples,
+                "refitted": result.refitted, "seconds": seconds, "model": args.out,
+                "output_error_kept_start": result.rejected.map(|why| why.to_string()),
+                "cv_J": cv.map(|c| num(c.j)), "cv_e_m": cv.map(|c| num(c.e_m)),
+                "cv_samples": cv.map(|c| c.samples),
             }),
-            "modes": modes, "zones": result.boundaries, "buffers": result.buffers,
-            "J": num(result.j), "e_m": num(result.e_m), "scored_samples": result.samples,
-            "refitted": result.refitted, "seconds": seconds, "model": args.out,
-            "output_error_kept_start": result.rejected.map(|why| why.to_string()),
-            "cv_J": cv.map(|c| num(c.j)), "cv_e_m": cv.map(|c| num(c.e_m)),
-            "cv_samples": cv.map(|c| c.samples),
-        }))?;
+            auto,
+        ))?;
         return Ok(());
     }
     say!(

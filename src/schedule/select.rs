@@ -11,8 +11,8 @@
 //! `max_lag` rows before `s_i`. The score pools every fold's errors:
 //! `J_cv = sqrt(Σ_i Σ_k e_i(k)² / Σ_i n_i)`.
 //!
-//! Output-error settings are scored by blocked cross-validation of the free run instead
-//! ([`cross_validate`]): every row of the record held out once.
+//! [`cross_validate`] scores any setting, least squares or output error, by blocked
+//! cross-validation of the free run instead: every row of the record held out once.
 
 use rayon::prelude::*;
 
@@ -49,6 +49,8 @@ pub struct CvScore {
     pub e_m: f64,
     /// Scored samples.
     pub samples: usize,
+    /// Parameters of the model scored (all modes'; in the last fold if the folds differ).
+    pub params: usize,
 }
 
 /// Scores the multiple-model setting `spec` + `multi` on `data` by rolling-origin validation
@@ -103,6 +105,7 @@ pub fn rolling_origin(
         .into());
     }
     let mut errors = Vec::new();
+    let mut params = 0;
     for i in 0..cv.folds {
         let from = start + i * block;
         let to = if i + 1 == cv.folds { n } else { from + block };
@@ -119,6 +122,7 @@ pub fn rolling_origin(
             .columns(&held)
             .map_err(MultiFitError::Identify)?;
         let out = fitted.model.simulate(&cols, lag, Switching::Mixing, None)?;
+        params = fitted.model.parameters().len();
         errors.extend(cols[0][lag..].iter().zip(&out.y[lag..]).map(|(m, s)| m - s));
     }
     let j = metrics::rmse(&errors);
@@ -126,15 +130,17 @@ pub fn rolling_origin(
         j: if j.is_finite() { j } else { f64::INFINITY },
         e_m: metrics::max_abs(&errors),
         samples: errors.len(),
+        params,
     })
 }
 
-/// Scores the output-error setting `multi` (with `multi.output_error` set; `multi.schedule` may
-/// be empty) by **blocked cross-validation of the free run** over the training record alone:
-/// the rows after the largest lag are cut into `folds` contiguous blocks; for block `i` the
-/// structures (chosen once, as [`fit_multi`] chooses them) are refitted by least squares without
-/// the rows whose regressors reach into the block, the refinements run with the block's errors
-/// weighted 0, and the model is then simulated free-run over the **whole** record (from the
+/// Scores the setting `spec` + `multi` (least squares or output error, `multi.schedule` may be
+/// empty: the single model) by **blocked cross-validation of the free run** over the training
+/// record alone: the rows after the largest lag are cut into `folds` contiguous blocks; for
+/// block `i` the structures (chosen once, as [`fit_multi`] chooses them) are refitted by least
+/// squares without the rows whose regressors reach into the block, with output error the
+/// refinements run with the block's errors weighted 0, and the model is then simulated free-run
+/// over the **whole** record (from the
 /// measured initial rows, inputs only: the block's measured outputs are never read) and scored
 /// on the block. `J_cv` pools the squared errors of all blocks. Split boundaries
 /// ([`Zones::Split`](super::spec::Zones::Split)) are placed once on the whole record, as
@@ -172,7 +178,10 @@ pub fn cross_validate(
     folds: usize,
 ) -> Result<CvScore, MultiFitError> {
     let spec = &with_schedule_signals(spec, multi);
-    let oe = checked(&multi.output_error.unwrap_or_default(), spec)?;
+    let oe = multi
+        .output_error
+        .map(|oe| checked(&oe, spec))
+        .transpose()?;
     let validation = Validation::Fraction(0.3);
     // split boundaries, like the structures, are placed once on the whole record
     let placed = &place(data, spec, multi, validation, &())?;
@@ -195,7 +204,7 @@ pub fn cross_validate(
     };
     // the structures, chosen once: the global model's, or every mode's own
     let start = match &scheduled {
-        Some(sch) if oe.start == Start::Modes => {
+        Some(sch) if oe.is_none_or(|oe| oe.start == Start::Modes) => {
             let no_refit = SearchSpec {
                 refit: false,
                 ..spec.clone()
@@ -213,7 +222,7 @@ pub fn cross_validate(
         columns: &cols,
     };
     let block = (n - lag) / folds;
-    let scored: Vec<Vec<f64>> = (0..folds)
+    let scored: Vec<(Vec<f64>, usize)> = (0..folds)
         .into_par_iter()
         .map(|i| {
             let from = lag + i * block;
@@ -233,7 +242,10 @@ pub fn cross_validate(
                     if !search::refit(&mut global, columns, lag..n, Some(&ls)) {
                         return Err(refit_failed());
                     }
-                    chain(&global, partition, &cols, lag, &oe, Some(&oe_rows))?.0
+                    match &oe {
+                        Some(oe) => chain(&global, partition, &cols, lag, oe, Some(&oe_rows))?.0,
+                        None => MultiModel::single(global),
+                    }
                 }
                 Structures::Modes(found, weights) => {
                     // the refits keep every mode's structure, so the mixed model stays valid
@@ -246,19 +258,25 @@ pub fn cross_validate(
                             return Err(refit_failed());
                         }
                     }
-                    polished(&least_squares, &cols, lag, &oe, Some(&oe_rows))?.0
+                    match &oe {
+                        Some(oe) => polished(&least_squares, &cols, lag, oe, Some(&oe_rows))?.0,
+                        None => least_squares,
+                    }
                 }
             };
             let out = model.simulate(&cols, lag, Switching::Mixing, None)?;
-            Ok((from..to).map(|k| cols[0][k] - out.y[k]).collect())
+            let errors = (from..to).map(|k| cols[0][k] - out.y[k]).collect();
+            Ok((errors, model.parameters().len()))
         })
         .collect::<Result<_, MultiFitError>>()?;
-    let errors: Vec<f64> = scored.into_iter().flatten().collect();
+    let params = scored.last().map_or(0, |(_, p)| *p);
+    let errors: Vec<f64> = scored.into_iter().flat_map(|(e, _)| e).collect();
     let j = metrics::rmse(&errors);
     Ok(CvScore {
         j: if j.is_finite() { j } else { f64::INFINITY },
         e_m: metrics::max_abs(&errors),
         samples: errors.len(),
+        params,
     })
 }
 

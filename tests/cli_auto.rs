@@ -1,0 +1,136 @@
+//! `mmnarx fit --auto`: the leaderboard, the model it writes (the chosen setting's own fit), and
+//! its refusals.
+
+mod common;
+
+use common::cli::{fails_with, fails_with_all, fit, json_ok, run, tmp, write};
+
+const TANKS: &str = "tests/data/cascaded_tanks/train.csv";
+
+/// The model `--auto` writes is the one `fit` writes when given the chosen setting's flags.
+#[test]
+fn auto_writes_what_fit_writes_with_the_chosen_flags() {
+    let data = std::path::Path::new(TANKS);
+    let auto_model = tmp("auto_tanks.json");
+    let out = fit(data, &auto_model, &["--auto", "--json"]);
+    let line = json_ok(&out);
+    let board = &line["auto"];
+    assert_eq!(board["blocks"], 5);
+    let settings = board["settings"].as_array().unwrap();
+    // stage 1: 6 settings (no inputs), then greedy and output error
+    assert_eq!(settings.len(), 8);
+    assert_eq!(settings[6]["stage"], "greedy");
+    assert_eq!(settings[7]["stage"], "output error");
+    let chosen = board["chosen"].as_u64().unwrap() as usize;
+    let best = settings
+        .iter()
+        .filter_map(|s| s["cv_J"].as_f64())
+        .fold(f64::INFINITY, f64::min);
+    let chosen_j = settings[chosen]["cv_J"].as_f64().unwrap();
+    assert!(chosen_j <= best * 1.01, "{chosen_j} vs best {best}");
+
+    let flags = format!(
+        "{} {}",
+        board["range"].as_str().unwrap(),
+        board["flags"].as_str().unwrap()
+    );
+    let by_hand = tmp("auto_tanks_by_hand.json");
+    let words: Vec<&str> = flags.split_whitespace().collect();
+    assert!(fit(data, &by_hand, &words).status.success(), "{flags}");
+    assert_eq!(
+        std::fs::read(&auto_model).unwrap(),
+        std::fs::read(&by_hand).unwrap(),
+        "{flags}"
+    );
+}
+
+#[test]
+fn the_text_report_shows_every_setting_and_the_chosen_command() {
+    let out = fit(
+        std::path::Path::new(TANKS),
+        &tmp("auto_text.json"),
+        &["--auto"],
+    );
+    assert!(out.status.success());
+    let text = String::from_utf8_lossy(&out.stdout);
+    assert!(text.contains("settings search: "), "{text}");
+    assert_eq!(text.matches("← chosen").count(), 1, "{text}");
+    assert!(text.contains("chosen: mmnarx fit --n 1..4 --p 0..4 --nk 0..3 --kappa 1,1,0"));
+    assert!(text.contains("model written to"));
+}
+
+#[test]
+fn flags_that_auto_chooses_are_refused_with_it() {
+    let data = std::path::Path::new(TANKS);
+    for flag in [
+        &["--smax", "3"][..],
+        &["--intercept"],
+        &["--output-error"],
+        &["--search", "greedy"],
+        &["--validation-fraction", "0.2"],
+        &["--local", "hard"],
+    ] {
+        let mut args = vec!["--auto"];
+        args.extend_from_slice(flag);
+        let out = fit(data, &tmp("auto_conflict.json"), &args);
+        fails_with_all(&out, &["--auto", "cannot be used with", flag[0]]);
+    }
+    fails_with(
+        &fit(data, &tmp("auto_budget.json"), &["--budget", "10"]),
+        "--auto",
+    );
+}
+
+#[test]
+fn a_budget_too_small_says_how_long_the_first_setting_took() {
+    let model = tmp("auto_small_budget.json");
+    let out = fit(
+        std::path::Path::new(TANKS),
+        &model,
+        &["--auto", "--budget", "1e-9"],
+    );
+    fails_with_all(&out, &["budget of", "too small", "the first setting took"]);
+    assert!(!model.exists());
+    for bad in ["0", "-1", "nan", "inf"] {
+        let out = fit(
+            std::path::Path::new(TANKS),
+            &model,
+            &["--auto", "--budget", bad],
+        );
+        fails_with(&out, "--budget");
+    }
+}
+
+#[test]
+fn a_record_too_short_names_the_rows_it_needs() {
+    let mut text = String::from("u,y\n");
+    let mut y = 0.0;
+    for k in 0..400 {
+        let u = ((k * 7919 % 17) as f64 - 8.0) / 8.0;
+        text.push_str(&format!("{u},{y}\n"));
+        y = 0.7 * y + 0.5 * u;
+    }
+    let data = write("auto_short.csv", &text);
+    let out = fit(&data, &tmp("auto_short.json"), &["--auto"]);
+    fails_with_all(&out, &["400 rows are too few", "needs 607 rows"]);
+    // a narrower range reads back fewer rows, but 400 rows never hold 3 blocks of 200
+    let out = run(&[
+        "fit",
+        "--auto",
+        "--data",
+        data.to_str().unwrap(),
+        "--y",
+        "y",
+        "--u",
+        "u",
+        "--n",
+        "1",
+        "--p",
+        "0",
+        "--nk",
+        "1",
+        "--out",
+        tmp("auto_short2.json").to_str().unwrap(),
+    ]);
+    fails_with(&out, "needs 601 rows");
+}

@@ -1,0 +1,183 @@
+//! The settings search of `fit --auto` (`mmnarx::settings_search`): its cross-validation score
+//! against a hand computation, its choice on systems whose right setting is known, its budget and
+//! its refusals.
+
+use std::time::Duration;
+
+use mmnarx::identify::data::Dataset;
+use mmnarx::identify::search::{OrderRange, SearchKind, SearchSpec};
+use mmnarx::schedule::select::cross_validate;
+use mmnarx::schedule::spec::{LocalFit, MultiSpec};
+use mmnarx::settings_search::protocol::TooShort;
+use mmnarx::settings_search::{AutoError, AutoSpec, Outcome, Stage, run};
+
+/// A deterministic input in [-1, 1] that excites every frequency enough.
+fn input(n: usize) -> Vec<f64> {
+    (0..n)
+        .map(|k| (((k * 7919 + k / 7 * 31) % 17) as f64 - 8.0) / 8.0)
+        .collect()
+}
+
+/// Deterministic noise in [-0.5, 0.5] scaled by `a`.
+fn noise(n: usize, a: f64) -> Vec<f64> {
+    let mut s: u64 = 0x2545_f491_4f6c_dd1d;
+    (0..n)
+        .map(|_| {
+            s ^= s << 13;
+            s ^= s >> 7;
+            s ^= s << 17;
+            a * ((s >> 11) as f64 / (1u64 << 53) as f64 - 0.5)
+        })
+        .collect()
+}
+
+fn least_squares_single() -> MultiSpec {
+    MultiSpec {
+        schedule: vec![],
+        local: LocalFit::Weighted,
+        joint_nk: false,
+        search: SearchKind::Exhaustive,
+        output_error: None,
+    }
+}
+
+/// The least-squares blocked cross-validation of the ARX structure y(k) = a y(k−1) + b u(k−1)
+/// equals the hand computation: per block, the 2×2 normal equations without the rows that read
+/// the block, the free run over the whole record, the errors on the block, pooled.
+#[test]
+fn least_squares_cross_validation_matches_the_hand_computation() {
+    let n = 1000;
+    let u = input(n);
+    let w = noise(n, 0.2);
+    let mut y = vec![0.0; n];
+    for k in 1..n {
+        y[k] = 0.8 * y[k - 1] + 0.5 * u[k - 1] + w[k];
+    }
+    let data = Dataset::new(
+        "arx",
+        vec!["u".into(), "y".into()],
+        vec![u.clone(), y.clone()],
+    )
+    .unwrap();
+    let spec = SearchSpec {
+        n: OrderRange::single(1),
+        p: OrderRange::single(0),
+        nk: OrderRange::single(1),
+        smax: 1,
+        ..SearchSpec::new("y", "u")
+    };
+    let folds = 4;
+    let score = cross_validate(&data, &spec, &least_squares_single(), folds).unwrap();
+
+    let lag = 1;
+    let block = (n - lag) / folds;
+    let mut errors = Vec::new();
+    for i in 0..folds {
+        let from = lag + i * block;
+        let to = if i + 1 == folds { n } else { from + block };
+        // normal equations over rows k ≥ 1 outside [from, to + lag)
+        let (mut s11, mut s12, mut s22, mut r1, mut r2) = (0.0, 0.0, 0.0, 0.0, 0.0);
+        for k in 1..n {
+            if k >= from && k < to + lag {
+                continue;
+            }
+            let (a, b) = (y[k - 1], u[k - 1]);
+            s11 += a * a;
+            s12 += a * b;
+            s22 += b * b;
+            r1 += a * y[k];
+            r2 += b * y[k];
+        }
+        let det = s11 * s22 - s12 * s12;
+        let ta = (r1 * s22 - r2 * s12) / det;
+        let tb = (s11 * r2 - s12 * r1) / det;
+        let mut sim = vec![0.0; n];
+        sim[0] = y[0];
+        for k in 1..n {
+            sim[k] = ta * sim[k - 1] + tb * u[k - 1];
+        }
+        errors.extend((from..to).map(|k| y[k] - sim[k]));
+    }
+    let j = (errors.iter().map(|e| e * e).sum::<f64>() / errors.len() as f64).sqrt();
+    assert_eq!(score.samples, n - lag);
+    assert_eq!(score.params, 2);
+    assert!((score.j - j).abs() < 1e-9 * j, "{} vs {j}", score.j);
+}
+
+/// A noise-free polynomial NARX y(k) = 0.6 y(k−1) − 0.3 y(k−1)² + 0.5 u(k−1): the ARX settings
+/// cannot reach it, the settings with the output in the dictionary do, exactly.
+#[test]
+fn the_search_picks_a_dictionary_that_holds_the_system() {
+    let n = 1500;
+    let u: Vec<f64> = input(n).iter().map(|v| 0.5 * v).collect();
+    let mut y = vec![0.0; n];
+    for k in 1..n {
+        y[k] = 0.6 * y[k - 1] - 0.3 * y[k - 1] * y[k - 1] + 0.5 * u[k - 1];
+    }
+    let data = Dataset::new("narx", vec!["u".into(), "y".into()], vec![u, y]).unwrap();
+    let mut auto = AutoSpec::new("y", "u", false);
+    auto.base.n = OrderRange::new(1, 2).unwrap();
+    auto.base.p = OrderRange::new(0, 1).unwrap();
+    auto.base.nk = OrderRange::new(1, 2).unwrap();
+    let found = run(&data, &auto, &()).unwrap();
+    assert_eq!(found.blocks, 5);
+    // stage 1 (8 settings: intercept off/on × ARX, y with s_max 2, 3; no inputs: 6), greedy, OE
+    assert_eq!(found.entries.len(), 8);
+    assert_eq!(found.entries[6].stage, Stage::Greedy);
+    assert_eq!(found.entries[7].stage, Stage::OutputError);
+    let j = |i: usize| match &found.entries[i].outcome {
+        Outcome::Scored(s) => s.j,
+        _ => f64::INFINITY,
+    };
+    assert!(j(0) > 1e-3, "ARX cannot fit the square: J_cv {}", j(0));
+    assert!(
+        j(1) < 1e-9,
+        "y with s_max 2 holds the system: J_cv {}",
+        j(1)
+    );
+    let chosen = found.setting().unwrap();
+    assert!(chosen.spec.inputs.contains(&"y".to_string()));
+    assert!(j(found.chosen) < 1e-9);
+}
+
+#[test]
+fn a_budget_spent_before_the_first_setting_is_scored_is_an_error_naming_the_time() {
+    let n = 1200;
+    let u = input(n);
+    let mut y = vec![0.0; n];
+    for k in 1..n {
+        y[k] = 0.5 * y[k - 1] + u[k - 1];
+    }
+    let data = Dataset::new("arx", vec!["u".into(), "y".into()], vec![u, y]).unwrap();
+    let mut auto = AutoSpec::new("y", "u", false);
+    auto.budget = Duration::from_nanos(1);
+    let err = run(&data, &auto, &()).unwrap_err();
+    let AutoError::Budget { budget, needed } = err else {
+        panic!("{err}");
+    };
+    assert!(budget < 1e-6 && needed > budget);
+    assert!(err_text(&data, &auto).contains("too small"));
+}
+
+fn err_text(data: &Dataset, auto: &AutoSpec) -> String {
+    run(data, auto, &()).unwrap_err().to_string()
+}
+
+#[test]
+fn a_record_too_short_for_three_blocks_is_refused_with_the_rows_it_needs() {
+    let n = 500;
+    let data = Dataset::new(
+        "short",
+        vec!["u".into(), "y".into()],
+        vec![input(n), noise(n, 1.0)],
+    )
+    .unwrap();
+    let auto = AutoSpec::new("y", "u", false);
+    // the widest candidate reads back max(n, p + nk) = max(4, 4 + 3) = 7 rows
+    match run(&data, &auto, &()).unwrap_err() {
+        AutoError::TooShort(TooShort { rows, lag, needed }) => {
+            assert_eq!((rows, lag, needed), (500, 7, 607));
+        }
+        other => panic!("{other}"),
+    }
+}
