@@ -12,8 +12,9 @@
 //! | multiple, per-mode searches, rolling-origin choice | least squares | 0.5905 V |
 //! | single NARX, greedy s_max 6 | output error | 0.3952 V |
 //! | multiple, chosen on the tail: zones {6}, buffer 0.5, μ 0.1 | output error, shrunk | 0.3970 V |
-//! | multiple, chosen by 4-block cross-validation: zones {9}, buffer 0.5, μ 0.001 | output error, shrunk | 0.3524 V |
-//! | multiple, split:{2,3,4} boundaries, chosen by 4-block cross-validation: split:2 (6.06 V), buffer 1, μ 0.01 | output error, shrunk | 0.3970 V |
+//!
+//! The multiple model chosen by the one declared protocol, `fit --auto --schedule y`
+//! (docs/auto.md), is in tests/auto_datasets.rs: there the single model wins.
 //!
 //! Published polynomial NARX: 0.413 V.
 
@@ -311,87 +312,4 @@ fn output_error_models_chosen_on_the_validation_tail() {
     assert!((j - 1.0893).abs() < 1e-3, "validation J {j}");
     assert!((multi_rmse - 0.3970).abs() < 1e-3, "multiple {multi_rmse}");
     assert!(multi_rmse < 0.413 && single_rmse < 0.413);
-}
-
-/// The same grid with zones, buffer and μ chosen by blocked cross-validation of the free run
-/// (`select::cross_validate`, 4 blocks of the training record, each held out once): it
-/// prefers the multiple models to the single one and chooses an overflow mode y ≥ 9 V, which
-/// tests well below the single model. Other block counts choose other settings: 5 blocks
-/// {5, 8}, buffer 1, μ 0.001 (0.3766 V) also beats the single model; 3, 6, 8 and 10 blocks
-/// choose settings that test 0.4039–0.4052 V, and the tail one that tests 0.3970 V (measured with
-/// the converged output-error fits; see the issue-3 notes).
-#[test]
-fn output_error_multiple_model_chosen_by_blocked_cross_validation() {
-    use mmnarx::schedule::select::cross_validate;
-    let train = load("train.csv");
-    let (spec, single, grid) = output_error_grid();
-    let cv = |multi: &MultiSpec| cross_validate(&train, &spec, multi, 4).unwrap().j;
-    let single_cv = cv(&single);
-    let (j, _, multi) = choose(
-        grid.into_iter().map(|m| (spec.clone(), m)).collect(),
-        |_, m| Some(cv(m)),
-    );
-    assert_eq!(setting(&multi), (vec![9.0], 0.5, 0.001));
-    assert!(
-        j < single_cv,
-        "cross-validation prefers the multiple model: {j} vs {single_cv}"
-    );
-    let fitted = fit_multi(&train, &spec, &multi, Validation::Fraction(0.3), &()).unwrap();
-    let multi_rmse = multi_test_rmse(&fitted.model);
-    // pinned: 0.3524 V (J_cv 0.8471 against the single model's 0.9255 V; single test 0.3952 V)
-    assert!((multi_rmse - 0.3524).abs() < 1e-3, "multiple {multi_rmse}");
-    assert!(multi_rmse < 0.3952);
-}
-
-/// Boundaries placed by the data instead of by hand (`Zones::Split`, `schedule::split`: each at
-/// the 5 %-quantile candidate that lowers the fitted model's free-run error over the fitting
-/// rows most), the number of modes, buffer and μ chosen by 4-block cross-validation as above:
-/// grid split:{2, 3, 4} × buffer {0.5, 1} × μ {0.001, 0.01, 0.1}. Cross-validation again prefers
-/// a multiple model to the single one, but the one it chooses (one boundary, at 6.06 V) does
-/// **not** test below the single model: a miss of the issue's requirement, stated. (15 of the
-/// 18 settings do test below it, 0.374–0.395 V; the split search puts most boundaries at
-/// 7.3–9.4 V, toward the overflow, where k-means cuts at 4.93 and 7.61 V.)
-#[test]
-fn output_error_split_boundaries_chosen_by_blocked_cross_validation() {
-    use mmnarx::schedule::select::cross_validate;
-    use mmnarx::schedule::spec::OutputError;
-    let train = load("train.csv");
-    let (spec, single, _) = output_error_grid();
-    let mut grid = Vec::new();
-    for modes in 2..=4 {
-        for buffer in [0.5, 1.0] {
-            for shrink in [0.001, 0.01, 0.1] {
-                let schedule = vec![ScheduleSpec {
-                    column: "y".into(),
-                    zones: Zones::Split(modes),
-                    buffer: Some(buffer),
-                }];
-                let oe = single.output_error.map(|oe| OutputError { shrink, ..oe });
-                grid.push(MultiSpec {
-                    schedule,
-                    output_error: oe,
-                    ..single.clone()
-                });
-            }
-        }
-    }
-    let cv = |multi: &MultiSpec| cross_validate(&train, &spec, multi, 4).unwrap().j;
-    let single_cv = cv(&single);
-    let (j, _, multi) = choose(
-        grid.into_iter().map(|m| (spec.clone(), m)).collect(),
-        |_, m| Some(cv(m)),
-    );
-    let s = &multi.schedule[0];
-    assert_eq!((&s.zones, s.buffer), (&Zones::Split(2), Some(1.0)));
-    assert_eq!(multi.output_error.map(|oe| oe.shrink), Some(0.01));
-    let fitted = fit_multi(&train, &spec, &multi, Validation::Fraction(0.3), &()).unwrap();
-    let z = &fitted.boundaries[0];
-    assert!(z.len() == 1 && (z[0] - 6.058).abs() < 1e-3, "{z:?}");
-    let multi_rmse = multi_test_rmse(&fitted.model);
-    // pinned: 0.3970 V (J_cv 0.9038 against the single model's 0.9255 V; single test 0.3952 V)
-    assert!(
-        (j - 0.9038).abs() < 1e-3 && j < single_cv,
-        "J_cv {j} vs {single_cv}"
-    );
-    assert!((multi_rmse - 0.3970).abs() < 1e-3, "multiple {multi_rmse}");
 }

@@ -1,0 +1,113 @@
+//! `mmnarx fit --auto` on the measured records shipped with the repository, exactly as a user
+//! runs it: only the training record and the columns given, the settings chosen by the protocol
+//! of docs/auto.md, then `mmnarx simulate` on the test record (read after the protocol was
+//! fixed, once). Free-run test RMSE, the first `W` rows (the official initialisation window)
+//! the initial condition, against the bench's least-squares pick (bench/RESULTS.md, every
+//! setting chosen on the training tail):
+//!
+//! | record | `--auto` | bench, least squares | |
+//! | --- | ---: | ---: | --- |
+//! | Cascaded Tanks (W = 50) | 0.6350 V | 0.5637 V | 13 % worse |
+//! | Cascaded Tanks, `--schedule y` | 0.6350 V (the single model wins) | 0.5908 V (multiple) | |
+//! | Silverbox, multisine (W = 50) | 0.2797 mV | 0.3675 mV | 24 % better |
+//! | Wiener–Hammerstein (W = 50) | 37.81 mV | 22.47 mV | 68 % worse |
+//! | EMPS (W = 20) | 2.847 mm | 5.932 mm | 52 % better |
+//! | throttle valve, record 1 → record 3 | 0.7564 | — | |
+//!
+//! Each figure is pinned to 1 %, so that a change of the protocol or of the fits shows here.
+
+mod common;
+
+use std::path::Path;
+
+use common::cli::{json_ok, run, tmp};
+
+/// `fit --auto` on `train` (`extra` flags added), then the free-run RMSE on `test` after
+/// `skip` rows, in the record's unit.
+fn auto_test_rmse(name: &str, train: &str, test: &str, skip: usize, extra: &[&str]) -> f64 {
+    let model = tmp(&format!("{name}.json"));
+    let m = model.to_str().unwrap();
+    let mut args = vec!["fit", "--auto", "--data", train, "--y", "y", "--u", "u"];
+    args.extend_from_slice(extra);
+    args.extend_from_slice(&["--out", m, "--json"]);
+    json_ok(&run(&args));
+    let skip = skip.to_string();
+    let sim = json_ok(&run(&[
+        "simulate", "--model", m, "--data", test, "--skip", &skip, "--json",
+    ]));
+    sim["rmse"].as_f64().unwrap()
+}
+
+/// `value` within 1 % of `pinned`.
+fn pinned(value: f64, pinned: f64) {
+    assert!(
+        (value - pinned).abs() <= 0.01 * pinned,
+        "{value} is no longer {pinned}"
+    );
+}
+
+const TANKS: &str = "tests/data/cascaded_tanks";
+const BENCH: &str = "bench/data";
+
+fn path(dir: &str, file: &str) -> String {
+    Path::new(dir).join(file).to_str().unwrap().to_owned()
+}
+
+#[test]
+fn cascaded_tanks() {
+    let (train, test) = (path(TANKS, "train.csv"), path(TANKS, "test.csv"));
+    let single = auto_test_rmse("tanks", &train, &test, 50, &[]);
+    pinned(single, 0.635017);
+    // with the output as schedule the protocol keeps the single model: the same file
+    let multi = auto_test_rmse("tanks_multi", &train, &test, 50, &["--schedule", "y"]);
+    assert_eq!(multi, single);
+}
+
+#[test]
+fn silverbox() {
+    let rmse = auto_test_rmse(
+        "silverbox",
+        &path(BENCH, "silverbox/train.csv.gz"),
+        &path(BENCH, "silverbox/test_multisine.csv.gz"),
+        50,
+        &[],
+    );
+    pinned(rmse, 0.000279726);
+    // the bench's least-squares pick tests at 0.3675 mV
+    assert!(rmse <= 1.05 * 0.0003675);
+}
+
+#[test]
+fn wiener_hammerstein() {
+    let rmse = auto_test_rmse(
+        "wh",
+        &path(BENCH, "wiener_hammerstein/train.csv.gz"),
+        &path(BENCH, "wiener_hammerstein/test.csv.gz"),
+        50,
+        &[],
+    );
+    pinned(rmse, 0.0378077);
+}
+
+#[test]
+fn throttle_valve() {
+    let dir = "tests/data/throttle_valve";
+    let (train, test) = (path(dir, "record1.csv"), path(dir, "record3.csv"));
+    pinned(auto_test_rmse("throttle", &train, &test, 10, &[]), 0.756379);
+    let multi = auto_test_rmse("throttle_multi", &train, &test, 10, &["--schedule", "y"]);
+    pinned(multi, 0.756079);
+}
+
+#[test]
+fn emps() {
+    let rmse = auto_test_rmse(
+        "emps",
+        &path(BENCH, "emps/train.csv.gz"),
+        &path(BENCH, "emps/test.csv.gz"),
+        20,
+        &[],
+    );
+    pinned(rmse, 0.00284745);
+    // the bench's least-squares pick tests at 5.932 mm
+    assert!(rmse <= 1.05 * 0.005932);
+}
