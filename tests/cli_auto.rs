@@ -3,7 +3,7 @@
 
 mod common;
 
-use common::cli::{fails_with, fails_with_all, fit, json_ok, run, tmp, write};
+use common::cli::{fails_with, fails_with_all, fit, json_ok, tmp, write};
 
 const TANKS: &str = "tests/data/cascaded_tanks/train.csv";
 
@@ -114,23 +114,10 @@ fn a_record_too_short_names_the_rows_it_needs() {
     let out = fit(&data, &tmp("auto_short.json"), &["--auto"]);
     fails_with_all(&out, &["400 rows are too few", "needs 607 rows"]);
     // a narrower range reads back fewer rows, but 400 rows never hold 3 blocks of 200
-    let out = run(&[
-        "fit",
-        "--auto",
-        "--data",
-        data.to_str().unwrap(),
-        "--y",
-        "y",
-        "--u",
-        "u",
-        "--n",
-        "1",
-        "--p",
-        "0",
-        "--nk",
-        "1",
-        "--out",
-        tmp("auto_short2.json").to_str().unwrap(),
-    ]);
+    let out = fit(
+        &data,
+        &tmp("auto_short2.json"),
+        &["--auto", "--n", "1", "--p", "0", "--nk", "1"],
+    );
     fails_with(&out, "needs 601 rows");
 }
