@@ -14,6 +14,16 @@
 //! | EMPS (W = 20) | 2.847 mm | 5.932 mm | 52 % better |
 //! | throttle valve, record 1 → record 3 | 0.7564 | — | |
 //!
+//!
+//! Records the project had never read before the protocol was fixed (DaISy; the first 70 % for
+//! training, the rest for test, `W = 10`), against `mmnarx fit` with its defaults:
+//!
+//! | record | `--auto` | plain `fit` |
+//! | --- | ---: | ---: |
+//! | heat exchanger | 0.3519 °C | 7.589 °C |
+//! | flexible robot arm | 0.01472 | 0.08915 |
+//! | ball and beam (open-loop unstable) | refused: no setting has a stable free run | 0.1133 (NRMSE 1.87) |
+//!
 //! Each figure is pinned to 1 %, so that a change of the protocol or of the fits shows here.
 
 mod common;
@@ -110,4 +120,36 @@ fn emps() {
     pinned(rmse, 0.00284745);
     // the bench's least-squares pick tests at 5.932 mm
     assert!(rmse <= 1.05 * 0.005932);
+}
+
+#[test]
+fn records_never_read_before_the_protocol_was_fixed() {
+    let rmse = |name: &str| {
+        let dir = format!("tests/data/{name}");
+        auto_test_rmse(
+            name,
+            &path(&dir, "train.csv"),
+            &path(&dir, "test.csv"),
+            10,
+            &[],
+        )
+    };
+    pinned(rmse("heat_exchanger"), 0.351942);
+    pinned(rmse("robot_arm"), 0.0147198);
+    // an open-loop unstable plant: every setting fails a fold or diverges, and --auto says so
+    let model = tmp("ball_and_beam.json");
+    let out = run(&[
+        "fit",
+        "--auto",
+        "--data",
+        "tests/data/ball_and_beam/train.csv",
+        "--y",
+        "y",
+        "--u",
+        "u",
+        "--out",
+        model.to_str().unwrap(),
+    ]);
+    common::cli::fails_with(&out, "no setting could be scored");
+    assert!(!model.exists());
 }
