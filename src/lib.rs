@@ -15,6 +15,32 @@
 //! * [`plants`] and [`closed_loop`]: plant models (an engine air-to-fuel-ratio model first), the
 //!   closed-loop runner and the index J_u (19).
 //!
+//! * [`settings_search`]: the settings of a fit chosen by blocked cross-validation of the free
+//!   run (`mmnarx fit --auto`).
+//!
+//! ## Quick start
+//!
+//! A record, a structure search on its last 30 %, the winner simulated free-run from the inputs:
+//!
+//! ```
+//! use mmnarx::identify::data::Dataset;
+//! use mmnarx::identify::search::{search, SearchSpec, Validation};
+//! // y(k) = 0.7 y(k−1) + 0.5 u(k−1)
+//! let u: Vec<f64> = (0..500).map(|k| ((k * 7919 % 17) as f64 - 8.0) / 8.0).collect();
+//! let mut y = vec![0.0; 500];
+//! for k in 1..500 { y[k] = 0.7 * y[k - 1] + 0.5 * u[k - 1]; }
+//! let data = Dataset::new("log", vec!["u".into(), "y".into()], vec![u, y])?;
+//! let model = search(&data, &SearchSpec::new("y", "u"), Validation::Fraction(0.3), &())?.model;
+//! assert_eq!((model.structure.n, model.structure.nk), (1, 1));
+//! let simulated = model.simulate(&model.columns(&data)?, 1);
+//! assert!((simulated[499] - data.column("y")?[499]).abs() < 1e-9);
+//! # Ok::<(), Box<dyn std::error::Error>>(())
+//! ```
+//!
+//! The crate's `examples/` go further, each in about 40 lines run by `cargo test`: `fit` (the
+//! settings search on Cascaded Tanks, a model file written), `simulate` (validation on a test
+//! record) and `control` (the built-in engine identified, tuned and regulated).
+//!
 //! Lower stages never import higher ones. The library never prints: it returns values and typed
 //! errors, and the `mmnarx` binary formats them.
 

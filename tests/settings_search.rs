@@ -181,3 +181,37 @@ fn a_record_too_short_for_three_blocks_is_refused_with_the_rows_it_needs() {
         other => panic!("{other}"),
     }
 }
+
+/// The least-squares single setting through `fit_multi` is the structure search's own model.
+#[test]
+fn a_single_least_squares_setting_fits_as_the_search_does() {
+    use mmnarx::identify::search::{Validation, search};
+    use mmnarx::schedule::local_fit::fit_multi;
+    let n = 800;
+    let u = input(n);
+    let w = noise(n, 0.1);
+    let mut y = vec![0.0; n];
+    for k in 1..n {
+        y[k] = 0.6 * y[k - 1] + 0.4 * u[k - 1] + w[k];
+    }
+    let data = Dataset::new("arx", vec!["u".into(), "y".into()], vec![u, y]).unwrap();
+    let spec = SearchSpec::new("y", "u");
+    let found = search(&data, &spec, Validation::Fraction(0.3), &()).unwrap();
+    let multi = fit_multi(
+        &data,
+        &spec,
+        &least_squares_single(),
+        Validation::Fraction(0.3),
+        &(),
+    )
+    .unwrap();
+    let model = &multi.model.modes()[0];
+    assert_eq!(model.theta, found.model.theta);
+    assert_eq!(model.structure, found.model.structure);
+    assert_eq!(
+        (multi.j, multi.e_m),
+        (found.model.indices.j, found.model.indices.e_m)
+    );
+    assert_eq!(multi.modes[0].leaderboard.len(), found.leaderboard.len());
+    assert!(multi.refitted && multi.boundaries.is_empty());
+}

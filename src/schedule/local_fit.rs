@@ -35,7 +35,7 @@ use super::split;
 use crate::identify::data::Dataset;
 use crate::identify::metrics;
 use crate::identify::search::{
-    Problem, SearchKind, SearchSpec, Split, Validation, WeightedFit, Weighting,
+    self, Problem, SearchKind, SearchSpec, Split, Validation, WeightedFit, Weighting,
 };
 use crate::progress::Progress;
 
@@ -45,8 +45,9 @@ use crate::progress::Progress;
 /// refitted on the whole record as [`search::search`](crate::identify::search::search) does:
 /// from the mode's Gram matrix of those rows, refined against the data. With
 /// [`MultiSpec::output_error`] the parameters are then re-estimated on the free-run error
-/// ([`output_error`]). `progress` ticks once per finished candidate of any mode (per
-/// finished order triple with the greedy search, [`Problem::orders`]).
+/// ([`output_error`]). Without a schedule and output error it is the single model's search.
+/// `progress` ticks once per finished candidate of any mode (per finished order triple with the
+/// greedy search, [`Problem::orders`]).
 ///
 /// ```
 /// use mmnarx::identify::data::Dataset;
@@ -85,7 +86,8 @@ pub fn fit_multi(
 /// The fit `placed` asks for: the output-error fit from the global model
 /// ([`output_error::fit`]; also from the modes when there is no schedule), else the per-mode
 /// least squares ([`least_squares`], from the modes polished on the free-run error with
-/// [`Start::Modes`]). `spec` carries the scheduling columns ([`with_schedule_signals`]).
+/// [`Start::Modes`]), and without a schedule the single model's search ([`single`]). `spec`
+/// carries the scheduling columns ([`with_schedule_signals`]).
 pub(crate) fn dispatch(
     data: &Dataset,
     spec: &SearchSpec,
@@ -93,12 +95,51 @@ pub(crate) fn dispatch(
     validation: Validation<'_>,
     progress: &dyn Progress,
 ) -> Result<MultiResult, MultiFitError> {
+    if placed.axes.is_empty() && placed.output_error.is_none() {
+        return single(data, spec, placed.search, validation, progress);
+    }
     match placed.output_error {
         Some(oe) if oe.start != Start::Modes || placed.axes.is_empty() => {
             output_error::fit(data, spec, placed, (&oe, None), validation, progress)
         }
         _ => least_squares(data, spec, placed, validation, progress),
     }
+}
+
+/// The least-squares single model: the structure search of `kind` ([`search::search`] or
+/// [`search::greedy_search`], the winner refitted as `spec` says), as a one-mode result whose
+/// validation indices are the winner's.
+fn single(
+    data: &Dataset,
+    spec: &SearchSpec,
+    kind: SearchKind,
+    validation: Validation<'_>,
+    progress: &dyn Progress,
+) -> Result<MultiResult, MultiFitError> {
+    let found = match kind {
+        SearchKind::Exhaustive => search::search(data, spec, validation, progress)?,
+        SearchKind::Greedy(g) => search::greedy_search(data, spec, validation, g, progress)?,
+    };
+    let problem = Problem::new(spec)?;
+    let cols = problem.columns(data)?;
+    let params = found.model.theta.len();
+    let fit_rows = Split::new(&problem, &cols, validation, params)?.fit_rows;
+    let ix = found.model.indices;
+    Ok(MultiResult {
+        model: MultiModel::single(found.model),
+        modes: vec![ModeReport {
+            description: "all rows".into(),
+            samples: fit_rows.len() as f64,
+            leaderboard: found.leaderboard,
+        }],
+        boundaries: Vec::new(),
+        buffers: Vec::new(),
+        j: ix.j,
+        e_m: ix.e_m,
+        samples: ix.samples,
+        refitted: found.refitted,
+        rejected: None,
+    })
 }
 
 /// `multi` with every split axis given the boundaries of the boundary search ([`split::place`]),
