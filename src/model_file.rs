@@ -63,6 +63,15 @@ impl ModelBody {
         }
     }
 
+    /// The body for a fitted [`MultiModel`]: multiple with a partition, else single (the one
+    /// mode a fit without a schedule returns).
+    pub fn from_multi(model: MultiModel) -> Self {
+        match model.partition() {
+            Some(_) => ModelBody::multiple(model),
+            None => ModelBody::single(model.modes()[0].clone()),
+        }
+    }
+
     /// The model as a [`MultiModel`] (a single model becomes [`MultiModel::single`]).
     pub fn into_multi(self) -> MultiModel {
         match self {
@@ -130,6 +139,35 @@ pub fn save(path: &Path, body: &ModelBody) -> Result<(), IdentifyError> {
         path: path.to_path_buf(),
         message,
     };
+    let text = to_text(body).map_err(|e| match e {
+        IdentifyError::ModelFile { message, .. } => err(message),
+        other => other,
+    })?;
+    crate::output_file::write(path, |out| out.write_all(text.as_bytes()))
+        .map_err(|e| err(format!("cannot write: {e}")))
+}
+
+/// The text of the model file [`save`] writes: the envelope and `body` as pretty JSON, with a
+/// final newline. Errors carry an empty path.
+///
+/// ```
+/// # use mmnarx::identify::{data::Dataset, search::{search, SearchSpec, Validation}};
+/// use mmnarx::model_file::{parse, to_text, ModelBody};
+/// # let u: Vec<f64> = (0..200).map(|k| ((k * 31 % 7) as f64) - 3.0).collect();
+/// # let mut y = vec![0.0; 200];
+/// # for k in 1..200 { y[k] = 0.3 * y[k - 1] + u[k - 1]; }
+/// # let data = Dataset::new("doc", vec!["u".into(), "y".into()], vec![u, y])?;
+/// # let model = search(&data, &SearchSpec::new("y", "u"), Validation::Fraction(0.3), &())?.model;
+/// let text = to_text(&ModelBody::single(model.clone()))?;
+/// assert!(text.starts_with('{') && text.ends_with("}\n"));
+/// assert_eq!(parse(&text)?, ModelBody::single(model));
+/// # Ok::<(), Box<dyn std::error::Error>>(())
+/// ```
+pub fn to_text(body: &ModelBody) -> Result<String, IdentifyError> {
+    let err = |message: String| IdentifyError::ModelFile {
+        path: Default::default(),
+        message,
+    };
     let value = serde_json::to_value(body).map_err(|e| err(format!("cannot encode: {e}")))?;
     let envelope = Envelope {
         format: FORMAT.into(),
@@ -137,13 +175,10 @@ pub fn save(path: &Path, body: &ModelBody) -> Result<(), IdentifyError> {
         tool_version: env!("CARGO_PKG_VERSION").into(),
         body: value,
     };
-    let text =
+    let mut text =
         serde_json::to_string_pretty(&envelope).map_err(|e| err(format!("cannot encode: {e}")))?;
-    crate::output_file::write(path, |out| {
-        out.write_all(text.as_bytes())?;
-        out.write_all(b"\n")
-    })
-    .map_err(|e| err(format!("cannot write: {e}")))
+    text.push('\n');
+    Ok(text)
 }
 
 /// Reads and validates a model file. A missing file, text that is not a model file, an unknown

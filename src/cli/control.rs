@@ -125,19 +125,7 @@ pub fn settings(args: &ControlArgs, bounds: Bounds, tuning: &Tuning) -> anyhow::
         SwitchingArg::Mixing => Weighting::Mixing,
         SwitchingArg::Hierarchical => Weighting::Hierarchical,
     };
-    let law = match weighting {
-        Weighting::Hierarchical => tuning.hierarchical.as_ref().ok_or_else(|| {
-            anyhow::anyhow!(
-                "the tuning has no hierarchical setting: {}",
-                tuning
-                    .unstable
-                    .first()
-                    .map_or("the model has one mode", String::as_str)
-            )
-        })?,
-        Weighting::Mixing => &tuning.mixing,
-    };
-    let mut s = law.settings(bounds, weighting, tuning.pi.fallback());
+    let mut s = tuning.settings(bounds, weighting)?;
     if let Some(p) = &args.poles {
         s.poles = parse_list(p, "--poles")?;
         s.disturbance_filter = None;

@@ -303,17 +303,9 @@ impl FitArgs {
             .zip(&self.zones)
             .zip(buffers)
             .map(|((column, z), buffer)| {
-                let modes = |k: &str, kind: &str| {
-                    k.trim().parse().map_err(|_| {
-                        anyhow::anyhow!("--zones {z}: {kind}:K takes a whole number of zones K ≥ 2")
-                    })
-                };
-                let zones = if let Some(k) = z.strip_prefix("auto:") {
-                    Zones::Auto(modes(k, "auto")?)
-                } else if let Some(k) = z.strip_prefix("split:") {
-                    Zones::Split(modes(k, "split")?)
-                } else {
-                    Zones::Given(parse_list(z, "--zones")?)
+                let zones = match Zones::parse_placed(z) {
+                    Some(placed) => placed.map_err(|e| anyhow::anyhow!("--zones {e}"))?,
+                    None => Zones::Given(parse_list(z, "--zones")?),
                 };
                 Ok(ScheduleSpec {
                     column: column.clone(),
@@ -535,10 +527,7 @@ fn run_multi(
         None => None,
     };
     let seconds = start.elapsed().as_secs_f64();
-    let body = match result.model.partition() {
-        Some(_) => ModelBody::multiple(result.model.clone()),
-        None => ModelBody::single(result.model.modes()[0].clone()),
-    };
+    let body = ModelBody::from_multi(result.model.clone());
     model_file::save(&args.out, &body)?;
     let modes: Vec<serde_json::Value> = result
         .model

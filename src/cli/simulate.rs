@@ -2,11 +2,10 @@
 
 use std::path::PathBuf;
 
-use anyhow::Context;
 use clap::{Args, ValueEnum};
 use serde_json::json;
 
-use mmnarx::compare::Fit;
+use mmnarx::compare::{CompareError, Fit, Scored, score};
 use mmnarx::identify::data::Dataset;
 use mmnarx::identify::model::{ErrorKind, LocalModel};
 use mmnarx::json_float::value as num;
@@ -118,25 +117,24 @@ pub fn run(args: SimArgs, kind: ErrorKind) -> anyhow::Result<()> {
     let names: Vec<&str> = model.signals.iter().map(|s| s.name.as_str()).collect();
     let data = Dataset::load_with_delayed(&args.data, &names)?;
     let columns = model.columns(&data)?;
-    let start = args.skip.max(multi.max_lag());
-    anyhow::ensure!(
-        start < data.len(),
-        "{}: {} rows, but the first {start} are the initial condition (the largest lag is {}): nothing left to score",
-        args.data.display(),
-        data.len(),
-        multi.max_lag()
-    );
+    let scored = score(&multi, &columns, args.skip, kind, switching, adapt);
+    if let Err(e @ CompareError::NothingToScore { .. }) = &scored {
+        anyhow::bail!("{}: {e}", args.data.display());
+    }
     for w in range_warnings(model, &columns) {
         tell!("{w}");
     }
-    let mixed = match kind {
-        ErrorKind::Simulation => multi.simulate(&columns, start, switching, adapt),
-        ErrorKind::Prediction => multi.predict(&columns, switching, adapt),
-    }
-    .with_context(|| args.data.display().to_string())?;
-    let y_model = &mixed.y;
-    if let Some(row) = y_model.iter().position(|v| !v.is_finite()) {
-        anyhow::bail!(
+    let Scored {
+        start,
+        output: mixed,
+        fit: Fit {
+            rmse,
+            max_abs_error: max_abs,
+            nrmse,
+            ..
+        },
+    } = scored.map_err(|e| match e {
+        CompareError::Diverged { row, .. } => anyhow::anyhow!(
             "{}: the model output is not finite from line {} on (row {row}): the {} diverged; the model is unstable on this data (outside its training range?)",
             args.data.display(),
             row + 2,
@@ -144,15 +142,11 @@ pub fn run(args: SimArgs, kind: ErrorKind) -> anyhow::Result<()> {
                 ErrorKind::Simulation => "free-run simulation",
                 ErrorKind::Prediction => "prediction",
             }
-        );
-    }
+        ),
+        e => anyhow::Error::new(e).context(args.data.display().to_string()),
+    })?;
+    let y_model = &mixed.y;
     let y = columns[0];
-    let Fit {
-        rmse,
-        max_abs_error: max_abs,
-        nrmse,
-        ..
-    } = Fit::of(&y[start..], &y_model[start..]);
     let samples = y.len() - start;
     if let Some(out) = &args.out {
         let mut names = vec!["y".to_owned(), "y_sim".to_owned()];

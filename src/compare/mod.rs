@@ -10,7 +10,8 @@ use serde::Serialize;
 use thiserror::Error;
 
 use crate::identify::metrics;
-use crate::schedule::mixing::{MixingError, MultiModel, Switching};
+use crate::identify::model::ErrorKind;
+use crate::schedule::mixing::{Adapt, Mixed, MixingError, MultiModel, Switching};
 
 /// Why a comparison could not be made.
 #[derive(Debug, Clone, PartialEq, Error)]
@@ -38,6 +39,18 @@ pub enum CompareError {
         what: &'static str,
         /// First non-finite row (0-based data row).
         row: usize,
+    },
+    /// No row is left after the initial condition.
+    #[error(
+        "{rows} rows, but the first {start} are the initial condition (the largest lag is {lag}): nothing left to score"
+    )]
+    NothingToScore {
+        /// Rows of the record.
+        rows: usize,
+        /// First scored row.
+        start: usize,
+        /// The model's largest lag.
+        lag: usize,
     },
     /// The model and the columns do not fit together.
     #[error(transparent)]
@@ -84,6 +97,74 @@ impl Fit {
             fit_percent: 100.0 * (1.0 - nrmse),
         }
     }
+}
+
+/// A model's output on a record and its fit on the scored rows ([`score`]).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Scored {
+    /// First scored row, `max(skip, largest lag)`.
+    pub start: usize,
+    /// The model's output (rows before `start` copy the measured output) and its weights.
+    pub output: Mixed,
+    /// The indices on rows `start..` (J = RMSE and e_m = max |e| of (5), NRMSE).
+    pub fit: Fit,
+}
+
+/// The free-run simulation ([`ErrorKind::Simulation`], [`MultiModel::simulate`]) or the one-step
+/// prediction ([`MultiModel::predict`]) of `model` on `columns` (the model's signal columns),
+/// scored from row `max(skip, largest lag)` on against the measured output `columns[0]`. An
+/// output that stops being finite is [`CompareError::Diverged`] at its first such row.
+///
+/// ```
+/// use mmnarx::compare::score;
+/// use mmnarx::identify::model::ErrorKind;
+/// use mmnarx::schedule::mixing::{MultiModel, Switching};
+/// # use mmnarx::identify::model::{LocalModel, Range};
+/// # use mmnarx::identify::regressors::{dictionary, Role, Signal, Structure};
+/// # let model = LocalModel {
+/// #     signals: vec![Signal { name: "y".into(), role: Role::Output },
+/// #                   Signal { name: "u".into(), role: Role::Control }],
+/// #     dictionary: dictionary(&[1], 1),
+/// #     structure: Structure { n: 1, p: 0, nk: 1, l: 1, intercept: false },
+/// #     theta: vec![0.5, 1.0], indices: Default::default(),
+/// #     ranges: vec![Range { min: -9.0, max: 9.0 }; 2] };
+/// // y(k) = 0.5 y(k−1) + u(k−1) from row 2 on; the record's y(3) is 1 above the model's
+/// let (y, u) = ([0.0, 1.0, 1.5, 1.75], [2.0, 1.0, 0.0, 0.0]);
+/// let s = score(&MultiModel::single(model), &[&y, &u], 2, ErrorKind::Simulation,
+///               Switching::Mixing, None)?;
+/// assert_eq!((s.start, s.output.y.as_slice()), (2, [0.0, 1.0, 1.5, 0.75].as_slice()));
+/// assert_eq!((s.fit.rmse, s.fit.max_abs_error), (0.5f64.sqrt(), 1.0));
+/// # Ok::<(), mmnarx::compare::CompareError>(())
+/// ```
+pub fn score(
+    model: &MultiModel,
+    columns: &[&[f64]],
+    skip: usize,
+    kind: ErrorKind,
+    switching: Switching,
+    adapt: Option<Adapt>,
+) -> Result<Scored, CompareError> {
+    let rows = columns.first().map_or(0, |c| c.len());
+    let lag = model.max_lag();
+    let start = skip.max(lag);
+    if start >= rows {
+        return Err(CompareError::NothingToScore { rows, start, lag });
+    }
+    let (output, what) = match kind {
+        ErrorKind::Simulation => (
+            model.simulate(columns, start, switching, adapt)?,
+            "free run",
+        ),
+        ErrorKind::Prediction => (
+            model.predict(columns, switching, adapt)?,
+            "one-step prediction",
+        ),
+    };
+    if let Some(row) = output.y.iter().position(|v| !v.is_finite()) {
+        return Err(CompareError::Diverged { what, row });
+    }
+    let fit = Fit::of(&columns[0][start..], &output.y[start..]);
+    Ok(Scored { start, output, fit })
 }
 
 /// The cross-correlation of the one-step residuals with one input.

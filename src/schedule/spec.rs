@@ -24,6 +24,43 @@ pub enum Zones {
     Split(usize),
 }
 
+impl Zones {
+    /// `auto:K` as [`Zones::Auto`] and `split:K` as [`Zones::Split`]; `None` for any other text
+    /// (a list of boundaries, for the caller to read).
+    ///
+    /// ```
+    /// use mmnarx::schedule::spec::Zones;
+    /// assert_eq!(Zones::parse_placed("auto:5"), Some(Ok(Zones::Auto(5))));
+    /// assert_eq!(Zones::parse_placed("split: 3"), Some(Ok(Zones::Split(3))));
+    /// assert!(matches!(Zones::parse_placed("auto:x"), Some(Err(_))));
+    /// assert_eq!(Zones::parse_placed("25,50"), None);
+    /// ```
+    pub fn parse_placed(text: &str) -> Option<Result<Zones, ZonesError>> {
+        let (kind, count, make): (_, _, fn(usize) -> Zones) =
+            if let Some(k) = text.strip_prefix("auto:") {
+                ("auto", k, Zones::Auto)
+            } else if let Some(k) = text.strip_prefix("split:") {
+                ("split", k, Zones::Split)
+            } else {
+                return None;
+            };
+        Some(count.trim().parse().map(make).map_err(|_| ZonesError {
+            text: text.to_owned(),
+            kind,
+        }))
+    }
+}
+
+/// `auto:K` or `split:K` with a `K` that is not a whole number.
+#[derive(Debug, Clone, PartialEq, Eq, Error)]
+#[error("{text}: {kind}:K takes a whole number of zones K ≥ 2")]
+pub struct ZonesError {
+    /// The text given.
+    pub text: String,
+    /// `auto` or `split`.
+    pub kind: &'static str,
+}
+
 /// One axis of the partition to fit with.
 #[derive(Debug, Clone, PartialEq)]
 pub struct ScheduleSpec {

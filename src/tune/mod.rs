@@ -330,6 +330,23 @@ pub struct Tuning {
 pub const FORMAT: &str = "mmnarx-tuning";
 
 impl Tuning {
+    /// Controller settings for `bounds` from the tuned law of `weighting` (mixing, or
+    /// hierarchical switching where the tuning has it), with the tuned PI as the fallback.
+    pub fn settings(&self, bounds: Bounds, weighting: Weighting) -> Result<Settings, TuneError> {
+        let law = match weighting {
+            Weighting::Hierarchical => self.hierarchical.as_ref().ok_or_else(|| {
+                TuneError::Model(format!(
+                    "the tuning has no hierarchical setting: {}",
+                    self.unstable
+                        .first()
+                        .map_or("the model has one mode", String::as_str)
+                ))
+            })?,
+            Weighting::Mixing => &self.mixing,
+        };
+        Ok(law.settings(bounds, weighting, self.pi.fallback()))
+    }
+
     /// Checks that the tuning was made for `model` and `bounds`.
     pub fn check(&self, model: &MultiModel, bounds: Bounds) -> Result<(), TuneError> {
         if self.format != FORMAT || self.version != 1 {
