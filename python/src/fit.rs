@@ -1,0 +1,332 @@
+//! `mmnarx.fit`: the structure search of `mmnarx fit` (one model, or local models mixed by a
+//! schedule) on columns from Python, with the same settings under the options' names.
+
+use mmnarx::identify::IdentifyError;
+use mmnarx::identify::metrics::KappaWeights;
+use mmnarx::identify::search::{self, Greedy, OrderRange, SearchKind, SearchSpec, Validation};
+use mmnarx::model_file::ModelBody;
+use mmnarx::schedule::local_fit::fit_multi;
+use mmnarx::schedule::spec::{
+    LocalFit, MultiFitError, MultiSpec, OutputError, ScheduleSpec, Start, Zones,
+};
+use pyo3::prelude::*;
+
+use crate::data;
+use crate::errors::{self, value_error};
+use crate::model::Model;
+use crate::options::{self, choice};
+
+/// Orders as `N`, `(MIN, MAX)` or the command line's text `"MIN..MAX"`.
+#[derive(FromPyObject)]
+pub enum Order {
+    /// One value.
+    One(usize),
+    /// An inclusive range.
+    Range((usize, usize)),
+    /// `"MIN..MAX"` or `"N"`.
+    Text(String),
+}
+
+impl Order {
+    fn range(&self, what: &str) -> PyResult<OrderRange> {
+        match self {
+            Order::One(v) => Ok(OrderRange::single(*v)),
+            Order::Range((min, max)) => OrderRange::new(*min, *max),
+            Order::Text(t) => OrderRange::parse(t),
+        }
+        .map_err(|e| value_error(format!("{what}: {e}")))
+    }
+}
+
+/// One name or several.
+#[derive(FromPyObject)]
+pub enum Names {
+    /// One name.
+    One(String),
+    /// Several.
+    Many(Vec<String>),
+}
+
+impl Names {
+    fn list(self) -> Vec<String> {
+        match self {
+            Names::One(n) => vec![n],
+            Names::Many(v) => v,
+        }
+    }
+}
+
+/// One number or one per schedule column.
+#[derive(FromPyObject)]
+pub enum Numbers {
+    /// One number.
+    One(f64),
+    /// Several.
+    Many(Vec<f64>),
+}
+
+/// The boundaries of one schedule column: a list of numbers, `"auto:K"` or `"split:K"`.
+fn zones_of(value: &Bound<'_, PyAny>) -> PyResult<Zones> {
+    if let Ok(text) = value.extract::<String>() {
+        return match Zones::parse_placed(&text) {
+            Some(placed) => placed.map_err(|e| value_error(format!("zones {e}"))),
+            None => Err(value_error(format!(
+                "zones '{text}': give a list of boundaries, \"auto:K\" or \"split:K\""
+            ))),
+        };
+    }
+    let given: Vec<f64> = value.extract()?;
+    if let Some(z) = given.iter().find(|z| !z.is_finite()) {
+        return Err(value_error(format!("zones: {z} is not finite")));
+    }
+    Ok(Zones::Given(given))
+}
+
+/// The multiple-model settings of the `schedule` columns (with one `zones` entry and buffer
+/// each), or of an output-error fit of a single model.
+fn multi_spec(
+    schedule: &[String],
+    zones: Option<&Bound<'_, PyAny>>,
+    buffer: Option<Numbers>,
+    local: LocalFit,
+    joint_nk: bool,
+    search: SearchKind,
+    output_error: Option<OutputError>,
+) -> PyResult<Option<MultiSpec>> {
+    if schedule.is_empty() {
+        if zones.is_some() || buffer.is_some() || joint_nk {
+            return Err(value_error("zones, buffer and joint_nk need schedule"));
+        }
+        return Ok(output_error.map(|oe| MultiSpec {
+            schedule: Vec::new(),
+            local: LocalFit::default(),
+            joint_nk: false,
+            search,
+            output_error: Some(oe),
+        }));
+    }
+    let zones = zones.ok_or_else(|| value_error("schedule needs zones"))?;
+    let zones: Vec<Zones> = if schedule.len() == 1 {
+        vec![zones_of(zones)?]
+    } else {
+        let each: Vec<Bound<'_, PyAny>> = zones.extract()?;
+        if each.len() != schedule.len() {
+            return Err(value_error(format!(
+                "{} schedule columns but {} zones: give one entry per schedule column",
+                schedule.len(),
+                each.len()
+            )));
+        }
+        each.iter().map(zones_of).collect::<PyResult<_>>()?
+    };
+    let buffers: Vec<Option<f64>> = match buffer {
+        None => vec![None; schedule.len()],
+        Some(Numbers::One(b)) if schedule.len() == 1 => vec![Some(b)],
+        Some(Numbers::Many(b)) if b.len() == schedule.len() => b.into_iter().map(Some).collect(),
+        Some(_) => {
+            return Err(value_error(format!(
+                "{} schedule columns: give one buffer per schedule column",
+                schedule.len()
+            )));
+        }
+    };
+    let schedule = schedule
+        .iter()
+        .zip(zones)
+        .zip(buffers)
+        .map(|((column, zones), buffer)| ScheduleSpec {
+            column: column.clone(),
+            zones,
+            buffer,
+        })
+        .collect();
+    Ok(Some(MultiSpec {
+        schedule,
+        local,
+        joint_nk,
+        search,
+        output_error,
+    }))
+}
+
+/// A failed fit, single or multiple.
+enum Failure {
+    Single(IdentifyError),
+    Multi(MultiFitError),
+}
+
+/// Identifies a model of `y` from `u` (and `inputs`) on `data`: the exhaustive (or greedy)
+/// structure search of `mmnarx fit`, or with `schedule` one search per mode of a partition of
+/// the schedule columns. The options are the command's long options with `_` for `-`, with the
+/// same defaults and the same model as its model file, byte for byte.
+///
+/// `data` (and `validation`) map column names to 1-D arrays: a dict of numpy arrays or a pandas
+/// DataFrame. Orders `n`, `p`, `nk` are `N`, `(MIN, MAX)` or `"MIN..MAX"`; `zones` a list of
+/// boundaries, `"auto:K"` or `"split:K"` (with several schedule columns, one such entry per
+/// column); `buffer` one number per schedule column. The data are copied once into the
+/// library's record, and the search runs without the GIL.
+#[pyfunction]
+#[pyo3(signature = (
+    data, *, y, u, inputs=None, n=None, p=None, nk=None, smax=None, intercept=false, kappa=None,
+    error=None, validation=None, validation_fraction=None, in_sample=false, no_refit=false,
+    invertible=false, search=None, max_terms=None, min_gain=None, no_order_rule=false,
+    schedule=None, zones=None, buffer=None, local=None, joint_nk=false, output_error=false,
+    shrink=None, output_error_from=None,
+))]
+#[allow(clippy::too_many_arguments)] // one keyword argument per option of `mmnarx fit`
+pub fn fit(
+    py: Python<'_>,
+    data: &Bound<'_, PyAny>,
+    y: &str,
+    u: &str,
+    inputs: Option<Names>,
+    n: Option<Order>,
+    p: Option<Order>,
+    nk: Option<Order>,
+    smax: Option<u32>,
+    intercept: bool,
+    kappa: Option<(f64, f64, f64)>,
+    error: Option<&str>,
+    validation: Option<&Bound<'_, PyAny>>,
+    validation_fraction: Option<f64>,
+    in_sample: bool,
+    no_refit: bool,
+    invertible: bool,
+    search: Option<&str>,
+    max_terms: Option<usize>,
+    min_gain: Option<f64>,
+    no_order_rule: bool,
+    schedule: Option<Names>,
+    zones: Option<&Bound<'_, PyAny>>,
+    buffer: Option<Numbers>,
+    local: Option<&str>,
+    joint_nk: bool,
+    output_error: bool,
+    shrink: Option<f64>,
+    output_error_from: Option<&str>,
+) -> PyResult<Model> {
+    let mut spec = SearchSpec::new(y, u);
+    spec.inputs = inputs.map(Names::list).unwrap_or_default();
+    if spec.inputs.iter().any(String::is_empty) {
+        return Err(value_error("inputs: an empty column name"));
+    }
+    for (order, field, what) in [
+        (n, &mut spec.n, "n"),
+        (p, &mut spec.p, "p"),
+        (nk, &mut spec.nk, "nk"),
+    ] {
+        if let Some(o) = order {
+            *field = o.range(what)?;
+        }
+    }
+    spec.smax = smax.unwrap_or(spec.smax);
+    spec.intercept = intercept;
+    if let Some((k1, k2, k3)) = kappa {
+        let k = [k1, k2, k3];
+        if !(k.iter().all(|v| *v >= 0.0) && k.iter().any(|v| *v > 0.0)) {
+            return Err(value_error(
+                "kappa takes three non-negative weights, not all zero (with κ = 0 for every candidate the winner would be arbitrary)",
+            ));
+        }
+        spec.kappa = KappaWeights { k1, k2, k3 };
+    }
+    spec.error = options::error_kind(error)?;
+    spec.refit = !no_refit;
+    spec.order_rule = !no_order_rule;
+    spec.invertible = invertible;
+    let greedy = choice(search, "search", &[("exhaustive", false), ("greedy", true)])?;
+    let greedy = match (greedy, max_terms, min_gain) {
+        (true, max_terms, min_gain) => Some(Greedy {
+            max_terms,
+            min_gain: min_gain.unwrap_or(Greedy::default().min_gain),
+        }),
+        (false, None, None) => None,
+        (false, _, _) => return Err(value_error("max_terms and min_gain need search='greedy'")),
+    };
+    let output_error = match (output_error, shrink, output_error_from) {
+        (false, None, None) => None,
+        (false, _, _) => {
+            return Err(value_error(
+                "shrink and output_error_from need output_error",
+            ));
+        }
+        (true, shrink, from) => Some(OutputError {
+            start: choice(
+                from,
+                "output_error_from",
+                &[("global", Start::Global), ("modes", Start::Modes)],
+            )?,
+            shrink: shrink.unwrap_or(OutputError::default().shrink),
+            ..OutputError::default()
+        }),
+    };
+    let schedule = schedule.map(Names::list).unwrap_or_default();
+    if output_error.is_some()
+        && schedule.is_empty()
+        && (shrink.is_some() || output_error_from.is_some())
+    {
+        return Err(value_error(
+            "shrink and output_error_from need schedule (they concern the modes)",
+        ));
+    }
+    let local = choice(
+        local,
+        "local",
+        &[("weighted", LocalFit::Weighted), ("hard", LocalFit::Hard)],
+    )?;
+    let kind = match greedy {
+        Some(g) => SearchKind::Greedy(g),
+        None => SearchKind::Exhaustive,
+    };
+    let multi = multi_spec(
+        &schedule,
+        zones,
+        buffer,
+        local,
+        joint_nk,
+        kind,
+        output_error,
+    )?;
+    let mut names: Vec<&str> = vec![y, u];
+    for c in spec.inputs.iter().chain(&schedule) {
+        if !names.contains(&c.as_str()) {
+            names.push(c);
+        }
+    }
+    let train = data::dataset(data, &names)?;
+    let held_out = validation.map(|v| data::dataset(v, &names)).transpose()?;
+    let validation = match (&held_out, validation_fraction, in_sample) {
+        (Some(v), None, false) => Validation::Data(v),
+        (None, None, true) => Validation::InSample,
+        (None, f, false) => Validation::Fraction(f.unwrap_or(0.3)),
+        _ => {
+            return Err(value_error(
+                "give at most one of validation, validation_fraction and in_sample",
+            ));
+        }
+    };
+    let fitted = py.detach(|| match &multi {
+        Some(multi) => fit_multi(&train, &spec, multi, validation, &())
+            .map(|r| {
+                (
+                    ModelBody::from_multi(r.model),
+                    r.rejected.map(|why| why.to_string()),
+                )
+            })
+            .map_err(Failure::Multi),
+        None => match greedy {
+            Some(g) => search::greedy_search(&train, &spec, validation, g, &()),
+            None => search::search(&train, &spec, validation, &()),
+        }
+        .map(|r| (ModelBody::single(r.model), None))
+        .map_err(Failure::Single),
+    });
+    let (body, rejected) = fitted.map_err(|f| match f {
+        Failure::Single(e) => errors::identify(e),
+        Failure::Multi(e) => errors::multi_fit(e),
+    })?;
+    if let Some(why) = rejected {
+        py.import("warnings")?.call_method1("warn", (why,))?;
+    }
+    Ok(Model::new(body))
+}
