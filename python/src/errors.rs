@@ -5,6 +5,7 @@ use mmnarx::compare::CompareError;
 use mmnarx::control::ControlError as LibraryControlError;
 use mmnarx::identify::IdentifyError;
 use mmnarx::schedule::spec::MultiFitError;
+use mmnarx::settings_search::AutoError;
 use mmnarx::tune::TuneError;
 use pyo3::exceptions::{PyException, PyValueError};
 use pyo3::prelude::*;
@@ -77,6 +78,16 @@ pub fn multi_fit(e: MultiFitError) -> PyErr {
         e @ (MultiFitError::Partition(_) | MultiFitError::UnknownSchedule { .. }) => {
             value_error(e.to_string())
         }
+        e => FitError::new_err(e.to_string()),
+    }
+}
+
+/// The settings search's error: a record too short for its protocol is bad input, the
+/// single-model machinery's errors as in [`identify`], the rest a [`FitError`].
+pub fn auto(e: AutoError) -> PyErr {
+    match e {
+        AutoError::Identify(e) => identify(e),
+        e @ AutoError::TooShort(_) => value_error(e.to_string()),
         e => FitError::new_err(e.to_string()),
     }
 }

@@ -9,6 +9,7 @@ use mmnarx::schedule::local_fit::fit_multi;
 use mmnarx::schedule::spec::{
     LocalFit, MultiFitError, MultiSpec, OutputError, ScheduleSpec, Start, Zones,
 };
+use mmnarx::settings_search::{self, AutoError, AutoSpec};
 use pyo3::prelude::*;
 
 use crate::data;
@@ -149,10 +150,22 @@ fn multi_spec(
     }))
 }
 
-/// A failed fit, single or multiple.
+/// A failed fit, single or multiple, or the settings search.
 enum Failure {
     Single(IdentifyError),
     Multi(MultiFitError),
+    Auto(AutoError),
+}
+
+impl Failure {
+    /// The Python exception of the failure.
+    fn into_py(self) -> PyErr {
+        match self {
+            Failure::Single(e) => errors::identify(e),
+            Failure::Multi(e) => errors::multi_fit(e),
+            Failure::Auto(e) => errors::auto(e),
+        }
+    }
 }
 
 /// Identifies a model of `y` from `u` (and `inputs`) on `data`: the exhaustive (or greedy)
@@ -165,13 +178,19 @@ enum Failure {
 /// boundaries, `"auto:K"` or `"split:K"` (with several schedule columns, one such entry per
 /// column); `buffer` one number per schedule column. The data are copied once into the
 /// library's record, and the search runs without the GIL.
+///
+/// `auto=True` is `mmnarx fit --auto`: the dictionary, `smax`, intercept, search, output error
+/// and (with `schedule`) the zones and local fit chosen by blocked cross-validation of the free
+/// run on `data` (the protocol of the repository's docs/auto.md), within `budget` seconds
+/// (default 120); `n`, `p`, `nk` and `kappa` set the range every setting shares (defaults
+/// `(1, 4)`, `(0, 4)`, `(0, 3)` or `(1, 4)` with `invertible`, `(1, 1, 0)`).
 #[pyfunction]
 #[pyo3(signature = (
     data, *, y, u, inputs=None, n=None, p=None, nk=None, smax=None, intercept=false, kappa=None,
     error=None, validation=None, validation_fraction=None, in_sample=false, no_refit=false,
     invertible=false, search=None, max_terms=None, min_gain=None, no_order_rule=false,
     schedule=None, zones=None, buffer=None, local=None, joint_nk=false, output_error=false,
-    shrink=None, output_error_from=None,
+    shrink=None, output_error_from=None, auto=false, budget=None,
 ))]
 #[allow(clippy::too_many_arguments)] // one keyword argument per option of `mmnarx fit`
 pub fn fit(
@@ -204,8 +223,41 @@ pub fn fit(
     output_error: bool,
     shrink: Option<f64>,
     output_error_from: Option<&str>,
+    auto: bool,
+    budget: Option<f64>,
 ) -> PyResult<Model> {
-    let mut spec = SearchSpec::new(y, u);
+    if auto {
+        let chosen = [
+            ("smax", smax.is_some()),
+            ("intercept", intercept),
+            ("error", error.is_some()),
+            ("validation", validation.is_some()),
+            ("validation_fraction", validation_fraction.is_some()),
+            ("in_sample", in_sample),
+            ("no_refit", no_refit),
+            ("search", search.is_some()),
+            ("max_terms", max_terms.is_some()),
+            ("min_gain", min_gain.is_some()),
+            ("zones", zones.is_some()),
+            ("buffer", buffer.is_some()),
+            ("local", local.is_some()),
+            ("output_error", output_error),
+            ("shrink", shrink.is_some()),
+            ("output_error_from", output_error_from.is_some()),
+        ];
+        if let Some((name, _)) = chosen.iter().find(|(_, given)| *given) {
+            return Err(value_error(format!(
+                "{name} cannot be given with auto=True: the settings search chooses it"
+            )));
+        }
+    } else if budget.is_some() {
+        return Err(value_error("budget needs auto=True"));
+    }
+    let mut spec = if auto {
+        AutoSpec::new(y, u, invertible).base
+    } else {
+        SearchSpec::new(y, u)
+    };
     spec.inputs = inputs.map(Names::list).unwrap_or_default();
     if spec.inputs.iter().any(String::is_empty) {
         return Err(value_error("inputs: an empty column name"));
@@ -278,15 +330,19 @@ pub fn fit(
         Some(g) => SearchKind::Greedy(g),
         None => SearchKind::Exhaustive,
     };
-    let multi = multi_spec(
-        &schedule,
-        zones,
-        buffer,
-        local,
-        joint_nk,
-        kind,
-        output_error,
-    )?;
+    let multi = if auto {
+        None
+    } else {
+        multi_spec(
+            &schedule,
+            zones,
+            buffer,
+            local,
+            joint_nk,
+            kind,
+            output_error,
+        )?
+    };
     let mut names: Vec<&str> = vec![y, u];
     for c in spec.inputs.iter().chain(&schedule) {
         if !names.contains(&c.as_str()) {
@@ -305,6 +361,37 @@ pub fn fit(
             ));
         }
     };
+    if auto {
+        let mut search = AutoSpec::new(y, u, invertible);
+        search.base = spec;
+        search.schedule = schedule;
+        search.joint_nk = joint_nk;
+        if let Some(b) = budget {
+            if !(b.is_finite() && b > 0.0 && b <= 1e9) {
+                return Err(value_error(format!(
+                    "budget {b}: give a number of seconds > 0"
+                )));
+            }
+            search.budget = std::time::Duration::from_secs_f64(b);
+        }
+        let body = py.detach(|| {
+            let found = settings_search::run(&train, &search, &()).map_err(Failure::Auto)?;
+            let setting = found.setting().ok_or(Failure::Auto(AutoError::NoSetting {
+                failed: 0,
+                first: None,
+            }))?;
+            fit_multi(
+                &train,
+                &setting.spec,
+                &setting.multi,
+                Validation::Fraction(0.3),
+                &(),
+            )
+            .map(|fitted| ModelBody::from_multi(fitted.model))
+            .map_err(Failure::Multi)
+        });
+        return body.map(Model::new).map_err(Failure::into_py);
+    }
     let fitted = py.detach(|| match &multi {
         Some(multi) => fit_multi(&train, &spec, multi, validation, &())
             .map(|r| {
@@ -321,10 +408,7 @@ pub fn fit(
         .map(|r| (ModelBody::single(r.model), None))
         .map_err(Failure::Single),
     });
-    let (body, rejected) = fitted.map_err(|f| match f {
-        Failure::Single(e) => errors::identify(e),
-        Failure::Multi(e) => errors::multi_fit(e),
-    })?;
+    let (body, rejected) = fitted.map_err(Failure::into_py)?;
     if let Some(why) = rejected {
         py.import("warnings")?.call_method1("warn", (why,))?;
     }

@@ -81,3 +81,20 @@ def test_model_files_round_trip(tmp_path, engine_model):
     saved = tmp_path / "saved.json"
     model.save(saved)
     assert saved.read_bytes() == path.read_bytes()
+
+
+def test_auto_equals_the_cli(tmp_path, tanks):
+    path = tmp_path / "auto.json"
+    cli("fit", "--auto", "--data", tanks / "train.csv", "--y", "y", "--u", "u", "--out", path)
+    model = mmnarx.fit(read_csv(tanks / "train.csv"), y="y", u="u", auto=True)
+    assert model.to_json() == path.read_text()
+
+
+def test_auto_refuses_the_settings_it_chooses(tanks):
+    data = read_csv(tanks / "train.csv")
+    with pytest.raises(ValueError, match="smax cannot be given with auto=True"):
+        mmnarx.fit(data, y="y", u="u", auto=True, smax=3)
+    with pytest.raises(ValueError, match="budget needs auto=True"):
+        mmnarx.fit(data, y="y", u="u", budget=10.0)
+    with pytest.raises(ValueError, match="rows are too few"):
+        mmnarx.fit({k: v[:500] for k, v in data.items()}, y="y", u="u", auto=True)
