@@ -5,10 +5,11 @@ use std::path::PathBuf;
 use anyhow::Context;
 use clap::Args;
 
-use mmnarx::compare::compare;
+use mmnarx::compare::{Comparison, Fit, compare};
 use mmnarx::identify::data::Dataset;
 use mmnarx::model_file;
 use mmnarx::report::compare as tables;
+use serde_json::json;
 
 use super::output::{self, json_line, say};
 
@@ -18,16 +19,16 @@ pub struct CompareArgs {
     #[arg(long)]
     model: PathBuf,
     /// Record to compare with: CSV with the model's columns (a test record the model was not
-    /// fitted on).
-    #[arg(long)]
-    data: PathBuf,
+    /// fitted on). Repeat for several records: each compared alone, then the fits pooled.
+    #[arg(long, required = true)]
+    data: Vec<PathBuf>,
     /// Rows used as initial condition and not scored (at least the model's largest lag).
     #[arg(long, default_value_t = 0)]
     skip: usize,
     /// Residual lags of the correlation tests.
     #[arg(long, default_value_t = 25)]
     lags: usize,
-    /// Write a self-contained HTML report (plots as inline SVG).
+    /// Write a self-contained HTML report (plots as inline SVG) of the one record given.
     #[arg(long)]
     out: Option<PathBuf>,
     /// Print one JSON object as the last stdout line.
@@ -37,24 +38,37 @@ pub struct CompareArgs {
 
 pub fn run(args: CompareArgs) -> anyhow::Result<()> {
     if let Some(out) = &args.out {
+        anyhow::ensure!(
+            args.data.len() == 1,
+            "--out writes the report of one record, but {} --data were given: compare them one at a time for reports",
+            args.data.len()
+        );
         output::ensure_not_an_input(
             out,
-            &[("--data", Some(&args.data)), ("--model", Some(&args.model))],
+            &[
+                ("--data", Some(&args.data[0])),
+                ("--model", Some(&args.model)),
+            ],
         )?;
     }
     anyhow::ensure!(args.lags >= 1, "--lags takes a whole number of lags ≥ 1");
     let model = model_file::load(&args.model)?.into_multi();
     let first = &model.modes()[0];
     let names: Vec<&str> = first.signals.iter().map(|s| s.name.as_str()).collect();
-    let data = Dataset::load_with_delayed(&args.data, &names)?;
-    let columns = first.columns(&data)?;
-    let c = compare(&model, &columns, args.skip, args.lags)
-        .with_context(|| args.data.display().to_string())?;
-    if let Some(out) = &args.out {
+    // every record compared alone, from its own measured initial rows
+    let mut compared = Vec::new();
+    for path in &args.data {
+        let data = Dataset::load_with_delayed(path, &names)?;
+        let columns = first.columns(&data)?;
+        let c = compare(&model, &columns, args.skip, args.lags)
+            .with_context(|| path.display().to_string())?;
+        compared.push((path, c));
+    }
+    if let (Some(out), [(path, c)]) = (&args.out, compared.as_slice()) {
         let report = tables::report(
-            &c,
+            c,
             &args.model.display().to_string(),
-            &args.data.display().to_string(),
+            &path.display().to_string(),
         )?;
         mmnarx::output_file::write(out, |f| {
             use std::io::Write;
@@ -62,19 +76,69 @@ pub fn run(args: CompareArgs) -> anyhow::Result<()> {
         })
         .with_context(|| format!("{}: cannot write the report", out.display()))?;
     }
+    // the scored rows of every record, pooled
+    let pooled = |run: fn(&Comparison) -> &[f64]| {
+        let (y, m): (Vec<f64>, Vec<f64>) = compared
+            .iter()
+            .flat_map(|(_, c)| {
+                c.measured[c.start..]
+                    .iter()
+                    .copied()
+                    .zip(run(c)[c.start..].iter().copied())
+            })
+            .unzip();
+        Fit::of(&y, &m)
+    };
+    let simulation = pooled(|c| &c.free_run);
+    let prediction = pooled(|c| &c.one_step);
+    let samples: usize = compared.iter().map(|(_, c)| c.samples).sum();
     if args.json {
-        let mut v = serde_json::to_value(&c)?;
+        let mut v = match compared.as_slice() {
+            [(_, c)] => serde_json::to_value(c)?,
+            several => {
+                let records = several
+                    .iter()
+                    .map(|(path, c)| {
+                        let mut v = serde_json::to_value(c)?;
+                        v["data"] = json!(path);
+                        Ok(v)
+                    })
+                    .collect::<anyhow::Result<Vec<_>>>()?;
+                json!({
+                    "records": records,
+                    "pooled": {"simulation": simulation, "prediction": prediction, "samples": samples},
+                })
+            }
+        };
         if let Some(out) = &args.out {
-            v["report"] = serde_json::json!(out);
+            v["report"] = json!(out);
         }
         return json_line(&v);
     }
-    say!("{} against {}", args.model.display(), args.data.display())?;
-    let mut shown = vec![tables::fit_table(&c), tables::residual_table(&c)];
-    shown.extend(tables::parameter_tables(&c));
-    for (i, t) in shown.iter().enumerate() {
+    for (i, (path, c)) in compared.iter().enumerate() {
         let gap = if i == 0 { "" } else { "\n" };
-        say!("{gap}{}", t.to_text().trim_end())?;
+        say!("{gap}{} against {}", args.model.display(), path.display())?;
+        let mut shown = vec![tables::fit_table(c), tables::residual_table(c)];
+        shown.extend(tables::parameter_tables(c));
+        for (i, t) in shown.iter().enumerate() {
+            let gap = if i == 0 { "" } else { "\n" };
+            say!("{gap}{}", t.to_text().trim_end())?;
+        }
+    }
+    if compared.len() > 1 {
+        say!(
+            "\npooled over {} records ({samples} scored samples, each record from its own initial rows):",
+            compared.len()
+        )?;
+        for (what, f) in [("free run", &simulation), ("one-step", &prediction)] {
+            say!(
+                "  {what:<9} RMSE = {:.6}   max |e| = {:.6}   NRMSE = {:.4}   fit = {:.2} %",
+                f.rmse,
+                f.max_abs_error,
+                f.nrmse,
+                f.fit_percent
+            )?;
+        }
     }
     if let Some(out) = &args.out {
         say!("\nreport written to {}", out.display())?;

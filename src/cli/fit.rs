@@ -62,9 +62,12 @@ pub enum FromArg {
 
 #[derive(Debug, Args)]
 pub struct FitArgs {
-    /// Training data: CSV with a header row (.csv or .csv.gz).
-    #[arg(long)]
-    data: PathBuf,
+    /// Training data: CSV with a header row (.csv or .csv.gz). Repeat for several records (the
+    /// same columns in each): fitted together, no regressor spanning two, each record's first
+    /// rows (the largest lag) its own initial condition; the validation fraction is the last
+    /// part of the records in the order given.
+    #[arg(long, required = true)]
+    data: Vec<PathBuf>,
     /// Output column to model.
     #[arg(long)]
     y: String,
@@ -368,18 +371,24 @@ fn with_flags(e: anyhow::Error) -> anyhow::Error {
     anyhow::anyhow!("{e} (flags: {flags})")
 }
 
+/// The records `paths` (each with the delayed copies among `columns` derived on its own rows),
+/// laid end to end ([`Dataset::concat`]).
+pub fn load_records(paths: &[PathBuf], columns: &[&str]) -> anyhow::Result<Dataset> {
+    let records = paths
+        .iter()
+        .map(|p| Dataset::load_with_delayed(p, columns))
+        .collect::<Result<Vec<_>, _>>()?;
+    Ok(Dataset::concat(records)?)
+}
+
 /// `mmnarx fit`.
 fn fit(args: FitArgs) -> anyhow::Result<()> {
-    output::ensure_not_an_input(
-        &args.out,
-        &[
-            ("--data", Some(&args.data)),
-            ("--validation", args.validation.as_deref()),
-        ],
-    )?;
+    let mut inputs = output::data_inputs(&args.data);
+    inputs.push(("--validation", args.validation.as_deref()));
+    output::ensure_not_an_input(&args.out, &inputs)?;
     let spec = args.spec()?;
     let columns = args.columns();
-    let data = Dataset::load_with_delayed(&args.data, &columns)?;
+    let data = load_records(&args.data, &columns)?;
     let validation_data = match &args.validation {
         Some(p) => Some(Dataset::load_with_delayed(p, &columns)?),
         None => None,
@@ -425,6 +434,11 @@ fn fit(args: FitArgs) -> anyhow::Result<()> {
         return Ok(());
     }
     let scored_on = match validation {
+        Validation::Fraction(f) if data.records().count() > 1 => format!(
+            "the last {:.0} % of the {} records",
+            f * 100.0,
+            data.records().count()
+        ),
         Validation::Fraction(f) => format!("the last {:.0} % of the record", f * 100.0),
         Validation::Data(_) => "the validation file".to_owned(),
         Validation::InSample => "the training data (in-sample)".to_owned(),

@@ -112,6 +112,11 @@ pub fn parse_list(text: &str, what: &str) -> anyhow::Result<Vec<f64>> {
         .collect()
 }
 
+/// The inputs of [`ensure_not_an_input`] for the files of a repeated `--data`.
+pub fn data_inputs(data: &[std::path::PathBuf]) -> Vec<(&'static str, Option<&Path>)> {
+    data.iter().map(|d| ("--data", Some(d.as_path()))).collect()
+}
+
 /// Refuses an output path that names one of the command's input files (`inputs`: the option
 /// and its path), which writing would destroy: `fit --data log.csv --out log.csv`. Paths that
 /// do not exist yet cannot be an input; the others are compared as the files they are (on Unix

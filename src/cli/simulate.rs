@@ -11,7 +11,7 @@ use mmnarx::identify::data::Dataset;
 use mmnarx::identify::model::{ErrorKind, LocalModel};
 use mmnarx::json_float::value as num;
 use mmnarx::model_file;
-use mmnarx::schedule::mixing::{Adapt, Switching};
+use mmnarx::schedule::mixing::{Adapt, Mixed, Switching};
 use mmnarx::text::Short;
 
 use super::output::{self, json_line};
@@ -31,13 +31,16 @@ pub struct SimArgs {
     /// Model file written by `mmnarx fit`.
     #[arg(long)]
     model: PathBuf,
-    /// Data: CSV with the model's columns.
-    #[arg(long)]
-    data: PathBuf,
-    /// Rows used as initial condition and not scored (at least the model's largest lag).
+    /// Data: CSV with the model's columns; repeat for several records, each run and scored
+    /// alone (then pooled).
+    #[arg(long, required = true)]
+    data: Vec<PathBuf>,
+    /// Rows of each record used as initial condition and not scored (at least the model's
+    /// largest lag).
     #[arg(long, default_value_t = 0)]
     skip: usize,
-    /// Write the measured and model outputs, one row per data row.
+    /// Write the measured and model outputs, one row per data row (the records one after
+    /// another, with a column `record` numbering them from 1 when there are several).
     #[arg(long)]
     out: Option<PathBuf>,
     /// Multiple models: mix the local models (the default), or switch between them.
@@ -90,12 +93,14 @@ fn range_warnings(model: &LocalModel, columns: &[&[f64]]) -> Vec<String> {
         .collect()
 }
 
+/// One record's file, measured output and model output.
+type Run<'a> = (&'a PathBuf, Vec<f64>, Mixed);
+
 pub fn run(args: SimArgs, kind: ErrorKind) -> anyhow::Result<()> {
     if let Some(out) = &args.out {
-        output::ensure_not_an_input(
-            out,
-            &[("--data", Some(&args.data)), ("--model", Some(&args.model))],
-        )?;
+        let mut inputs = output::data_inputs(&args.data);
+        inputs.push(("--model", Some(&args.model)));
+        output::ensure_not_an_input(out, &inputs)?;
     }
     let multi = model_file::load(&args.model)?.into_multi();
     // weights belong to a partition: on a single model the options would do nothing
@@ -116,55 +121,65 @@ pub fn run(args: SimArgs, kind: ErrorKind) -> anyhow::Result<()> {
     };
     let model = &multi.modes()[0];
     let names: Vec<&str> = model.signals.iter().map(|s| s.name.as_str()).collect();
-    let data = Dataset::load_with_delayed(&args.data, &names)?;
-    let columns = model.columns(&data)?;
     let start = args.skip.max(multi.max_lag());
-    anyhow::ensure!(
-        start < data.len(),
-        "{}: {} rows, but the first {start} are the initial condition (the largest lag is {}): nothing left to score",
-        args.data.display(),
-        data.len(),
-        multi.max_lag()
-    );
-    for w in range_warnings(model, &columns) {
-        tell!("{w}");
-    }
-    let mixed = match kind {
-        ErrorKind::Simulation => multi.simulate(&columns, start, switching, adapt),
-        ErrorKind::Prediction => multi.predict(&columns, switching, adapt),
-    }
-    .with_context(|| args.data.display().to_string())?;
-    let y_model = &mixed.y;
-    if let Some(row) = y_model.iter().position(|v| !v.is_finite()) {
-        anyhow::bail!(
-            "{}: the model output is not finite from line {} on (row {row}): the {} diverged; the model is unstable on this data (outside its training range?)",
-            args.data.display(),
-            row + 2,
-            match kind {
-                ErrorKind::Simulation => "free-run simulation",
-                ErrorKind::Prediction => "prediction",
-            }
+    let what = match kind {
+        ErrorKind::Simulation => "free-run simulation",
+        ErrorKind::Prediction => "one-step prediction",
+    };
+    // every record run alone, from its own measured initial rows
+    let mut runs = Vec::new();
+    for path in &args.data {
+        let data = Dataset::load_with_delayed(path, &names)?;
+        let columns = model.columns(&data)?;
+        anyhow::ensure!(
+            start < data.len(),
+            "{}: {} rows, but the first {start} are the initial condition (the largest lag is {}): nothing left to score",
+            path.display(),
+            data.len(),
+            multi.max_lag()
         );
+        for w in range_warnings(model, &columns) {
+            match args.data.len() {
+                1 => tell!("{w}"),
+                _ => tell!("{}: {w}", path.display()),
+            }
+        }
+        let mixed = match kind {
+            ErrorKind::Simulation => multi.simulate(&columns, start, switching, adapt),
+            ErrorKind::Prediction => multi.predict(&columns, switching, adapt),
+        }
+        .with_context(|| path.display().to_string())?;
+        if let Some(row) = mixed.y.iter().position(|v| !v.is_finite()) {
+            anyhow::bail!(
+                "{}: the model output is not finite from line {} on (row {row}): the {what} diverged; the model is unstable on this data (outside its training range?)",
+                path.display(),
+                row + 2,
+            );
+        }
+        runs.push((path, columns[0].to_vec(), mixed));
     }
-    let y = columns[0];
-    let Fit {
-        rmse,
-        max_abs_error: max_abs,
-        nrmse,
-        ..
-    } = Fit::of(&y[start..], &y_model[start..]);
-    let samples = y.len() - start;
     if let Some(out) = &args.out {
         let mut names = vec!["y".to_owned(), "y_sim".to_owned()];
-        let mut values = vec![y.to_vec(), y_model.clone()];
+        let column =
+            |f: &dyn Fn(&Run) -> Vec<f64>| -> Vec<f64> { runs.iter().flat_map(f).collect() };
+        let mut values = vec![column(&|r| r.1.clone()), column(&|r| r.2.y.clone())];
+        if runs.len() > 1 {
+            names.push("record".to_owned());
+            values.push(
+                runs.iter()
+                    .enumerate()
+                    .flat_map(|(i, r)| vec![(i + 1) as f64; r.1.len()])
+                    .collect(),
+            );
+        }
         if multi.partition().is_some() {
-            for m in 0..mixed.modes {
+            for m in 0..runs[0].2.modes {
                 names.push(format!("w_{}", m + 1));
-                values.push(
-                    (0..y.len())
-                        .map(|k| mixed.weights[k * mixed.modes + m])
-                        .collect(),
-                );
+                values.push(column(&|r| {
+                    (0..r.1.len())
+                        .map(|k| r.2.weights[k * r.2.modes + m])
+                        .collect()
+                }));
             }
         }
         let sim = Dataset::new(out.display().to_string(), names, values).map_err(|_| {
@@ -172,27 +187,75 @@ pub fn run(args: SimArgs, kind: ErrorKind) -> anyhow::Result<()> {
         })?;
         sim.write_csv(out)?;
     }
-    let what = match kind {
-        ErrorKind::Simulation => "free-run simulation",
-        ErrorKind::Prediction => "one-step prediction",
-    };
+    let scored =
+        |y: &[f64], y_model: &[f64]| (Fit::of(&y[start..], &y_model[start..]), y.len() - start);
+    let per_record: Vec<(&PathBuf, Fit, usize)> = runs
+        .iter()
+        .map(|(path, y, mixed)| {
+            let (fit, samples) = scored(y, &mixed.y);
+            (*path, fit, samples)
+        })
+        .collect();
+    // the scored rows of every record, pooled
+    let (pooled_y, pooled_model): (Vec<f64>, Vec<f64>) = runs
+        .iter()
+        .flat_map(|(_, y, mixed)| {
+            y[start..]
+                .iter()
+                .copied()
+                .zip(mixed.y[start..].iter().copied())
+        })
+        .unzip();
+    let pooled = Fit::of(&pooled_y, &pooled_model);
+    let samples = pooled_y.len();
+    let json_fit = |f: &Fit| json!({"rmse": num(f.rmse), "max_abs_error": num(f.max_abs_error), "nrmse": num(f.nrmse)});
     if args.json {
-        json_line(&json!({
-            "rmse": num(rmse), "max_abs_error": num(max_abs), "nrmse": num(nrmse),
-            "samples": samples,
+        let mut line = json!({
+            "rmse": num(pooled.rmse), "max_abs_error": num(pooled.max_abs_error),
+            "nrmse": num(pooled.nrmse), "samples": samples,
             "skip": start, "error": kind,
-        }))?;
-    } else {
-        say!(
-            "{what} of '{}' on {} ({} scored samples after {start} initial rows):",
-            model.signals[0].name,
-            args.data.display(),
-            samples
-        )?;
-        say!("  RMSE = {rmse:.6}   max |e| = {max_abs:.6}   NRMSE = {nrmse:.4}")?;
-        if let Some(out) = &args.out {
-            say!("  outputs written to {}", out.display())?;
+        });
+        if per_record.len() > 1 {
+            line["records"] = per_record
+                .iter()
+                .map(|(path, f, n)| {
+                    let mut r = json_fit(f);
+                    r["data"] = json!(path);
+                    r["samples"] = json!(n);
+                    r
+                })
+                .collect();
         }
+        json_line(&line)?;
+        return Ok(());
+    }
+    for (path, f, n) in &per_record {
+        say!(
+            "{what} of '{}' on {} ({n} scored samples after {start} initial rows):",
+            model.signals[0].name,
+            path.display(),
+        )?;
+        say!(
+            "  RMSE = {:.6}   max |e| = {:.6}   NRMSE = {:.4}",
+            f.rmse,
+            f.max_abs_error,
+            f.nrmse
+        )?;
+    }
+    if per_record.len() > 1 {
+        say!(
+            "pooled over {} records ({samples} scored samples, each record from its own initial rows):",
+            per_record.len()
+        )?;
+        say!(
+            "  RMSE = {:.6}   max |e| = {:.6}   NRMSE = {:.4}",
+            pooled.rmse,
+            pooled.max_abs_error,
+            pooled.nrmse
+        )?;
+    }
+    if let Some(out) = &args.out {
+        say!("  outputs written to {}", out.display())?;
     }
     Ok(())
 }

@@ -19,9 +19,10 @@ pub struct TuneArgs {
     #[arg(long)]
     model: PathBuf,
     /// Validation record (CSV with the model's columns); without it the runs are made from the
-    /// model file alone (inputs at mid-range, schedule swept, reference steps).
+    /// model file alone (inputs at mid-range, schedule swept, reference steps). Repeat for
+    /// several records: no run spans two.
     #[arg(long)]
-    data: Option<PathBuf>,
+    data: Vec<PathBuf>,
     /// Reference the loop will track (CSV with a column `r`); default: steps over the record's
     /// 10–90 % output range.
     #[arg(long)]
@@ -117,26 +118,21 @@ pub fn print_summary(t: &Tuning) -> anyhow::Result<()> {
 }
 
 pub fn run(args: TuneArgs) -> anyhow::Result<()> {
-    output::ensure_not_an_input(
-        &args.out,
-        &[
-            ("--model", Some(&args.model)),
-            ("--data", args.data.as_deref()),
-            ("--reference", args.reference.as_deref()),
-        ],
-    )?;
+    let mut inputs = output::data_inputs(&args.data);
+    inputs.push(("--model", Some(&args.model)));
+    inputs.push(("--reference", args.reference.as_deref()));
+    output::ensure_not_an_input(&args.out, &inputs)?;
     let bounds = Bounds::new(args.u_min, args.u_max)?;
     let model = model_file::load(&args.model)?.into_multi();
-    let data = match &args.data {
-        Some(p) => {
-            let names: Vec<&str> = model.modes()[0]
-                .signals
-                .iter()
-                .map(|s| s.name.as_str())
-                .collect();
-            Some(Dataset::load_selected(p, Some(&names))?)
-        }
-        None => None,
+    let data = if args.data.is_empty() {
+        None
+    } else {
+        let names: Vec<&str> = model.modes()[0]
+            .signals
+            .iter()
+            .map(|s| s.name.as_str())
+            .collect();
+        Some(super::fit::load_records(&args.data, &names)?)
     };
     let r = args.reference.as_deref().map(reference).transpose()?;
     mmnarx::control::feedforward::UnionModel::new(model.modes())?;

@@ -9,6 +9,7 @@ use std::path::{Path, PathBuf};
 
 use thiserror::Error;
 
+use super::records::Records;
 use super::regressors::MAX_LAG;
 
 /// Everything that can go wrong reading or building a [`Dataset`].
@@ -126,6 +127,7 @@ pub struct Dataset {
     source: String,
     names: Vec<String>,
     columns: Vec<Vec<f64>>,
+    records: Records,
 }
 
 impl Dataset {
@@ -168,11 +170,62 @@ impl Dataset {
                 )));
             }
         }
+        let source = source.into();
         Ok(Self {
-            source: source.into(),
+            records: Records::one(source.clone(), rows),
+            source,
             names,
             columns,
         })
+    }
+
+    /// Several records laid end to end, as one dataset that remembers where each starts
+    /// ([`Records`]: no regressor of a fit spans two of them, every free run restarts at each).
+    /// Every record must hold the first one's columns (they are taken in its order); the
+    /// dataset's source names them all, joined by `+`.
+    ///
+    /// ```
+    /// use mmnarx::identify::data::Dataset;
+    /// let a = Dataset::new("a.csv", vec!["u".into(), "y".into()], vec![vec![1.0], vec![2.0]])?;
+    /// let b = Dataset::new("b.csv", vec!["y".into(), "u".into()], vec![vec![4.0, 5.0], vec![3.0, 3.0]])?;
+    /// let d = Dataset::concat(vec![a, b])?;
+    /// assert_eq!(d.column("u")?, &[1.0, 3.0, 3.0]);
+    /// assert_eq!(d.records().ranges(), [0..1, 1..3]);
+    /// let c = Dataset::new("c.csv", vec!["u".into()], vec![vec![0.0]])?;
+    /// let e = Dataset::concat(vec![d, c]).unwrap_err().to_string();
+    /// assert_eq!(e, "c.csv: no column 'y' (columns present: u)");
+    /// # Ok::<(), mmnarx::identify::data::DataError>(())
+    /// ```
+    pub fn concat(parts: Vec<Dataset>) -> Result<Self, DataError> {
+        let mut parts = parts.into_iter();
+        let Some(mut out) = parts.next() else {
+            return Err(DataError::Invalid("no records".into()));
+        };
+        let mut records: Vec<(String, usize)> = out
+            .records
+            .names()
+            .map(str::to_owned)
+            .zip(out.records.ranges().iter().map(|r| r.len()))
+            .collect();
+        for part in parts {
+            let columns: Vec<&[f64]> = out
+                .names
+                .iter()
+                .map(|name| part.column(name))
+                .collect::<Result<_, _>>()?;
+            for (into, from) in out.columns.iter_mut().zip(columns) {
+                into.extend_from_slice(from);
+            }
+            records.extend(
+                part.records
+                    .names()
+                    .map(str::to_owned)
+                    .zip(part.records.ranges().iter().map(|r| r.len())),
+            );
+            out.source = format!("{} + {}", out.source, part.source);
+        }
+        out.records = Records::new(records);
+        Ok(out)
     }
 
     /// Loads every column of a CSV file (`.csv`, or gzip-compressed `.csv.gz`) with a header row.
@@ -322,16 +375,18 @@ impl Dataset {
             return Err(DataError::NoRows { path: path_buf });
         }
         let names = wanted.iter().map(|&c| header[c].clone()).collect();
+        let source = path.display().to_string();
         Ok(Self {
-            source: path.display().to_string(),
+            records: Records::one(source.clone(), data.first().map_or(0, Vec::len)),
+            source,
             names,
             columns: data,
         })
     }
 
     /// Adds, for every name of the form `NAME@D` in `names` that is not already a column, a
-    /// delayed copy of column `NAME`: `NAME@D(k) = NAME(k − D)`, the first `D` rows repeating the
-    /// first value. Delayed copies let the polynomial terms hold products of an input at
+    /// delayed copy of column `NAME`: `NAME@D(k) = NAME(k − D)`, the first `D` rows of each record
+    /// ([`Dataset::records`]) repeating its first value. Delayed copies let the polynomial terms hold products of an input at
     /// different lags (`u(k−1)·u(k−2)`), which the paper's dictionary (monomials at one instant)
     /// cannot. Names without `@` are left alone.
     ///
@@ -353,14 +408,24 @@ impl Dataset {
                 continue;
             }
             let col = self.column(base)?;
-            let first = col.first().copied().unwrap_or(0.0);
-            let delayed: Vec<f64> = (0..col.len())
-                .map(|k| if k >= delay { col[k - delay] } else { first })
+            let delayed: Vec<f64> = self
+                .records
+                .ranges()
+                .into_iter()
+                .flat_map(|r| {
+                    let start = r.start;
+                    r.map(move |k| col[if k >= start + delay { k - delay } else { start }])
+                })
                 .collect();
             self.names.push((*name).to_owned());
             self.columns.push(delayed);
         }
         Ok(())
+    }
+
+    /// The records the rows come from, in order ([`Dataset::concat`]; one for a single file).
+    pub fn records(&self) -> &Records {
+        &self.records
     }
 
     /// Where the data came from (a file path, or the name given to [`Dataset::new`]).
@@ -396,11 +461,13 @@ impl Dataset {
             })
     }
 
-    /// Rows `range` of every column, as a new dataset (same names, same source).
+    /// Rows `range` of every column, as a new dataset (same names, same source, the records cut
+    /// to the range).
     pub fn rows(&self, range: std::ops::Range<usize>) -> Dataset {
         let end = range.end.min(self.len());
         let start = range.start.min(end);
         Dataset {
+            records: self.records.cut(start..end),
             source: self.source.clone(),
             names: self.names.clone(),
             columns: self

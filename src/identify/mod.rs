@@ -6,6 +6,7 @@ pub mod fit;
 pub mod metrics;
 pub mod model;
 pub(crate) mod output_term;
+pub mod records;
 pub mod regressors;
 pub(crate) mod scored_rows;
 pub mod search;
@@ -30,6 +31,18 @@ pub enum IdentifyError {
         needed: usize,
         /// Rows available.
         available: usize,
+    },
+    /// A record of several is too short for the lags asked for.
+    #[error(
+        "{record}: {rows} rows, too short for the largest lag {lag}: a record's first {lag} rows are its initial condition, so it needs at least {} rows", lag + 1
+    )]
+    RecordTooShort {
+        /// The record (its file).
+        record: String,
+        /// Its rows.
+        rows: usize,
+        /// The largest lag.
+        lag: usize,
     },
     /// Every candidate (or the one asked for) has collinear regressors.
     #[error(

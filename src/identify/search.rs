@@ -25,6 +25,7 @@ use super::data::Dataset;
 use super::fit::{self, Columns, FitError, Gram, LazyQr};
 use super::metrics::{self, ErrorIndices, KappaWeights};
 use super::model::{ErrorKind, Indices, LocalModel, Range, TermColumns};
+use super::records::Records;
 use super::regressors::{MAX_LAG, Monomial, Regressor, Role, Signal, Structure, dictionary_within};
 use super::scored_rows::ScoredRows;
 use crate::progress::Progress;
@@ -984,7 +985,13 @@ fn single(
 ) -> Result<SearchResult, IdentifyError> {
     let problem = Problem::new(spec)?;
     let cols = problem.columns(data)?;
-    let split = Split::new(&problem, &cols, validation, problem.max_params())?;
+    let split = Split::new(
+        &problem,
+        &cols,
+        data.records(),
+        validation,
+        problem.max_params(),
+    )?;
     let weighted = WeightedFit {
         problem: &problem,
         spec,
@@ -1102,7 +1109,16 @@ impl WeightedFit<'_> {
         };
         // every term of d_f on the whole record, read by the Gram pass and every refit
         let terms = TermColumns::new(cols, dict);
-        let fit_weights: Vec<Option<&[f64]>> = weightings.iter().map(|w| w.fit).collect();
+        // every weighting's weights times the record boundaries' (none in an initial window)
+        let fit_masked: Vec<Option<Cow<[f64]>>> = weightings
+            .iter()
+            .map(|w| split.records.masked(w.fit, lag))
+            .collect();
+        let val_masked: Vec<Option<Cow<[f64]>>> = weightings
+            .iter()
+            .map(|w| split.val_records.masked(w.val, lag))
+            .collect();
+        let fit_weights: Vec<Option<&[f64]>> = fit_masked.iter().map(|w| w.as_deref()).collect();
         // the Gram matrices of the fitting rows and (for the refits on the whole record) of the
         // validation tail, in one pass
         let whole = spec.refits_whole_record(validation);
@@ -1116,20 +1132,21 @@ impl WeightedFit<'_> {
         let tail_grams = per_range.next();
         let fit_cols: Vec<&[f64]> = cols.iter().map(|c| &c[..fit_rows.end]).collect();
         let (val_terms, offset) = split.val_terms(&terms, dict);
-        let scored_rows: Vec<ScoredRows> = weightings
+        let scored_rows: Vec<ScoredRows> = fit_weights
             .par_iter()
-            .map(|w| {
+            .zip(&val_masked)
+            .map(|(w_fit, w_val)| {
                 let rows = ScoredRows::new(
                     &split.val_cols,
                     (&val_terms, offset),
                     split.val_from,
                     lag,
-                    w.val,
+                    w_val.as_deref(),
                     dict,
                     full,
                 );
                 if rows.is_empty() {
-                    let w_fit = w.fit.map(|w| &w[..fit_rows.end]);
+                    let w_fit = w_fit.map(|w| &w[..fit_rows.end]);
                     ScoredRows::new(
                         &fit_cols,
                         (&terms, 0),
@@ -1261,7 +1278,14 @@ fn joint_nk(per_weighting: &[Vec<Scored>], spec: &SearchSpec) -> usize {
 
 /// Where a search fits and where it scores: `fit_rows` of the record, and the validation
 /// columns `val_cols` scored from row `val_from` on (the rows before are the measured initial
-/// condition).
+/// condition). With several records ([`Records`]) the rows of each record's initial window are
+/// neither fitted nor scored (their weights are multiplied by [`Records::mask`]), and the
+/// scoring free runs restart there from the measured rows.
+///
+/// [`Validation::Fraction`] `f` holds out the last `round(f N)` rows of the records laid end to
+/// end: the record the cut falls in gives its head to fitting and its tail to validation, the
+/// records after it are validation only, and a validation free run starts at the cut and again
+/// at the start of every later record.
 #[derive(Debug, Clone)]
 pub struct Split<'a> {
     /// Regression rows of the training record.
@@ -1274,36 +1298,61 @@ pub struct Split<'a> {
     /// training record itself): the training row of their first row, so that what was computed
     /// on the training columns serves them too; `None` for a record of their own.
     pub val_offset: Option<usize>,
+    /// The records of the training columns.
+    pub records: Records,
+    /// The records of the validation columns (rows counted from their first).
+    pub val_records: Records,
 }
 
 impl<'a> Split<'a> {
     /// The split of the training columns `cols` that `validation` asks for; `params` is the
-    /// largest parameter count to fit (more fitting rows than that are required).
+    /// largest parameter count to fit (more fitting rows than that are required); `records` are
+    /// those of `cols` (each must be longer than the problem's largest lag).
     /// [`Validation::Data`] records must have the problem's signals.
     pub fn new(
         problem: &Problem,
         cols: &[&'a [f64]],
+        records: &Records,
         validation: Validation<'a>,
         params: usize,
     ) -> Result<Self, IdentifyError> {
         let n = cols.first().map_or(0, |c| c.len());
         let lag = problem.lag;
-        let (fit_rows, val_cols, val_from, val_offset): (Rows<usize>, Vec<&[f64]>, usize, _) =
-            match validation {
-                Validation::Fraction(f) => {
-                    if !(f > 0.0 && f < 1.0) {
-                        return Err(SpecError::ValidationFraction { fraction: f }.into());
-                    }
-                    let n_val = (n as f64 * f).round() as usize;
-                    let split = n.saturating_sub(n_val);
-                    // the validation simulation starts `lag` rows before the split, measured there
-                    let from = split.saturating_sub(lag);
-                    let vc: Vec<&[f64]> = cols.iter().map(|c| &c[from..]).collect();
-                    (lag..split, vc, split - from, Some(from))
+        let val_data = match validation {
+            Validation::Data(v) => Some(v.records()),
+            _ => None,
+        };
+        for r in std::iter::once(records).chain(val_data) {
+            if let Some((record, rows)) = r.too_short(lag).filter(|_| r.count() > 1) {
+                return Err(IdentifyError::RecordTooShort {
+                    record: record.to_owned(),
+                    rows,
+                    lag,
+                });
+            }
+        }
+        let (fit_rows, val_cols, val_from, val_offset, val_records): (
+            Rows<usize>,
+            Vec<&[f64]>,
+            usize,
+            _,
+            Records,
+        ) = match validation {
+            Validation::Fraction(f) => {
+                if !(f > 0.0 && f < 1.0) {
+                    return Err(SpecError::ValidationFraction { fraction: f }.into());
                 }
-                Validation::Data(v) => (lag..n, problem.columns(v)?, lag, None),
-                Validation::InSample => (lag..n, cols.to_vec(), lag, Some(0)),
-            };
+                let n_val = (n as f64 * f).round() as usize;
+                let split = n.saturating_sub(n_val);
+                // the validation simulation starts `lag` rows before the split, measured there
+                let from = split.saturating_sub(lag);
+                let vc: Vec<&[f64]> = cols.iter().map(|c| &c[from..]).collect();
+                let vr = records.cut(from..n);
+                (lag..split, vc, split - from, Some(from), vr)
+            }
+            Validation::Data(v) => (lag..n, problem.columns(v)?, lag, None, v.records().clone()),
+            Validation::InSample => (lag..n, cols.to_vec(), lag, Some(0), records.clone()),
+        };
         let fit_len = fit_rows.end.saturating_sub(fit_rows.start);
         if fit_len < params + 1 {
             return Err(IdentifyError::TooFewSamples {
@@ -1328,6 +1377,8 @@ impl<'a> Split<'a> {
             val_cols,
             val_from,
             val_offset,
+            records: records.clone(),
+            val_records,
         })
     }
 }

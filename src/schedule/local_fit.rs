@@ -120,9 +120,10 @@ pub(crate) fn place(
     };
     let problem = Problem::new(spec)?;
     let cols = problem.columns(data)?;
-    let fit_rows = Split::new(&problem, &cols, validation, 0)?.fit_rows;
+    let fit_rows = Split::new(&problem, &cols, data.records(), validation, 0)?.fit_rows;
     // a trial is simulated over the fitting rows only (from the measured rows before them)
     let fit_cols: Vec<&[f64]> = cols.iter().map(|c| &c[..fit_rows.end]).collect();
+    let fit_records = data.records().cut(0..fit_rows.end);
     let columns = multi.schedule.iter().map(|s| s.column.as_str());
     let values = schedule_values(&cols, &signal_indices(&problem, columns)?);
     // without the whole-record refit: every trial is scored on the rows it was fitted on
@@ -146,7 +147,8 @@ pub(crate) fn place(
             }
             None => dispatch(data, &trial_spec, trial, validation, &()),
         };
-        let e = validation_errors(&fitted.ok()?.model, &fit_cols, fit_rows.start).ok()?;
+        let model = &fitted.ok()?.model;
+        let e = validation_errors(model, &fit_cols, fit_rows.start, &fit_records).ok()?;
         Some(metrics::rmse(&e)).filter(|j| j.is_finite())
     };
     split::place(multi, &wanted, &values, fit_rows.clone(), progress, score)
@@ -185,7 +187,7 @@ fn least_squares(
     }
     // the largest parameter count among each mode's candidates
     let params = placed.search.max_params(&problem);
-    let split = Split::new(&problem, &cols, validation, params)?;
+    let split = Split::new(&problem, &cols, data.records(), validation, params)?;
     let fit_rows = split.fit_rows.clone();
     let describe = |m: usize| partition.describe(m).unwrap_or_default();
     let mut samples = Vec::new();
@@ -222,6 +224,7 @@ fn least_squares(
         })
         .collect();
     let fit_cols: Vec<&[f64]> = cols.iter().map(|c| &c[..fit_rows.end]).collect();
+    let fit_records = split.records.cut(0..fit_rows.end);
     let weighted = WeightedFit {
         problem: &problem,
         spec,
@@ -238,10 +241,16 @@ fn least_squares(
             let mut fitted = MultiModel::new(partition.clone(), winners.to_vec())?;
             let mut rejected = None;
             if let Some(oe) = &polish {
-                (fitted, rejected) =
-                    output_error::polish(&fitted, spec, &fit_cols, fit_rows.start, oe)?;
+                (fitted, rejected) = output_error::polish(
+                    &fitted,
+                    spec,
+                    (&fit_cols, &fit_records),
+                    fit_rows.start,
+                    oe,
+                )?;
             }
-            let e = validation_errors(&fitted, &split.val_cols, split.val_from)?;
+            let (val_cols, val_records) = (&split.val_cols, &split.val_records);
+            let e = validation_errors(&fitted, val_cols, split.val_from, val_records)?;
             Ok::<_, MultiFitError>((fitted, rejected, e))
         })
         .map_err(|e| MultiFitError::Mode {
@@ -266,7 +275,9 @@ fn least_squares(
     let model = match &polish {
         Some(oe) => {
             let polished = if found.refitted {
-                let (polished, whole) = output_error::polish(&model, spec, &cols, problem.lag, oe)?;
+                let records = (&cols[..], data.records());
+                let (polished, whole) =
+                    output_error::polish(&model, spec, records, problem.lag, oe)?;
                 rejected = rejected.or(whole);
                 polished
             } else {

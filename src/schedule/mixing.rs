@@ -16,6 +16,7 @@ use super::reweight::{ReweightError, Reweighting};
 use crate::identify::IdentifyError;
 use crate::identify::model::{LocalModel, TermColumns};
 use crate::identify::output_term::OutputTerm;
+use crate::identify::records::Records;
 use crate::identify::regressors::{Monomial, Regressor};
 
 /// Everything that can be wrong with a multiple model or with the data it is run on.
@@ -476,6 +477,61 @@ impl MultiModel {
         adapt: Option<Adapt>,
     ) -> Result<Mixed, MixingError> {
         self.run(columns, start, Feedback::Own, switching, adapt)
+    }
+
+    /// [`MultiModel::simulate`] on several records laid end to end (`records`, of the rows of
+    /// `columns`): each record simulated alone, from its own measured initial rows (the first
+    /// record from `start`, the others from their first [`MultiModel::max_lag`] rows), the
+    /// outputs and weights one after another. A free run never crosses from one record into the
+    /// next.
+    ///
+    /// ```
+    /// use mmnarx::identify::records::Records;
+    /// use mmnarx::schedule::mixing::{MultiModel, Switching};
+    /// # use mmnarx::identify::model::{LocalModel, Range};
+    /// # use mmnarx::identify::regressors::{dictionary, Role, Signal, Structure};
+    /// # let model = LocalModel {
+    /// #     signals: vec![Signal { name: "y".into(), role: Role::Output },
+    /// #                   Signal { name: "u".into(), role: Role::Control }],
+    /// #     dictionary: dictionary(&[1], 1),
+    /// #     structure: Structure { n: 1, p: 0, nk: 1, l: 1, intercept: false },
+    /// #     theta: vec![0.5, 1.0],
+    /// #     indices: Default::default(),
+    /// #     ranges: vec![Range { min: -1.0, max: 1.0 }; 2] };
+    /// let model = MultiModel::single(model); // y(k) = 0.5 y(k-1) + u(k-1)
+    /// let (y, u) = ([2.0, 0.0, 8.0, 0.0], [0.0; 4]);
+    /// let records = Records::new(vec![("a".into(), 2), ("b".into(), 2)]);
+    /// let out = model.simulate_records(&[&y, &u], 1, &records, Switching::Mixing)?;
+    /// assert_eq!(out.y, [2.0, 1.0, 8.0, 4.0]); // record b restarts from its measured 8
+    /// # Ok::<(), mmnarx::schedule::mixing::MixingError>(())
+    /// ```
+    pub fn simulate_records(
+        &self,
+        columns: &[&[f64]],
+        start: usize,
+        records: &Records,
+        switching: Switching,
+    ) -> Result<Mixed, MixingError> {
+        let ranges = records.ranges();
+        if ranges.len() < 2 {
+            return self.simulate(columns, start, switching, None);
+        }
+        let mut out = Mixed {
+            y: Vec::with_capacity(records.rows()),
+            weights: Vec::new(),
+            modes: self.modes.len(),
+        };
+        for (i, r) in ranges.into_iter().enumerate() {
+            let part: Vec<&[f64]> = columns
+                .iter()
+                .map(|c| c.get(r.clone()).unwrap_or(&[]))
+                .collect();
+            let from = if i == 0 { start } else { 0 };
+            let run = self.simulate(&part, from, switching, None)?;
+            out.y.extend(run.y);
+            out.weights.extend(run.weights);
+        }
+        Ok(out)
     }
 
     /// One-step-ahead prediction of the mixed output (9) at every row `k ≥` [`MultiModel::max_lag`]

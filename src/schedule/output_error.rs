@@ -5,7 +5,7 @@
 //! the model is then run free (and the controller runs it `nk` steps ahead), where small
 //! one-step biases add up. These fits keep the paper's mixed output (9) and schedule, and
 //! re-estimate all modes' parameters jointly on the free-run error of the mixed output
-//! ([`refine`]), from one of two starts ([`Start`](super::spec::Start)):
+//! ([`refine`](super::refine::refine)), from one of two starts ([`Start`](super::spec::Start)):
 //!
 //! * [`Start::Global`](super::spec::Start::Global) — for short records, where per-mode least squares lets every mode fit its
 //!   own noise (on Cascaded Tanks the mixed least-squares model is worse than one global model):
@@ -29,7 +29,7 @@
 
 use super::mixing::MultiModel;
 use super::partition::{Axis, Partition};
-use super::refine::{Prior, Refine, Rejection, refine};
+use super::refine::{Prior, Refine, Rejection, refine_records};
 use super::spec::{
     ModeReport, MultiFitError, MultiResult, OutputError, Placed, Scheduled, finite_indices,
     mode_weights, scheduled, validation_errors,
@@ -38,6 +38,7 @@ use crate::identify::data::Dataset;
 use crate::identify::fit::Columns;
 use crate::identify::metrics;
 use crate::identify::model::{ErrorKind, Indices, LocalModel};
+use crate::identify::records::Records;
 use crate::identify::search::{
     self, Problem, SearchKind, SearchResult, SearchSpec, Split, Validation,
 };
@@ -84,27 +85,37 @@ pub(crate) fn fit(
         fit_rows,
         val_cols,
         val_from,
+        val_records,
         ..
-    } = Split::new(&problem, &cols, validation, params)?;
+    } = Split::new(&problem, &cols, data.records(), validation, params)?;
     let fit_cols: Vec<&[f64]> = cols.iter().map(|c| &c[..fit_rows.end]).collect();
+    let fit_records = data.records().cut(0..fit_rows.end);
     let (fitted, mut rejected) = chain(
         &found.model,
         partition.as_ref(),
-        &fit_cols,
+        (&fit_cols, &fit_records),
         fit_rows.start,
         oe,
         None,
     )?;
-    let e = validation_errors(&fitted, &val_cols, val_from)?;
+    let e = validation_errors(&fitted, &val_cols, val_from, &val_records)?;
     let whole = spec.refits_whole_record(validation);
     let mut global = found.model.clone();
     let columns = Columns {
         dict: &problem.dictionary,
         columns: &cols,
     };
-    let refitted = whole && search::refit(&mut global, columns, problem.lag..data.len(), None);
+    let mask = data.records().mask(problem.lag);
+    let refitted = whole
+        && search::refit(
+            &mut global,
+            columns,
+            problem.lag..data.len(),
+            mask.as_deref(),
+        );
     let model = if refitted {
-        let (model, whole) = chain(&global, partition.as_ref(), &cols, problem.lag, oe, None)?;
+        let records = (&cols[..], data.records());
+        let (model, whole) = chain(&global, partition.as_ref(), records, problem.lag, oe, None)?;
         rejected = rejected.or(whole);
         model
     } else {
@@ -157,20 +168,21 @@ pub(crate) fn checked(oe: &OutputError, spec: &SearchSpec) -> Result<OutputError
     })
 }
 
-/// Steps 1–2 of the module documentation on the record `cols` from row `start`: the refined
-/// global model, then (with a partition) the shrunk modes; `weights` as in [`refine`]. With the
+/// Steps 1–2 of the module documentation on the record `cols` (its columns and records) from
+/// row `start`: the refined
+/// global model, then (with a partition) the shrunk modes; `weights` as in [`refine`](super::refine::refine). With the
 /// model, why a refinement kept its start ([`Refined::rejected`](super::refine::Refined), the
 /// first one's if both did).
 pub(crate) fn chain(
     global: &LocalModel,
     partition: Option<&Partition>,
-    cols: &[&[f64]],
+    cols: (&[&[f64]], &Records),
     start: usize,
     oe: &OutputError,
     weights: Option<&[f64]>,
 ) -> Result<(MultiModel, Option<Rejection>), MultiFitError> {
     let single = MultiModel::single(global.clone());
-    let g = refine(&single, cols, start, oe.refine, None, weights)?;
+    let g = refine_records(&single, cols, start, oe.refine, None, weights)?;
     let Some(p) = partition else {
         return Ok((g.model, g.rejected));
     };
@@ -181,7 +193,7 @@ pub(crate) fn chain(
         scale: g.information.repeat(p.modes()),
         mu: oe.shrink,
     };
-    let modes = refine(&warm, cols, start, oe.refine, Some(&prior), weights)?;
+    let modes = refine_records(&warm, cols, start, oe.refine, Some(&prior), weights)?;
     Ok((modes.model, g.rejected.or(modes.rejected)))
 }
 
@@ -210,17 +222,17 @@ pub(crate) fn global_search(
 pub(crate) fn polish(
     model: &MultiModel,
     spec: &SearchSpec,
-    cols: &[&[f64]],
+    cols: (&[&[f64]], &Records),
     start: usize,
     oe: &OutputError,
 ) -> Result<(MultiModel, Option<Rejection>), MultiFitError> {
     polished(model, cols, start, &checked(oe, spec)?, None)
 }
 
-/// [`polish`] with checked settings and row weights as in [`refine`].
+/// [`polish`] with checked settings and row weights as in [`refine`](super::refine::refine).
 pub(crate) fn polished(
     model: &MultiModel,
-    cols: &[&[f64]],
+    cols: (&[&[f64]], &Records),
     start: usize,
     oe: &OutputError,
     weights: Option<&[f64]>,
@@ -231,10 +243,10 @@ pub(crate) fn polished(
     };
     let prior = Prior {
         reference: model.parameters(),
-        scale: refine(model, cols, start, at_start, None, weights)?.information,
+        scale: refine_records(model, cols, start, at_start, None, weights)?.information,
         mu: oe.shrink,
     };
-    let refined = refine(model, cols, start, oe.refine, Some(&prior), weights)?;
+    let refined = refine_records(model, cols, start, oe.refine, Some(&prior), weights)?;
     Ok((refined.model, refined.rejected))
 }
 

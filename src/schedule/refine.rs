@@ -39,6 +39,7 @@ use rayon::prelude::*;
 use thiserror::Error;
 
 use super::mixing::{Mixed, MixingError, MultiModel, Switching};
+use crate::identify::records::Records;
 use crate::identify::regressors::{Monomial, Regressor};
 use crate::identify::search::operating_rows;
 
@@ -269,6 +270,24 @@ pub fn refine(
     prior: Option<&Prior>,
     weights: Option<&[f64]>,
 ) -> Result<Refined, RefineError> {
+    let rows = columns.first().map_or(0, |c| c.len());
+    let one = Records::one("", rows);
+    refine_records(model, (columns, &one), start, settings, prior, weights)
+}
+
+/// [`refine`] on several records laid end to end (`records`, of the rows of `columns`): `V`
+/// sums the free runs of every record, each restarted from its own measured initial rows
+/// ([`MultiModel::simulate_records`]); the rows of each later record's initial window are
+/// neither fitted nor differentiated through (their sensitivities are 0: measured, not
+/// simulated).
+pub fn refine_records(
+    model: &MultiModel,
+    (columns, records): (&[&[f64]], &Records),
+    start: usize,
+    settings: Refine,
+    prior: Option<&Prior>,
+    weights: Option<&[f64]>,
+) -> Result<Refined, RefineError> {
     let theta0 = model.parameters();
     let params = theta0.len();
     let y = columns.first().copied().unwrap_or(&[]);
@@ -289,6 +308,12 @@ pub fn refine(
         }
         None => vec![1.0; rows],
     };
+    // the rows of the records' initial windows are measured, not fitted
+    let lag = model.max_lag();
+    let w: Vec<f64> = (start..y.len())
+        .zip(w)
+        .map(|(k, w)| if records.initial(k, lag) { 0.0 } else { w })
+        .collect();
     let fitted = w.iter().filter(|v| **v > 0.0).count();
     if fitted <= params {
         return Err(RefineError::TooFewRows {
@@ -299,7 +324,7 @@ pub fn refine(
     // operating points the invertibility of a step is judged at, as the search judges it: the
     // operating rows by the mode's weight in the starting free run
     let checked: Vec<Vec<usize>> = if settings.invertible {
-        let first = model.simulate(columns, start, Switching::Mixing, None)?;
+        let first = model.simulate_records(columns, start, records, Switching::Mixing)?;
         (0..model.modes().len())
             .map(|m| operating_rows(start..y.len(), |k| first.weights_row(k).get(m).copied()))
             .collect()
@@ -320,7 +345,7 @@ pub fn refine(
         if unstable || (step && settings.invertible && !invertible(&m)) {
             return Ok(None);
         }
-        let out = m.simulate(columns, start, Switching::Mixing, None)?;
+        let out = m.simulate_records(columns, start, records, Switching::Mixing)?;
         Ok(out.y.iter().all(|v| v.is_finite()).then_some(out))
     };
     let cost = |sim: &Mixed| -> f64 {
@@ -353,7 +378,7 @@ pub fn refine(
     while iterations < settings.iterations && total > 0.0 {
         iterations += 1;
         let current = model.with_parameters(&theta)?;
-        let jac = jacobian(&current, columns, start, &sim, &mut work)?;
+        let jac = jacobian(&current, (columns, records), start, &sim, &mut work)?;
         let residual: Vec<f64> = y[start..]
             .iter()
             .zip(&sim.y[start..])
@@ -402,7 +427,7 @@ pub fn refine(
     }
     if information.is_empty() {
         let current = model.with_parameters(&theta)?;
-        let jac = jacobian(&current, columns, start, &sim, &mut work)?;
+        let jac = jacobian(&current, (columns, records), start, &sim, &mut work)?;
         information = jac
             .iter()
             .map(|c| c.iter().zip(&w).map(|(v, w)| w * v * v).sum())
@@ -511,7 +536,7 @@ const BLOCK: usize = 1024;
 /// buffers the iterations of a refinement share.
 fn jacobian<'w>(
     model: &MultiModel,
-    columns: &[&[f64]],
+    (columns, records): (&[&[f64]], &Records),
     start: usize,
     sim: &Mixed,
     work: &'w mut Workspace,
@@ -524,7 +549,16 @@ fn jacobian<'w>(
     let modes = model.modes();
     let axes = model.schedule_sources().len();
     let scheduled_on_output = model.output_scheduled();
-    let weight = |k: usize, m: usize| sim.weights_row(k).get(m).copied().unwrap_or(0.0);
+    // a row of a later record's initial window is measured: no weight, no feedback gain, so its
+    // sensitivities are 0
+    let initial = |k: usize| records.initial(k, model.max_lag());
+    let weight = |k: usize, m: usize| {
+        if initial(k) {
+            0.0
+        } else {
+            sim.weights_row(k).get(m).copied().unwrap_or(0.0)
+        }
+    };
     // the signals with the model's own output in place of the measured one
     let own: Vec<&[f64]> = std::iter::once(yhat.as_slice())
         .chain(columns.iter().skip(1).copied())
@@ -620,6 +654,9 @@ fn jacobian<'w>(
             for (i, g) in block.chunks_mut(lags).enumerate() {
                 let i = b * BLOCK + i;
                 let k = start + i;
+                if initial(k) {
+                    continue;
+                }
                 if scheduled_on_output {
                     let y_prev = yhat[k.saturating_sub(1)];
                     model.weight_slopes(columns, y_prev, k, &mut xs, &mut dxs, &mut slopes)?;
@@ -1071,13 +1108,17 @@ mod tests {
     }
 
     /// The Jacobian of the free run by central differences, `(ŷ(θ + h e_j) − ŷ(θ − h e_j)) / 2h`.
-    fn central_difference(model: &MultiModel, columns: &[&[f64]], start: usize) -> Vec<Vec<f64>> {
+    fn central_difference(
+        model: &MultiModel,
+        (columns, records): (&[&[f64]], &Records),
+        start: usize,
+    ) -> Vec<Vec<f64>> {
         let theta = model.parameters();
         let run = |t: &[f64]| {
             let mut out = model
                 .with_parameters(t)
                 .unwrap()
-                .simulate(columns, start, Switching::Mixing, None)
+                .simulate_records(columns, start, records, Switching::Mixing)
                 .unwrap();
             out.y.split_off(start)
         };
@@ -1103,13 +1144,23 @@ mod tests {
     /// straddles a kink of a trapezoid within `±h`, where the difference quotient averages the
     /// two slopes, and is far below any error of the model (a wrong gain is off by O(1)).
     fn assert_exact_jacobian(model: &MultiModel, columns: &[&[f64]], start: usize) {
+        let one = Records::one("", columns[0].len());
+        assert_exact_jacobian_of_records(model, (columns, &one), start);
+    }
+
+    /// [`assert_exact_jacobian`] of the free runs restarted at every record.
+    fn assert_exact_jacobian_of_records(
+        model: &MultiModel,
+        (columns, records): (&[&[f64]], &Records),
+        start: usize,
+    ) {
         let sim = model
-            .simulate(columns, start, Switching::Mixing, None)
+            .simulate_records(columns, start, records, Switching::Mixing)
             .unwrap();
         assert!(sim.y.iter().all(|v| v.is_finite() && v.abs() < 10.0));
         let mut work = Workspace::default();
-        let exact = jacobian(model, columns, start, &sim, &mut work).unwrap();
-        let numeric = central_difference(model, columns, start);
+        let exact = jacobian(model, (columns, records), start, &sim, &mut work).unwrap();
+        let numeric = central_difference(model, (columns, records), start);
         assert_eq!(exact.len(), model.parameters().len());
         for (j, (e, d)) in exact.iter().zip(&numeric).enumerate() {
             assert_eq!(e.len(), d.len());
@@ -1154,6 +1205,38 @@ mod tests {
         let off: Vec<f64> = POLY.iter().map(|t| 0.9 * t + 0.01).collect();
         let start = model.with_parameters(&off).unwrap();
         assert_exact_jacobian(&start, &[&y, &u], 2);
+    }
+
+    /// Three records: the free run restarts at each from its measured rows, so the sensitivities
+    /// there are 0 and the exact Jacobian still matches the differences of the restarted run.
+    #[test]
+    fn exact_jacobian_of_free_runs_restarted_at_every_record() {
+        let p = Partition::new(vec![Axis::new("y", vec![-0.4, 0.6], 0.3).unwrap()]).unwrap();
+        let modes =
+            [0.7, 1.0, 1.3].map(|g| polynomial(POLY.iter().map(|t| g * t).collect::<Vec<f64>>()));
+        let model = MultiModel::new(p, modes.to_vec()).unwrap();
+        let (u, y) = record(&model, 450, 1.0);
+        let records = Records::new(vec![
+            ("a".into(), 150),
+            ("b".into(), 200),
+            ("c".into(), 100),
+        ]);
+        let off: Vec<f64> = model.parameters().iter().map(|t| 0.9 * t + 0.01).collect();
+        let start = model.with_parameters(&off).unwrap();
+        assert_exact_jacobian_of_records(&start, (&[&y, &u], &records), 2);
+        // the rows of a later record's initial window are measured: no sensitivity there
+        let sim = start
+            .simulate_records(&[&y, &u], 2, &records, Switching::Mixing)
+            .unwrap();
+        let mut work = Workspace::default();
+        let jac = jacobian(&start, (&[&y, &u], &records), 2, &sim, &mut work).unwrap();
+        for col in jac {
+            for k in [150, 151, 350, 351] {
+                assert_eq!(col[k - 2], 0.0, "row {k}");
+            }
+        }
+        assert!(jac.iter().any(|col| col[152 - 2] != 0.0));
+        assert_eq!(&sim.y[150..152], &y[150..152]);
     }
 
     #[test]

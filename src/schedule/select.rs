@@ -118,8 +118,13 @@ pub fn rolling_origin(
         let cols = fitted.model.modes()[0]
             .columns(&held)
             .map_err(MultiFitError::Identify)?;
-        let out = fitted.model.simulate(&cols, lag, Switching::Mixing, None)?;
-        errors.extend(cols[0][lag..].iter().zip(&out.y[lag..]).map(|(m, s)| m - s));
+        // restarted at every record the window holds, their initial rows not scored
+        let records = held.records();
+        let out = fitted
+            .model
+            .simulate_records(&cols, lag, records, Switching::Mixing)?;
+        let scored = (lag..out.y.len()).filter(|&k| !records.initial(k, lag));
+        errors.extend(scored.map(|k| cols[0][k] - out.y[k]));
     }
     let j = metrics::rmse(&errors);
     Ok(CvScore {
@@ -213,6 +218,11 @@ pub fn cross_validate(
         columns: &cols,
     };
     let block = (n - lag) / folds;
+    // several records: no least-squares row in a record's initial window, and every free run
+    // restarted at each record, its initial rows not scored (a block a boundary cuts is scored
+    // as two runs)
+    let records = data.records();
+    let boundary = |k: usize| if records.initial(k, lag) { 0.0 } else { 1.0 };
     let scored: Vec<Vec<f64>> = (0..folds)
         .into_par_iter()
         .map(|i| {
@@ -227,30 +237,45 @@ pub fn cross_validate(
             let model = match &start {
                 Structures::Global(found) => {
                     let ls: Vec<f64> = (0..n)
-                        .map(|k| if held(k, to + lag) { 0.0 } else { 1.0 })
+                        .map(|k| if held(k, to + lag) { 0.0 } else { boundary(k) })
                         .collect();
                     let mut global = found.clone();
                     if !search::refit(&mut global, columns, lag..n, Some(&ls)) {
                         return Err(refit_failed());
                     }
-                    chain(&global, partition, &cols, lag, &oe, Some(&oe_rows))?.0
+                    chain(
+                        &global,
+                        partition,
+                        (&cols, records),
+                        lag,
+                        &oe,
+                        Some(&oe_rows),
+                    )?
+                    .0
                 }
                 Structures::Modes(found, weights) => {
                     // the refits keep every mode's structure, so the mixed model stays valid
                     let mut least_squares = found.clone();
                     for (mode, w) in least_squares.modes_mut().iter_mut().zip(weights) {
                         let ls: Vec<f64> = (0..n)
-                            .map(|k| if held(k, to + lag) { 0.0 } else { w[k] })
+                            .map(|k| {
+                                if held(k, to + lag) {
+                                    0.0
+                                } else {
+                                    w[k] * boundary(k)
+                                }
+                            })
                             .collect();
                         if !search::refit(mode, columns, lag..n, Some(&ls)) {
                             return Err(refit_failed());
                         }
                     }
-                    polished(&least_squares, &cols, lag, &oe, Some(&oe_rows))?.0
+                    polished(&least_squares, (&cols, records), lag, &oe, Some(&oe_rows))?.0
                 }
             };
-            let out = model.simulate(&cols, lag, Switching::Mixing, None)?;
-            Ok((from..to).map(|k| cols[0][k] - out.y[k]).collect())
+            let out = model.simulate_records(&cols, lag, records, Switching::Mixing)?;
+            let scored = (from..to).filter(|&k| !records.initial(k, model.max_lag()));
+            Ok(scored.map(|k| cols[0][k] - out.y[k]).collect())
         })
         .collect::<Result<_, MultiFitError>>()?;
     let errors: Vec<f64> = scored.into_iter().flatten().collect();

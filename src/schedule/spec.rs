@@ -10,6 +10,7 @@ use super::partition::{Axis, Partition, PartitionError, default_buffer};
 use super::refine::{Refine, RefineError, Rejection};
 use crate::identify::IdentifyError;
 use crate::identify::metrics;
+use crate::identify::records::Records;
 use crate::identify::search::{Entry, Problem, SearchKind, SearchSpec};
 
 /// Boundaries of one scheduling variable.
@@ -346,19 +347,22 @@ impl Default for OutputError {
     }
 }
 
-/// The free-run errors of the mixed output (9) on the validation columns `val_cols` from row
-/// `val_from` on (at least the model's largest lag; the rows before are its initial condition).
+/// The free-run errors of the mixed output (9) on the validation columns `val_cols` (of the
+/// records `records`) from row `val_from` on (at least the model's largest lag; the rows before
+/// are its initial condition), restarted at every record ([`MultiModel::simulate_records`]):
+/// the initial window of each later record is not scored.
 pub(crate) fn validation_errors(
     model: &MultiModel,
     val_cols: &[&[f64]],
     val_from: usize,
+    records: &Records,
 ) -> Result<Vec<f64>, MixingError> {
-    let out = model.simulate(val_cols, val_from, Switching::Mixing, None)?;
-    let start = val_from.max(model.max_lag());
-    Ok(val_cols[0][start..]
-        .iter()
-        .zip(&out.y[start..])
-        .map(|(a, b)| a - b)
+    let out = model.simulate_records(val_cols, val_from, records, Switching::Mixing)?;
+    let lag = model.max_lag();
+    let start = val_from.max(lag);
+    Ok((start..out.y.len().min(val_cols[0].len()))
+        .filter(|&k| !records.initial(k, lag))
+        .map(|k| val_cols[0][k] - out.y[k])
         .collect())
 }
 

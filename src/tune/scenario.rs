@@ -81,7 +81,8 @@ fn quantile(x: &[f64], q: f64) -> f64 {
 }
 
 /// Scenarios from a validation record: its rows cut into at most `count` consecutive runs of
-/// at most `max_len` samples spread evenly over the record, each with the record's exogenous
+/// at most `max_len` samples spread evenly over the record (several records, [`Dataset::records`]:
+/// each run inside one, moved back from a record's end to fit, no longer than the shortest), each with the record's exogenous
 /// inputs (every model signal but the output and the control) and, as an output disturbance,
 /// the model's free-run error on the record `y − ŷ` (the measured model error), starting from
 /// the record's output and control at its first row. The reference is `reference` (repeated or cut to each run's
@@ -112,14 +113,23 @@ pub fn from_record(
             needed: min_len.min(max_len),
         });
     }
-    let len = max_len.min(n);
+    let records = data.records().ranges();
+    let shortest = records.iter().map(|r| r.len()).min().unwrap_or(n);
+    let len = max_len.min(shortest);
     let runs = count.max(1).min(n / len).max(1);
     let stride = if runs > 1 { (n - len) / (runs - 1) } else { 0 };
+    // the start of the run from `start` moved into the record it starts in
+    let within = |start: usize| {
+        records
+            .iter()
+            .find(|r| r.contains(&start))
+            .map_or(start, |r| start.min(r.end - len))
+    };
     let (lo, hi) = (quantile(y, 0.1), quantile(y, 0.9));
     let levels = steps(lo, hi, seg);
     (0..runs)
         .map(|i| {
-            let start = i * stride;
+            let start = within(i * stride);
             let rows = start..start + len;
             let reference = match reference {
                 Some(r) if !r.is_empty() => r.iter().cycle().take(len).copied().collect(),
@@ -202,22 +212,24 @@ pub fn from_model(model: &MultiModel, reference: Option<&[f64]>) -> Vec<Scenario
 }
 
 /// The mixed model's free-run error `y − ŷ` on a record, 0 on the rows of its initial condition
-/// (before its largest lag).
+/// (before its largest lag; with several records, each record's first rows).
 pub fn free_run_error(model: &MultiModel, data: &Dataset) -> Result<Vec<f64>, TuneError> {
     let (y, sim, start) = free_run(model, data)?;
+    let initial = |k: usize| k < start || data.records().initial(k, start);
     Ok((0..y.len())
-        .map(|k| if k < start { 0.0 } else { y[k] - sim[k] })
+        .map(|k| if initial(k) { 0.0 } else { y[k] - sim[k] })
         .collect())
 }
 
-/// The record's output, the model's free run on it and the row the run starts at.
+/// The record's output, the model's free run on it (restarted at every record,
+/// [`MultiModel::simulate_records`]) and the row the run starts at.
 fn free_run(model: &MultiModel, data: &Dataset) -> Result<(Vec<f64>, Vec<f64>, usize), TuneError> {
     let cols = model.modes()[0]
         .columns(data)
         .map_err(|e| TuneError::Model(e.to_string()))?;
     let start = model.max_lag();
     let sim = model
-        .simulate(&cols, start, Switching::Mixing, None)
+        .simulate_records(&cols, start, data.records(), Switching::Mixing)
         .map_err(|e| TuneError::Model(e.to_string()))?;
     Ok((cols[0].to_vec(), sim.y, start))
 }
@@ -226,7 +238,10 @@ fn free_run(model: &MultiModel, data: &Dataset) -> Result<(Vec<f64>, Vec<f64>, u
 /// lag: the relative model error the gain uncertainty is derived from.
 pub fn record_nrmse(model: &MultiModel, data: &Dataset) -> Result<f64, TuneError> {
     let (y, sim, start) = free_run(model, data)?;
-    let e: Vec<f64> = (start..y.len()).map(|k| y[k] - sim[k]).collect();
+    let e: Vec<f64> = (start..y.len())
+        .filter(|&k| !data.records().initial(k, start))
+        .map(|k| y[k] - sim[k])
+        .collect();
     let tail = &y[start.min(y.len())..];
     let mean = tail.iter().sum::<f64>() / tail.len().max(1) as f64;
     let std =
