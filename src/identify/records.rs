@@ -22,8 +22,10 @@ use std::ops::Range;
 /// use mmnarx::identify::records::Records;
 /// let r = Records::new(vec![("a.csv".into(), 4), ("b.csv".into(), 3)]);
 /// assert_eq!(r.ranges(), [0..4, 4..7]);
-/// // with lag 2, rows 0, 1 (record a) and 4, 5 (record b) are initial rows
-/// assert_eq!(r.mask(2), Some(vec![0.0, 0.0, 1.0, 1.0, 0.0, 0.0, 1.0]));
+/// // with lag 2, rows 4, 5 are record b's initial window (record a's, rows 0, 1, every fit
+/// // leaves out anyway)
+/// assert_eq!(r.mask(2), Some(vec![1.0, 1.0, 1.0, 1.0, 0.0, 0.0, 1.0]));
+/// assert!(r.initial(5, 2) && !r.initial(1, 2) && !r.initial(6, 2));
 /// assert!(Records::one("x", 7).mask(2).is_none());
 /// ```
 #[derive(Debug, Clone, PartialEq, Eq)]
