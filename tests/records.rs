@@ -361,3 +361,30 @@ fn the_engine_fits_on_three_records_and_simulates_a_test_record() {
     let nrmse = sim["nrmse"].as_f64().unwrap();
     assert!(nrmse < 1.0, "{sim}");
 }
+
+/// Tuning runs from several records: the free-run error restarts at every record, and every run
+/// lies inside one record (moved back from a record's end).
+#[test]
+fn tuning_runs_from_several_records_stay_inside_one() {
+    use mmnarx::schedule::mixing::MultiModel;
+    use mmnarx::tune::scenario::{free_run_error, from_record};
+    let (a, b) = (record("a", 400, 9, 3.0), record("b", 300, 10, -4.0));
+    let both = Dataset::concat(vec![a.clone(), b.clone()]).unwrap();
+    let found = search::search(&both, &spec(), Validation::Fraction(0.3), &()).unwrap();
+    let model = MultiModel::single(found.model);
+    let each = [
+        free_run_error(&model, &a).unwrap(),
+        free_run_error(&model, &b).unwrap(),
+    ]
+    .concat();
+    assert_eq!(free_run_error(&model, &both).unwrap(), each);
+    // 700 rows, three runs of 200: starts 0, 250 → 200 (a ends at 400), 500 (row 100 of b)
+    let runs = from_record(&model, &both, None, 200, 3).unwrap();
+    let y = both.column("y").unwrap();
+    let starts = [0, 200, 500];
+    assert_eq!(runs.len(), 3);
+    for (run, &start) in runs.iter().zip(&starts) {
+        assert_eq!(run.exogenous.y0, y[start]);
+        assert_eq!(run.exogenous.disturbance, each[start..start + 200]);
+    }
+}

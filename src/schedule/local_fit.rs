@@ -192,7 +192,11 @@ fn least_squares(
     let describe = |m: usize| partition.describe(m).unwrap_or_default();
     let mut samples = Vec::new();
     for (m, w) in weights.iter().enumerate() {
-        let eff: f64 = w[fit_rows.clone()].iter().sum();
+        // (the rows of the records' initial windows are not fitted)
+        let fitted = split.records.masked(Some(w), problem.lag);
+        let eff: f64 = fitted.as_deref().unwrap_or(w)[fit_rows.clone()]
+            .iter()
+            .sum();
         if eff < needed_samples(params) as f64 {
             return Err(MultiFitError::TooFewSamples {
                 mode: m,
