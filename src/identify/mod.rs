@@ -44,6 +44,38 @@ pub enum IdentifyError {
         /// The largest lag.
         lag: usize,
     },
+    /// A column so large that the least-squares sums of a regressor overflow
+    /// ([`search::check_magnitudes`]).
+    #[error(
+        "column '{column}': values up to {} overflow the least-squares sums (the {term} squared, summed over {rows} rows, passes {:.0e}); rescale the column to units of order 1",
+        crate::text::Short(*magnitude), search::LARGEST_SUM
+    )]
+    TooLarge {
+        /// The column.
+        column: String,
+        /// Its largest absolute value.
+        magnitude: f64,
+        /// The regressor (or the output) whose sums overflow, as `regressor NAME` or
+        /// `output NAME`.
+        term: String,
+        /// Rows summed over.
+        rows: usize,
+    },
+    /// A column so small that the least-squares sums of a regressor underflow
+    /// ([`search::check_magnitudes`]).
+    #[error(
+        "column '{column}': values no larger than {} underflow the least-squares sums (the {term} squared falls below {:.0e}, where doubles lose precision); rescale the column to units of order 1",
+        crate::text::Short(*magnitude), search::SMALLEST_SUM
+    )]
+    TooSmall {
+        /// The column.
+        column: String,
+        /// Its largest absolute value.
+        magnitude: f64,
+        /// The regressor (or the output) whose sums underflow, as `regressor NAME` or
+        /// `output NAME`.
+        term: String,
+    },
     /// Every candidate (or the one asked for) has collinear regressors.
     #[error(
         "collinear regressors: {} (a constant or duplicated signal? drop it, lower s_max, or add data that excites it)",

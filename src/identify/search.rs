@@ -1276,6 +1276,103 @@ fn joint_nk(per_weighting: &[Vec<Scored>], spec: &SearchSpec) -> usize {
         .0
 }
 
+/// `log2` of the largest sum of squares the least squares admit: a mantissa's worth of
+/// headroom (2^53) below the largest `f64`, for the Gram matrix's sums and the factorisations.
+const LOG2_LARGEST_SUM: i32 = f64::MAX_EXP - f64::MANTISSA_DIGITS as i32;
+/// `log2` of the smallest square of a regressor the least squares admit: a mantissa's worth of
+/// headroom above the smallest normal `f64`, below which products lose precision (subnormals).
+const LOG2_SMALLEST_SUM: i32 = f64::MIN_EXP - 1 + f64::MANTISSA_DIGITS as i32;
+/// `f64::MAX / 2^53 ≈ 2^971 ≈ 2e292` ([`check_magnitudes`]).
+pub const LARGEST_SUM: f64 = f64::MAX / 9007199254740992.0;
+/// `f64::MIN_POSITIVE · 2^53 = 2^−969 ≈ 2e−292` ([`check_magnitudes`]).
+pub const SMALLEST_SUM: f64 = f64::MIN_POSITIVE * 9007199254740992.0;
+
+/// Refuses columns whose magnitudes the least squares cannot represent: with `m_s = max |x_s|`
+/// of each signal over its `rows` rows, every regressor `Π x_s^{p_s}` of `problem.full` (and
+/// the output, the target) bounded by `M = Π m_s^{p_s}` must have `rows · M² ≤ 2^971` (its
+/// Gram sums do not overflow) and `M² ≥ 2^−969` (its square is a normal number with full
+/// precision); a regressor with an all-zero factor is left to the collinearity check. The
+/// column named is the regressor's factor of the most extreme magnitude. Powers of two are
+/// compared as exponents, so the check itself cannot overflow.
+///
+/// ```
+/// use mmnarx::identify::search::{check_magnitudes, Problem, SearchSpec};
+/// use mmnarx::identify::IdentifyError;
+/// let problem = Problem::new(&SearchSpec::new("y", "u"))?;
+/// let (y, u) = (vec![1e160, -2e160, 3e160], vec![1.0, 2.0, 3.0]);
+/// let e = check_magnitudes(&problem, &[&y, &u]).unwrap_err();
+/// assert!(matches!(e, IdentifyError::TooLarge { ref column, .. } if column == "y"), "{e}");
+/// let tiny: Vec<f64> = u.iter().map(|v| v * 1e-200).collect();
+/// assert!(matches!(check_magnitudes(&problem, &[&u, &tiny]), Err(IdentifyError::TooSmall { .. })));
+/// assert!(check_magnitudes(&problem, &[&u, &u]).is_ok());
+/// # Ok::<(), IdentifyError>(())
+/// ```
+pub fn check_magnitudes(problem: &Problem, cols: &[&[f64]]) -> Result<(), IdentifyError> {
+    let rows = cols.first().map_or(0, |c| c.len());
+    let largest: Vec<f64> = cols
+        .iter()
+        .map(|c| c.iter().fold(0.0f64, |m, v| m.max(v.abs())))
+        .collect();
+    let factors_of = |r: &Regressor| -> Vec<(usize, u32)> {
+        match *r {
+            Regressor::Autoregressive { .. } => vec![(0, 1)],
+            Regressor::Term { term, .. } => problem
+                .dictionary
+                .get(term)
+                .map_or_else(Vec::new, |m| m.factors.clone()),
+            Regressor::Intercept => Vec::new(),
+        }
+    };
+    let target = (
+        vec![(0, 1)],
+        format!("output {}(k)", problem.signals[0].name),
+    );
+    let regressors = problem.full.iter().map(|r| {
+        let name = r.name(&problem.signals, &problem.dictionary);
+        (factors_of(r), format!("regressor {name}"))
+    });
+    for (factors, term) in std::iter::once(target).chain(regressors) {
+        let scales: Vec<(usize, f64)> = factors
+            .iter()
+            .filter_map(|&(s, _)| largest.get(s).map(|&m| (s, m)))
+            .collect();
+        if scales.iter().any(|&(_, m)| m == 0.0) {
+            continue;
+        }
+        let log2_m: f64 = factors
+            .iter()
+            .zip(&scales)
+            .map(|(&(_, p), &(_, m))| f64::from(p) * m.log2())
+            .sum();
+        let name = |pick: fn(f64, f64) -> bool| {
+            let (s, m) = scales
+                .iter()
+                .copied()
+                .reduce(|a, b| if pick(b.1, a.1) { b } else { a })
+                .unwrap_or((0, 1.0));
+            (problem.signals[s].name.clone(), m)
+        };
+        if 2.0 * log2_m + (rows.max(1) as f64).log2() > f64::from(LOG2_LARGEST_SUM) {
+            let (column, magnitude) = name(|a, b| a > b);
+            return Err(IdentifyError::TooLarge {
+                column,
+                magnitude,
+                term,
+                rows,
+            });
+        }
+        if 2.0 * log2_m < f64::from(LOG2_SMALLEST_SUM) {
+            let (column, magnitude) = name(|a, b| a < b);
+            return Err(IdentifyError::TooSmall {
+                column,
+                magnitude,
+                term,
+            });
+        }
+    }
+    Ok(())
+}
+
 /// Where a search fits and where it scores: `fit_rows` of the record, and the validation
 /// columns `val_cols` scored from row `val_from` on (the rows before are the measured initial
 /// condition). With several records ([`Records`]) the rows of each record's initial window are
@@ -1318,6 +1415,7 @@ impl<'a> Split<'a> {
     ) -> Result<Self, IdentifyError> {
         let n = cols.first().map_or(0, |c| c.len());
         let lag = problem.lag;
+        check_magnitudes(problem, cols)?;
         let val_data = match validation {
             Validation::Data(v) => Some(v.records()),
             _ => None,
@@ -1350,7 +1448,11 @@ impl<'a> Split<'a> {
                 let vr = records.cut(from..n);
                 (lag..split, vc, split - from, Some(from), vr)
             }
-            Validation::Data(v) => (lag..n, problem.columns(v)?, lag, None, v.records().clone()),
+            Validation::Data(v) => {
+                let vc = problem.columns(v)?;
+                check_magnitudes(problem, &vc)?;
+                (lag..n, vc, lag, None, v.records().clone())
+            }
             Validation::InSample => (lag..n, cols.to_vec(), lag, Some(0), records.clone()),
         };
         let fit_len = fit_rows.end.saturating_sub(fit_rows.start);
