@@ -467,8 +467,12 @@ fn fit(args: FitArgs) -> anyhow::Result<()> {
         ix.kappa
     )?;
     if result.refitted {
+        let whole = match data.records().count() {
+            1 => "the whole record".to_owned(),
+            n => format!("all {n} records"),
+        };
         say!(
-            "  parameters refitted on the whole record (eta = {:.4})",
+            "  parameters refitted on {whole} (eta = {:.4})",
             model.eta()
         )?;
     }
