@@ -172,7 +172,7 @@ pub fn parse(text: &str) -> Result<ModelBody, IdentifyError> {
     if envelope.format != FORMAT {
         return Err(err(format!(
             "format '{}' is not '{FORMAT}'",
-            envelope.format
+            crate::text::excerpt(&envelope.format)
         )));
     }
     if envelope.version == 0 || envelope.version > VERSION {
@@ -180,11 +180,17 @@ pub fn parse(text: &str) -> Result<ModelBody, IdentifyError> {
             "format version {} is not one this mmnarx {} reads (1..={VERSION}); written by mmnarx {}",
             envelope.version,
             env!("CARGO_PKG_VERSION"),
-            envelope.tool_version
+            crate::text::excerpt(&envelope.tool_version)
         )));
     }
     let body: ModelBody = serde_json::from_value(envelope.body)
-        .map_err(|e| err(format!("corrupt model file: {e}")))?;
+        // (serde quotes names from the file: one line, cut, whatever they hold)
+        .map_err(|e| {
+            err(format!(
+                "corrupt model file: {}",
+                crate::text::excerpt(&e.to_string())
+            ))
+        })?;
     body.validate()?;
     Ok(body)
 }

@@ -150,3 +150,19 @@ proptest! {
         }
     }
 }
+
+/// Names serde quotes from a model file (a signal's role, the format, the writing version) keep
+/// the message one line, whatever they hold: the fuzz test's first finding, fixed.
+#[test]
+fn names_quoted_from_a_model_file_stay_on_one_line() {
+    let good = String::from_utf8_lossy(MODEL_SEEDS[0]).into_owned();
+    for (from, to) in [
+        ("\"role\": \"control\"", "\"role\": \"c\\ntrol\""),
+        ("\"format\": \"mmnarx-model\"", "\"format\": \"mm\\nnarx\""),
+    ] {
+        assert!(good.contains(from), "{from}");
+        let bad = good.replacen(from, to, 1);
+        let e = model_file::parse(&bad).unwrap_err().to_string();
+        assert!(!e.contains('\n') && e.contains("\\n"), "{e:?}");
+    }
+}
