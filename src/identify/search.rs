@@ -25,6 +25,7 @@ use super::data::Dataset;
 use super::fit::{self, Columns, FitError, Gram, LazyQr};
 use super::metrics::{self, ErrorIndices, KappaWeights};
 use super::model::{ErrorKind, Indices, LocalModel, Range, TermColumns};
+use super::records::Records;
 use super::regressors::{MAX_LAG, Monomial, Regressor, Role, Signal, Structure, dictionary_within};
 use super::scored_rows::ScoredRows;
 use crate::progress::Progress;
@@ -984,7 +985,13 @@ fn single(
 ) -> Result<SearchResult, IdentifyError> {
     let problem = Problem::new(spec)?;
     let cols = problem.columns(data)?;
-    let split = Split::new(&problem, &cols, validation, problem.max_params())?;
+    let split = Split::new(
+        &problem,
+        &cols,
+        data.records(),
+        validation,
+        problem.max_params(),
+    )?;
     let weighted = WeightedFit {
         problem: &problem,
         spec,
@@ -1102,7 +1109,16 @@ impl WeightedFit<'_> {
         };
         // every term of d_f on the whole record, read by the Gram pass and every refit
         let terms = TermColumns::new(cols, dict);
-        let fit_weights: Vec<Option<&[f64]>> = weightings.iter().map(|w| w.fit).collect();
+        // every weighting's weights times the record boundaries' (none in an initial window)
+        let fit_masked: Vec<Option<Cow<[f64]>>> = weightings
+            .iter()
+            .map(|w| split.records.masked(w.fit, lag))
+            .collect();
+        let val_masked: Vec<Option<Cow<[f64]>>> = weightings
+            .iter()
+            .map(|w| split.val_records.masked(w.val, lag))
+            .collect();
+        let fit_weights: Vec<Option<&[f64]>> = fit_masked.iter().map(|w| w.as_deref()).collect();
         // the Gram matrices of the fitting rows and (for the refits on the whole record) of the
         // validation tail, in one pass
         let whole = spec.refits_whole_record(validation);
@@ -1116,20 +1132,21 @@ impl WeightedFit<'_> {
         let tail_grams = per_range.next();
         let fit_cols: Vec<&[f64]> = cols.iter().map(|c| &c[..fit_rows.end]).collect();
         let (val_terms, offset) = split.val_terms(&terms, dict);
-        let scored_rows: Vec<ScoredRows> = weightings
+        let scored_rows: Vec<ScoredRows> = fit_weights
             .par_iter()
-            .map(|w| {
+            .zip(&val_masked)
+            .map(|(w_fit, w_val)| {
                 let rows = ScoredRows::new(
                     &split.val_cols,
                     (&val_terms, offset),
                     split.val_from,
                     lag,
-                    w.val,
+                    w_val.as_deref(),
                     dict,
                     full,
                 );
                 if rows.is_empty() {
-                    let w_fit = w.fit.map(|w| &w[..fit_rows.end]);
+                    let w_fit = w_fit.map(|w| &w[..fit_rows.end]);
                     ScoredRows::new(
                         &fit_cols,
                         (&terms, 0),
@@ -1259,9 +1276,113 @@ fn joint_nk(per_weighting: &[Vec<Scored>], spec: &SearchSpec) -> usize {
         .0
 }
 
+/// `log2` of the largest sum of squares the least squares admit: a mantissa's worth of
+/// headroom (2^53) below the largest `f64`, for the Gram matrix's sums and the factorisations.
+const LOG2_LARGEST_SUM: i32 = f64::MAX_EXP - f64::MANTISSA_DIGITS as i32;
+/// `log2` of the smallest square of a regressor the least squares admit: a mantissa's worth of
+/// headroom above the smallest normal `f64`, below which products lose precision (subnormals).
+const LOG2_SMALLEST_SUM: i32 = f64::MIN_EXP - 1 + f64::MANTISSA_DIGITS as i32;
+/// `f64::MAX / 2^53 ≈ 2^971 ≈ 2e292` ([`check_magnitudes`]).
+pub const LARGEST_SUM: f64 = f64::MAX / 9007199254740992.0;
+/// `f64::MIN_POSITIVE · 2^53 = 2^−969 ≈ 2e−292` ([`check_magnitudes`]).
+pub const SMALLEST_SUM: f64 = f64::MIN_POSITIVE * 9007199254740992.0;
+
+/// Refuses columns whose magnitudes the least squares cannot represent: with `m_s = max |x_s|`
+/// of each signal over its `rows` rows, every regressor `Π x_s^{p_s}` of `problem.full` (and
+/// the output, the target) bounded by `M = Π m_s^{p_s}` must have `rows · M² ≤ 2^971` (its
+/// Gram sums do not overflow) and `M² ≥ 2^−969` (its square is a normal number with full
+/// precision); a regressor with an all-zero factor is left to the collinearity check. The
+/// column named is the regressor's factor of the most extreme magnitude. Powers of two are
+/// compared as exponents, so the check itself cannot overflow.
+///
+/// ```
+/// use mmnarx::identify::search::{check_magnitudes, Problem, SearchSpec};
+/// use mmnarx::identify::IdentifyError;
+/// let problem = Problem::new(&SearchSpec::new("y", "u"))?;
+/// let (y, u) = (vec![1e160, -2e160, 3e160], vec![1.0, 2.0, 3.0]);
+/// let e = check_magnitudes(&problem, &[&y, &u]).unwrap_err();
+/// assert!(matches!(e, IdentifyError::TooLarge { ref column, .. } if column == "y"), "{e}");
+/// let tiny: Vec<f64> = u.iter().map(|v| v * 1e-200).collect();
+/// assert!(matches!(check_magnitudes(&problem, &[&u, &tiny]), Err(IdentifyError::TooSmall { .. })));
+/// assert!(check_magnitudes(&problem, &[&u, &u]).is_ok());
+/// # Ok::<(), IdentifyError>(())
+/// ```
+pub fn check_magnitudes(problem: &Problem, cols: &[&[f64]]) -> Result<(), IdentifyError> {
+    let rows = cols.first().map_or(0, |c| c.len());
+    let largest: Vec<f64> = cols
+        .iter()
+        .map(|c| c.iter().fold(0.0f64, |m, v| m.max(v.abs())))
+        .collect();
+    let factors_of = |r: &Regressor| -> Vec<(usize, u32)> {
+        match *r {
+            Regressor::Autoregressive { .. } => vec![(0, 1)],
+            Regressor::Term { term, .. } => problem
+                .dictionary
+                .get(term)
+                .map_or_else(Vec::new, |m| m.factors.clone()),
+            Regressor::Intercept => Vec::new(),
+        }
+    };
+    let target = (
+        vec![(0, 1)],
+        format!("output {}(k)", problem.signals[0].name),
+    );
+    let regressors = problem.full.iter().map(|r| {
+        let name = r.name(&problem.signals, &problem.dictionary);
+        (factors_of(r), format!("regressor {name}"))
+    });
+    for (factors, term) in std::iter::once(target).chain(regressors) {
+        let scales: Vec<(usize, f64)> = factors
+            .iter()
+            .filter_map(|&(s, _)| largest.get(s).map(|&m| (s, m)))
+            .collect();
+        if scales.iter().any(|&(_, m)| m == 0.0) {
+            continue;
+        }
+        let log2_m: f64 = factors
+            .iter()
+            .zip(&scales)
+            .map(|(&(_, p), &(_, m))| f64::from(p) * m.log2())
+            .sum();
+        let name = |pick: fn(f64, f64) -> bool| {
+            let (s, m) = scales
+                .iter()
+                .copied()
+                .reduce(|a, b| if pick(b.1, a.1) { b } else { a })
+                .unwrap_or((0, 1.0));
+            (problem.signals[s].name.clone(), m)
+        };
+        if 2.0 * log2_m + (rows.max(1) as f64).log2() > f64::from(LOG2_LARGEST_SUM) {
+            let (column, magnitude) = name(|a, b| a > b);
+            return Err(IdentifyError::TooLarge {
+                column,
+                magnitude,
+                term,
+                rows,
+            });
+        }
+        if 2.0 * log2_m < f64::from(LOG2_SMALLEST_SUM) {
+            let (column, magnitude) = name(|a, b| a < b);
+            return Err(IdentifyError::TooSmall {
+                column,
+                magnitude,
+                term,
+            });
+        }
+    }
+    Ok(())
+}
+
 /// Where a search fits and where it scores: `fit_rows` of the record, and the validation
 /// columns `val_cols` scored from row `val_from` on (the rows before are the measured initial
-/// condition).
+/// condition). With several records ([`Records`]) the rows of each record's initial window are
+/// neither fitted nor scored (their weights are multiplied by [`Records::mask`]), and the
+/// scoring free runs restart there from the measured rows.
+///
+/// [`Validation::Fraction`] `f` holds out the last `round(f N)` rows of the records laid end to
+/// end: the record the cut falls in gives its head to fitting and its tail to validation, the
+/// records after it are validation only, and a validation free run starts at the cut and again
+/// at the start of every later record.
 #[derive(Debug, Clone)]
 pub struct Split<'a> {
     /// Regression rows of the training record.
@@ -1274,36 +1395,66 @@ pub struct Split<'a> {
     /// training record itself): the training row of their first row, so that what was computed
     /// on the training columns serves them too; `None` for a record of their own.
     pub val_offset: Option<usize>,
+    /// The records of the training columns.
+    pub records: Records,
+    /// The records of the validation columns (rows counted from their first).
+    pub val_records: Records,
 }
 
 impl<'a> Split<'a> {
     /// The split of the training columns `cols` that `validation` asks for; `params` is the
-    /// largest parameter count to fit (more fitting rows than that are required).
+    /// largest parameter count to fit (more fitting rows than that are required); `records` are
+    /// those of `cols` (each must be longer than the problem's largest lag).
     /// [`Validation::Data`] records must have the problem's signals.
     pub fn new(
         problem: &Problem,
         cols: &[&'a [f64]],
+        records: &Records,
         validation: Validation<'a>,
         params: usize,
     ) -> Result<Self, IdentifyError> {
         let n = cols.first().map_or(0, |c| c.len());
         let lag = problem.lag;
-        let (fit_rows, val_cols, val_from, val_offset): (Rows<usize>, Vec<&[f64]>, usize, _) =
-            match validation {
-                Validation::Fraction(f) => {
-                    if !(f > 0.0 && f < 1.0) {
-                        return Err(SpecError::ValidationFraction { fraction: f }.into());
-                    }
-                    let n_val = (n as f64 * f).round() as usize;
-                    let split = n.saturating_sub(n_val);
-                    // the validation simulation starts `lag` rows before the split, measured there
-                    let from = split.saturating_sub(lag);
-                    let vc: Vec<&[f64]> = cols.iter().map(|c| &c[from..]).collect();
-                    (lag..split, vc, split - from, Some(from))
+        check_magnitudes(problem, cols)?;
+        let val_data = match validation {
+            Validation::Data(v) => Some(v.records()),
+            _ => None,
+        };
+        for r in std::iter::once(records).chain(val_data) {
+            if let Some((record, rows)) = r.too_short(lag).filter(|_| r.count() > 1) {
+                return Err(IdentifyError::RecordTooShort {
+                    record: record.to_owned(),
+                    rows,
+                    lag,
+                });
+            }
+        }
+        let (fit_rows, val_cols, val_from, val_offset, val_records): (
+            Rows<usize>,
+            Vec<&[f64]>,
+            usize,
+            _,
+            Records,
+        ) = match validation {
+            Validation::Fraction(f) => {
+                if !(f > 0.0 && f < 1.0) {
+                    return Err(SpecError::ValidationFraction { fraction: f }.into());
                 }
-                Validation::Data(v) => (lag..n, problem.columns(v)?, lag, None),
-                Validation::InSample => (lag..n, cols.to_vec(), lag, Some(0)),
-            };
+                let n_val = (n as f64 * f).round() as usize;
+                let split = n.saturating_sub(n_val);
+                // the validation simulation starts `lag` rows before the split, measured there
+                let from = split.saturating_sub(lag);
+                let vc: Vec<&[f64]> = cols.iter().map(|c| &c[from..]).collect();
+                let vr = records.cut(from..n);
+                (lag..split, vc, split - from, Some(from), vr)
+            }
+            Validation::Data(v) => {
+                let vc = problem.columns(v)?;
+                check_magnitudes(problem, &vc)?;
+                (lag..n, vc, lag, None, v.records().clone())
+            }
+            Validation::InSample => (lag..n, cols.to_vec(), lag, Some(0), records.clone()),
+        };
         let fit_len = fit_rows.end.saturating_sub(fit_rows.start);
         if fit_len < params + 1 {
             return Err(IdentifyError::TooFewSamples {
@@ -1328,6 +1479,8 @@ impl<'a> Split<'a> {
             val_cols,
             val_from,
             val_offset,
+            records: records.clone(),
+            val_records,
         })
     }
 }
