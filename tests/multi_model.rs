@@ -594,3 +594,66 @@ fn output_error_from_the_modes_least_squares_recovers_the_mixed_plant() {
     let cv = mmnarx::schedule::select::cross_validate(&data, &arx_spec(), &spec, 3).unwrap();
     assert!(cv.j < 1e-6 && cv.samples == 1499, "{cv:?}");
 }
+
+/// The iterations a fit reports are those its refinements ran: none by least squares; with
+/// output error at most the cap of each of its two refinements (fitting rows, then the whole
+/// record), and exactly the cap when every step still gains (tolerance 0, a start far from the
+/// optimum: the least-squares fit of a model whose one-step error is coloured).
+#[test]
+fn the_fit_reports_the_iterations_of_its_refinements() {
+    use mmnarx::schedule::refine::Refine;
+    use mmnarx::schedule::spec::OutputError;
+    let n = 1500;
+    let u: Vec<f64> = (0..n)
+        .map(|k| ((k * 7919 % 17) as f64 - 8.0) / 8.0)
+        .collect();
+    // output error: y = x + v, x(k) = 0.9 x(k−1) + 0.3 u(k−1), v coloured noise
+    let (mut x, mut v, mut y) = (vec![0.0; n], vec![0.0; n], vec![0.0; n]);
+    for k in 1..n {
+        x[k] = 0.9 * x[k - 1] + 0.3 * u[k - 1];
+        v[k] = 0.95 * v[k - 1] + 0.05 * (((k * 104_729) % 23) as f64 - 11.0) / 11.0;
+        y[k] = x[k] + v[k];
+    }
+    let data = Dataset::new("oe", vec!["u".into(), "y".into()], vec![u, y]).unwrap();
+    let spec = SearchSpec {
+        n: OrderRange::single(1),
+        p: OrderRange::single(0),
+        ..SearchSpec::new("y", "u")
+    };
+    let single = |output_error| MultiSpec {
+        schedule: vec![],
+        local: LocalFit::Weighted,
+        joint_nk: false,
+        search: SearchKind::Exhaustive,
+        output_error,
+    };
+    let ls = fit_multi(&data, &spec, &single(None), Validation::Fraction(0.3), &()).unwrap();
+    assert_eq!(ls.iterations, 0);
+    let capped = OutputError {
+        refine: Refine {
+            iterations: 3,
+            tolerance: 0.0,
+            ..Refine::default()
+        },
+        ..OutputError::default()
+    };
+    let oe = fit_multi(
+        &data,
+        &spec,
+        &single(Some(capped)),
+        Validation::Fraction(0.3),
+        &(),
+    )
+    .unwrap();
+    assert!(oe.refitted);
+    assert_eq!(oe.iterations, 6);
+    let free = fit_multi(
+        &data,
+        &spec,
+        &single(Some(OutputError::default())),
+        Validation::Fraction(0.3),
+        &(),
+    )
+    .unwrap();
+    assert!(free.iterations > 6 && free.iterations <= 2 * Refine::default().iterations);
+}

@@ -143,8 +143,10 @@ fn a_plant_that_exits_leaves_no_grandchild_behind() {
             ProcessPlant::spawn_with_timeout(&script, Duration::from_millis(500)).unwrap();
         let mut out = [0.0];
         let err = plant.step(1.0, &mut out).unwrap_err();
+        // output held open by the grandchild: the plant falls silent, and the runner sees
+        // either the timeout or, when it looks after the shell has exited, the exit
         match (&err, died) {
-            (PlantError::Died { step: 1, .. }, true)
+            (PlantError::Died { step: 1, .. }, _)
             | (PlantError::Timeout { step: 1, .. }, false) => {}
             _ => panic!("{name}: {err:?}"),
         }

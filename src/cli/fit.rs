@@ -912,6 +912,7 @@ fn run_multi(
                 "J": num(result.j), "e_m": num(result.e_m), "scored_samples": result.samples,
                 "refitted": result.refitted, "seconds": seconds, "model": args.out,
                 "output_error_kept_start": result.rejected.map(|why| why.to_string()),
+            "output_error_iterations": multi.output_error.map(|_| result.iterations),
                 "cv_J": cv.map(|c| num(c.j)), "cv_e_m": cv.map(|c| num(c.e_m)),
                 "cv_samples": cv.map(|c| c.samples),
             }),
@@ -962,6 +963,17 @@ fn run_multi(
         result.j,
         result.e_m
     )?;
+    if multi.output_error.is_some() {
+        say!(
+            "  output error: {} Levenberg–Marquardt iterations{}",
+            result.iterations,
+            if result.refitted {
+                " (fitting rows, then the whole record)"
+            } else {
+                ""
+            }
+        )?;
+    }
     if let Some(c) = cv {
         let how = if multi.output_error.is_some() {
             "blocked cross-validation of the free run"

@@ -139,6 +139,7 @@ fn single(
         samples: ix.samples,
         refitted: found.refitted,
         rejected: None,
+        iterations: 0,
     })
 }
 
@@ -284,26 +285,28 @@ fn least_squares(
     let found = weighted
         .fit(&weightings, progress, |winners| {
             let mut fitted = MultiModel::new(partition.clone(), winners.to_vec())?;
-            let mut rejected = None;
+            let (mut rejected, mut iterations) = (None, 0);
             if let Some(oe) = &polish {
-                (fitted, rejected) = output_error::polish(
+                let refined = output_error::polish(
                     &fitted,
                     spec,
                     (&fit_cols, &fit_records),
                     fit_rows.start,
-                    oe,
+                    (oe, progress),
                 )?;
+                (fitted, rejected, iterations) =
+                    (refined.model, refined.rejected, refined.iterations);
             }
             let (val_cols, val_records) = (&split.val_cols, &split.val_records);
             let e = validation_errors(&fitted, val_cols, split.val_from, val_records)?;
-            Ok::<_, MultiFitError>((fitted, rejected, e))
+            Ok::<_, MultiFitError>((fitted, rejected, iterations, e))
         })
         .map_err(|e| MultiFitError::Mode {
             mode: e.weighting,
             description: describe(e.weighting),
             reason: e.reason,
         })?;
-    let (fitted, mut rejected, e) = found.beside?;
+    let (fitted, mut rejected, mut iterations, e) = found.beside?;
     let modes = found
         .entries
         .into_iter()
@@ -321,10 +324,11 @@ fn least_squares(
         Some(oe) => {
             let polished = if found.refitted {
                 let records = (&cols[..], data.records());
-                let (polished, whole) =
-                    output_error::polish(&model, spec, records, problem.lag, oe)?;
-                rejected = rejected.or(whole);
-                polished
+                let whole =
+                    output_error::polish(&model, spec, records, problem.lag, (oe, progress))?;
+                rejected = rejected.or(whole.rejected);
+                iterations += whole.iterations;
+                whole.model
             } else {
                 fitted
             };
@@ -342,6 +346,7 @@ fn least_squares(
         samples: e.len(),
         refitted: found.refitted,
         rejected,
+        iterations,
     })
 }
 

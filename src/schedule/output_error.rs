@@ -90,14 +90,15 @@ pub(crate) fn fit(
     } = Split::new(&problem, &cols, data.records(), validation, params)?;
     let fit_cols: Vec<&[f64]> = cols.iter().map(|c| &c[..fit_rows.end]).collect();
     let fit_records = data.records().cut(0..fit_rows.end);
-    let (fitted, mut rejected) = chain(
+    let first = chain(
         &found.model,
         partition.as_ref(),
         (&fit_cols, &fit_records),
         fit_rows.start,
-        oe,
-        None,
+        (oe, None),
+        progress,
     )?;
+    let (fitted, mut rejected, mut iterations) = (first.model, first.rejected, first.iterations);
     let e = validation_errors(&fitted, &val_cols, val_from, &val_records)?;
     let whole = spec.refits_whole_record(validation);
     let mut global = found.model.clone();
@@ -115,9 +116,17 @@ pub(crate) fn fit(
         );
     let model = if refitted {
         let records = (&cols[..], data.records());
-        let (model, whole) = chain(&global, partition.as_ref(), records, problem.lag, oe, None)?;
-        rejected = rejected.or(whole);
-        model
+        let whole = chain(
+            &global,
+            partition.as_ref(),
+            records,
+            problem.lag,
+            (oe, None),
+            progress,
+        )?;
+        rejected = rejected.or(whole.rejected);
+        iterations += whole.iterations;
+        whole.model
     } else {
         fitted
     };
@@ -150,6 +159,7 @@ pub(crate) fn fit(
         samples: e.len(),
         refitted,
         rejected,
+        iterations,
     })
 }
 
@@ -168,23 +178,34 @@ pub(crate) fn checked(oe: &OutputError, spec: &SearchSpec) -> Result<OutputError
     })
 }
 
+/// What a chain of refinements gave: the model, why a refinement kept its start
+/// ([`Refined::rejected`](super::refine::Refined), the first one's if several did), and the
+/// Levenberg–Marquardt iterations all of them ran.
+pub(crate) struct Refinement {
+    pub model: MultiModel,
+    pub rejected: Option<Rejection>,
+    pub iterations: usize,
+}
+
 /// Steps 1–2 of the module documentation on the record `cols` (its columns and records) from
-/// row `start`: the refined
-/// global model, then (with a partition) the shrunk modes; `weights` as in [`refine`](super::refine::refine). With the
-/// model, why a refinement kept its start ([`Refined::rejected`](super::refine::Refined), the
-/// first one's if both did).
+/// row `start`: the refined global model, then (with a partition) the shrunk modes; `weights`
+/// as in [`refine`](super::refine::refine); `progress` ticks per iteration.
 pub(crate) fn chain(
     global: &LocalModel,
     partition: Option<&Partition>,
     cols: (&[&[f64]], &Records),
     start: usize,
-    oe: &OutputError,
-    weights: Option<&[f64]>,
-) -> Result<(MultiModel, Option<Rejection>), MultiFitError> {
+    (oe, weights): (&OutputError, Option<&[f64]>),
+    progress: &dyn Progress,
+) -> Result<Refinement, MultiFitError> {
     let single = MultiModel::single(global.clone());
-    let g = refine_records(&single, cols, start, oe.refine, None, weights)?;
+    let g = refine_records(&single, cols, start, oe.refine, None, weights, progress)?;
     let Some(p) = partition else {
-        return Ok((g.model, g.rejected));
+        return Ok(Refinement {
+            model: g.model,
+            rejected: g.rejected,
+            iterations: g.iterations,
+        });
     };
     let copies = vec![g.model.modes()[0].clone(); p.modes()];
     let warm = MultiModel::new(p.clone(), copies)?;
@@ -193,8 +214,20 @@ pub(crate) fn chain(
         scale: g.information.repeat(p.modes()),
         mu: oe.shrink,
     };
-    let modes = refine_records(&warm, cols, start, oe.refine, Some(&prior), weights)?;
-    Ok((modes.model, g.rejected.or(modes.rejected)))
+    let modes = refine_records(
+        &warm,
+        cols,
+        start,
+        oe.refine,
+        Some(&prior),
+        weights,
+        progress,
+    )?;
+    Ok(Refinement {
+        model: modes.model,
+        rejected: g.rejected.or(modes.rejected),
+        iterations: g.iterations + modes.iterations,
+    })
 }
 
 /// The global model's structure search (of kind `kind`) with its winner fitted on the
@@ -218,15 +251,15 @@ pub(crate) fn global_search(
 
 /// [`Start::Modes`](super::spec::Start::Modes): the least-squares modes of `model` refined jointly on the record `cols` from
 /// row `start`, each parameter shrunk toward its least-squares value with the scale `d_j` of the
-/// starting free run. With the model, why the refinement kept its start, if it did.
+/// starting free run; `progress` ticks per iteration.
 pub(crate) fn polish(
     model: &MultiModel,
     spec: &SearchSpec,
     cols: (&[&[f64]], &Records),
     start: usize,
-    oe: &OutputError,
-) -> Result<(MultiModel, Option<Rejection>), MultiFitError> {
-    polished(model, cols, start, &checked(oe, spec)?, None)
+    (oe, progress): (&OutputError, &dyn Progress),
+) -> Result<Refinement, MultiFitError> {
+    polished(model, cols, start, (&checked(oe, spec)?, None), progress)
 }
 
 /// [`polish`] with checked settings and row weights as in [`refine`](super::refine::refine).
@@ -234,20 +267,32 @@ pub(crate) fn polished(
     model: &MultiModel,
     cols: (&[&[f64]], &Records),
     start: usize,
-    oe: &OutputError,
-    weights: Option<&[f64]>,
-) -> Result<(MultiModel, Option<Rejection>), MultiFitError> {
+    (oe, weights): (&OutputError, Option<&[f64]>),
+    progress: &dyn Progress,
+) -> Result<Refinement, MultiFitError> {
     let at_start = Refine {
         iterations: 0,
         ..oe.refine
     };
     let prior = Prior {
         reference: model.parameters(),
-        scale: refine_records(model, cols, start, at_start, None, weights)?.information,
+        scale: refine_records(model, cols, start, at_start, None, weights, &())?.information,
         mu: oe.shrink,
     };
-    let refined = refine_records(model, cols, start, oe.refine, Some(&prior), weights)?;
-    Ok((refined.model, refined.rejected))
+    let refined = refine_records(
+        model,
+        cols,
+        start,
+        oe.refine,
+        Some(&prior),
+        weights,
+        progress,
+    )?;
+    Ok(Refinement {
+        model: refined.model,
+        rejected: refined.rejected,
+        iterations: refined.iterations,
+    })
 }
 
 /// Every mode's indices set to the mixed model's validation `J`, `e_m` (the modes are fitted

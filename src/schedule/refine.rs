@@ -42,6 +42,7 @@ use super::mixing::{Mixed, MixingError, MultiModel, Switching};
 use crate::identify::records::Records;
 use crate::identify::regressors::{Monomial, Regressor};
 use crate::identify::search::operating_rows;
+use crate::progress::Progress;
 
 /// What can stop a refinement.
 #[derive(Debug, Clone, PartialEq, Error)]
@@ -272,14 +273,15 @@ pub fn refine(
 ) -> Result<Refined, RefineError> {
     let rows = columns.first().map_or(0, |c| c.len());
     let one = Records::one("", rows);
-    refine_records(model, (columns, &one), start, settings, prior, weights)
+    refine_records(model, (columns, &one), start, settings, prior, weights, &())
 }
 
 /// [`refine`] on several records laid end to end (`records`, of the rows of `columns`): `V`
 /// sums the free runs of every record, each restarted from its own measured initial rows
 /// ([`MultiModel::simulate_records`]); the rows of each later record's initial window are
 /// neither fitted nor differentiated through (their sensitivities are 0: measured, not
-/// simulated).
+/// simulated). `progress` is told the largest number of iterations and ticks once per
+/// iteration.
 pub fn refine_records(
     model: &MultiModel,
     (columns, records): (&[&[f64]], &Records),
@@ -287,6 +289,7 @@ pub fn refine_records(
     settings: Refine,
     prior: Option<&Prior>,
     weights: Option<&[f64]>,
+    progress: &dyn Progress,
 ) -> Result<Refined, RefineError> {
     let theta0 = model.parameters();
     let params = theta0.len();
@@ -375,8 +378,11 @@ pub fn refine_records(
     let mut information = Vec::new();
     let mut start_information = Vec::new();
     let mut work = Workspace::default();
+    // at most `settings.iterations` steps; the bar may end early, at convergence
+    progress.expect(settings.iterations as u64, "output-error iterations");
     while iterations < settings.iterations && total > 0.0 {
         iterations += 1;
+        progress.tick();
         let current = model.with_parameters(&theta)?;
         let jac = jacobian(&current, (columns, records), start, &sim, &mut work)?;
         let residual: Vec<f64> = y[start..]

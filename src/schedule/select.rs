@@ -254,15 +254,8 @@ pub fn cross_validate(
                     }
                     match &oe {
                         Some(oe) => {
-                            chain(
-                                &global,
-                                partition,
-                                (&cols, records),
-                                lag,
-                                oe,
-                                Some(&oe_rows),
-                            )?
-                            .0
+                            let weights = (oe, Some(&oe_rows[..]));
+                            chain(&global, partition, (&cols, records), lag, weights, &())?.model
                         }
                         None => MultiModel::single(global),
                     }
@@ -286,7 +279,8 @@ pub fn cross_validate(
                     }
                     match &oe {
                         Some(oe) => {
-                            polished(&least_squares, (&cols, records), lag, oe, Some(&oe_rows))?.0
+                            let weights = (oe, Some(&oe_rows[..]));
+                            polished(&least_squares, (&cols, records), lag, weights, &())?.model
                         }
                         None => least_squares,
                     }

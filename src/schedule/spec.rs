@@ -261,6 +261,10 @@ pub struct MultiResult {
     /// refined parameters ([`Rejection`]), the first such refinement's if several did; `None`
     /// if every refinement was kept, and without output error.
     pub rejected: Option<Rejection>,
+    /// Levenberg–Marquardt iterations (Jacobian evaluations) of the output-error refinements
+    /// that made the model, summed (the fit on the fitting rows and the whole-record refit);
+    /// 0 without output error.
+    pub iterations: usize,
 }
 
 /// Effective fitting rows a mode needs for `params` parameters: `2 · params + 10`.
