@@ -12,9 +12,9 @@
 //!   orthogonal factorisation for ill-conditioned polynomial regressors. [`QrFactor`] is that
 //!   factor for a whole regressor set: any subset is fitted from it without touching the data
 //!   again, which is how a search refits the candidates the Gram route refuses ([`LazyQr`]).
-//! * [`refined_fit`] solves from a Gram matrix that is already there and refines the solution
+//! * `refined_fit` solves from a Gram matrix that is already there and refines the solution
 //!   against the data (iterative refinement) when the block is well conditioned, reaching the QR
-//!   fit's parameters to rounding; otherwise it is [`qr_fit_with`]. The search refits its winner
+//!   fit's parameters to rounding; otherwise it is `qr_fit_with`. The search refits its winner
 //!   and the multiple-model fit its modes this way, from their Grams.
 
 use std::ops::Range;
@@ -202,7 +202,7 @@ pub fn grams(
 /// [`TermColumns::new`]) instead of evaluating them at every lag again; the same matrices.
 /// Tasks of a fixed number of rows run in parallel and their sums are added in row order, so the
 /// result does not depend on the number of threads.
-pub fn grams_with(
+pub(crate) fn grams_with(
     regs: &[Regressor],
     data: Columns<'_>,
     terms: &TermColumns,
@@ -217,7 +217,7 @@ pub fn grams_with(
 /// [`grams_with`] over each of several row ranges, in one parallel pass: element `i` holds the
 /// matrices of `ranges[i]`, the same as [`grams_with`] over that range alone (the fitting rows
 /// and the validation tail of a search, say, whose sum is the Gram matrix of the whole record).
-pub fn grams_over(
+pub(crate) fn grams_over(
     regs: &[Regressor],
     data: Columns<'_>,
     terms: &TermColumns,
@@ -473,7 +473,7 @@ pub fn qr_fit(
 
 /// [`qr_fit`] reading the dictionary terms held in `terms` (evaluated on `data.columns`) instead
 /// of evaluating them again; the same solution.
-pub fn qr_fit_with(
+pub(crate) fn qr_fit_with(
     regs: &[Regressor],
     data: Columns<'_>,
     terms: &TermColumns,
@@ -679,15 +679,15 @@ impl<'a> LazyQr<'a> {
 }
 
 /// The largest condition number of the scaled normal matrix `A` ([`solve_gram`]) for which
-/// [`refined_fit`] refines the Gram solution rather than fitting by QR: iterative refinement
+/// `refined_fit` refines the Gram solution rather than fitting by QR: iterative refinement
 /// contracts the error by about `cond(A) · ε` per pass, so up to `1e8` two passes bring it to the
 /// accuracy of the residuals themselves, as a QR fit's.
 pub const REFINE_COND: f64 = 1e8;
 
-/// [`refined_fit`] stops refining once the correction is at most this fraction of `‖θ‖`.
+/// `refined_fit` stops refining once the correction is at most this fraction of `‖θ‖`.
 const REFINE_TOL: f64 = 1e-12;
 
-/// At most this many refinement passes before [`refined_fit`] falls back to QR.
+/// At most this many refinement passes before `refined_fit` falls back to QR.
 const REFINE_PASSES: usize = 4;
 
 /// Least squares (4) for the regressors `regs` over `rows` (weights `w`), given `gram`: the Gram
@@ -695,12 +695,12 @@ const REFINE_PASSES: usize = 4;
 /// with the same weights. When the scaled normal matrix is well conditioned (`cond(A) ≤`
 /// [`REFINE_COND`]) this is the Cholesky solution [`solve_gram`] improved by iterative refinement,
 /// `θ ← θ + (ΦᵀWΦ)⁻¹ ΦᵀW (Y − Φθ)` with the residual recomputed from the data, until the
-/// correction is below `1e-12 ‖θ‖`: the accuracy of the streaming QR [`qr_fit_with`] (the two
+/// correction is below `1e-12 ‖θ‖`: the accuracy of the streaming QR `qr_fit_with` (the two
 /// agree to rounding, far below 1e-9) for a few passes of `d` multiply-adds per row instead of
 /// QR's `d²`. Otherwise, or if refinement does not settle within four passes, it is that QR fit.
 /// The returned `rss` is the residual sum of squares at the parameters before the last
 /// correction (stationary there: the difference is of second order in it).
-pub fn refined_fit(
+pub(crate) fn refined_fit(
     regs: &[Regressor],
     data: Columns<'_>,
     terms: &TermColumns,

@@ -545,7 +545,7 @@ impl TermColumns {
 
 /// The largest delay `D` of a delayed-copy signal `NAME@D` among `signals` (0 if none): its
 /// first `D` rows are not real data, so every model reading it starts `D` rows later.
-pub fn signal_delay(signals: &[Signal]) -> usize {
+pub(crate) fn signal_delay(signals: &[Signal]) -> usize {
     signals
         .iter()
         .filter_map(|s| super::data::split_delayed(&s.name).ok().flatten())

@@ -742,12 +742,12 @@ pub fn score(
 }
 
 /// Leaderboard order: largest κ first, then fewest parameters.
-pub fn leaderboard_order(a: &Entry, b: &Entry) -> std::cmp::Ordering {
+pub(crate) fn leaderboard_order(a: &Entry, b: &Entry) -> std::cmp::Ordering {
     b.kappa.total_cmp(&a.kappa).then(a.params.cmp(&b.params))
 }
 
 /// The error for a search in which no candidate could be scored.
-pub fn no_winner(entries: &[Entry]) -> IdentifyError {
+pub(crate) fn no_winner(entries: &[Entry]) -> IdentifyError {
     let count = |f: &dyn Fn(&Status) -> bool| entries.iter().filter(|e| f(&e.status)).count();
     let unstable = count(&|s| *s == Status::Unstable);
     let diverged = count(&|s| *s == Status::Diverged);
@@ -1515,7 +1515,7 @@ pub fn refit(
 
 /// [`refit`] reading the dictionary terms held in `terms` (evaluated on `columns.columns`,
 /// shared by several refits on the same record) instead of evaluating them again.
-pub fn refit_with(
+pub(crate) fn refit_with(
     model: &mut LocalModel,
     columns: Columns<'_>,
     terms: &TermColumns,
@@ -1538,7 +1538,7 @@ pub fn refit_with(
 /// search's, or a mode's in the multiple-model fit): the model's block of it solved and refined
 /// against the data ([`fit::refined_fit`]) when well conditioned, else the same QR fit. The
 /// parameters agree with [`refit_with`]'s to rounding.
-pub fn refit_from_gram(
+pub(crate) fn refit_from_gram(
     model: &mut LocalModel,
     problem: &Problem,
     gram: &Gram,
@@ -1784,7 +1784,7 @@ impl Fitting<'_> {
 }
 
 /// The rows the invertibility check of a search ([`SearchSpec::invertible`]) reads: the
-/// [`operating_rows`] of `rows` by `weights` (every row of weight 1 without weights); none if
+/// `operating_rows` of `rows` by `weights` (every row of weight 1 without weights); none if
 /// `invertible` is off. The same for every candidate, so found once per search (or mode).
 ///
 /// ```
@@ -1805,7 +1805,10 @@ pub fn control_rows(invertible: bool, rows: Rows<usize>, weights: Option<&[f64]>
 /// The operating points a model's invertibility is judged at: the rows `k` of `rows` whose
 /// weight `weight(k)` is at least one half (the rows the model is fitted for), every
 /// `⌊count / 64⌋`-th of them (at least every one), so about 64 rows spread evenly over them.
-pub fn operating_rows(rows: Rows<usize>, weight: impl Fn(usize) -> Option<f64>) -> Vec<usize> {
+pub(crate) fn operating_rows(
+    rows: Rows<usize>,
+    weight: impl Fn(usize) -> Option<f64>,
+) -> Vec<usize> {
     let inside: Vec<usize> = rows
         .filter(|&k| weight(k).is_some_and(|v| v >= 0.5))
         .collect();

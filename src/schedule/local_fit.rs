@@ -42,7 +42,7 @@ use crate::progress::Progress;
 /// Fits a multiple model: the partition of `multi` (split axes placed first, [`split`]), one
 /// structure search per mode (exhaustive or greedy as [`MultiSpec::search`] says; candidates
 /// from `spec`, κ scored as `validation` says, see the module documentation), the winners
-/// refitted on the whole record as [`search::search`](crate::identify::search::search) does:
+/// refitted on the whole record as [`search::search`] does:
 /// from the mode's Gram matrix of those rows, refined against the data. With
 /// [`MultiSpec::output_error`] the parameters are then re-estimated on the free-run error
 /// ([`output_error`]). Without a schedule and output error it is the single model's search.

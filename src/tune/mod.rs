@@ -11,7 +11,7 @@
 //! **Uncertainty set.** The plant is taken to be the identified mixed model with its input delay
 //! off by up to `±Δ` samples and its control gain off by a factor up to `1 + ε` either way
 //! ([`perturbed`]). `ε` is the model's relative free-run error on the record (`J / std(y)`,
-//! [`scenario::record_nrmse`]), held to `[0.1, 0.5]`; `Δ` defaults to the modes' largest
+//! `scenario::record_nrmse`), held to `[0.1, 0.5]`; `Δ` defaults to the modes' largest
 //! input-lag count `p` held to `[2, 6]` samples ([`delay_spread`]). The cases run
 //! are the nominal model, every delay `δ ∈ [−Δ, Δ]` with `nk + δ ≥ 1` at the nominal gain, the
 //! gains `1 + ε` and `1 / (1 + ε)` at the nominal delay, and the two corners of the longest delay
@@ -22,14 +22,14 @@
 //! twice the width of the model's trained output range, or is not finite, diverged: its score is
 //! infinite.
 //!
-//! **Search.** For the model-based controller, coordinate by coordinate ([`tune_law`]): one
+//! **Search.** For the model-based controller, coordinate by coordinate (`tune_law`): one
 //! real error pole `p ∈ {0} ∪ {e^{−1/τ}: τ = 1, 2, 3, 5, 8, 13, 21, 34 samples}` (the
 //! disturbance filter pole is `p` too) with the one-step inversion (`H = 0`), then the
 //! inversion horizons `H ∈ {1, 2, 4}`, then the PID's proportional and integral gains in output
 //! units `k_1 ∈ {0, 0.3}` × `k_2 ∈ {0.01, 0.03, 0.1}` against none (`k_3 = k_4 = k_5 = 0`), then, for
 //! mixing with several modes, the re-weighting (8) `α ∈ {0.5, 2} / J̄` (`J̄` the modes' median
 //! validation J) with a window of 5 samples or none, then the poles next to the one chosen
-//! again. For the PI baseline ([`tune_pi`]), tuned first: `k_p ∈ {0, 0.3, 1}` × `k_i ∈ {0.01,
+//! again. For the PI baseline (`tune_pi`), tuned first: `k_p ∈ {0, 0.3, 1}` × `k_i ∈ {0.01,
 //! 0.03, 0.1, 0.3}` as loop gains, their sign from the model's steady gain; its gains are every
 //! model-based law's [`Fallback`] while it is tuned and after. Ties go to the earlier (gentler)
 //! setting.
@@ -647,7 +647,7 @@ struct Candidate {
 }
 
 /// Tunes the model-based law with `weighting` (module documentation).
-pub fn tune_law(
+pub(crate) fn tune_law(
     bench: &Bench<'_>,
     bounds: Bounds,
     weighting: Weighting,
@@ -809,7 +809,7 @@ pub fn model_map(
 
 /// The model's steady gain at the start of the first scenario (its inputs at `k = 0`, output
 /// at the first reference value): the scale of the PI's loop gains.
-pub fn steady_gain(model: &MultiModel, scenario: &Scenario) -> Result<f64, TuneError> {
+pub(crate) fn steady_gain(model: &MultiModel, scenario: &Scenario) -> Result<f64, TuneError> {
     let map = SteadyMap::new(model)?;
     let x: Vec<f64> = scenario
         .exogenous
@@ -836,7 +836,7 @@ pub fn steady_gain(model: &MultiModel, scenario: &Scenario) -> Result<f64, TuneE
 }
 
 /// Tunes the PI baseline around `map` (module documentation); the output is measurement 0.
-pub fn tune_pi(
+pub(crate) fn tune_pi(
     bench: &Bench<'_>,
     bounds: Bounds,
     map: &MapBuilder<'_>,
@@ -993,8 +993,8 @@ impl Default for TuneOptions {
 }
 
 /// [`tune`] with scenarios from a validation `record` ([`scenario::from_record`], gain spread
-/// from [`scenario::record_nrmse`]) or, without one, from the model file alone
-/// ([`scenario::from_model`], [`scenario::model_nrmse`]); `reference` is the reference the loop
+/// from `scenario::record_nrmse`) or, without one, from the model file alone
+/// (`scenario::from_model`, `scenario::model_nrmse`); `reference` is the reference the loop
 /// will track, if known.
 pub fn tune_from(
     model: &MultiModel,

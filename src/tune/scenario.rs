@@ -158,7 +158,7 @@ pub fn from_record(
 /// trained range around the middle of that range or the first value of `reference`
 /// (`LEVELS`), or is `reference` when that varies. It starts at rest at
 /// the first reference level.
-pub fn from_model(model: &MultiModel, reference: Option<&[f64]>) -> Vec<Scenario> {
+pub(crate) fn from_model(model: &MultiModel, reference: Option<&[f64]>) -> Vec<Scenario> {
     let first = &model.modes()[0];
     let ranges = &first.ranges;
     let (ylo, yhi) = (ranges[0].min, ranges[0].max);
@@ -236,7 +236,7 @@ fn free_run(model: &MultiModel, data: &Dataset) -> Result<(Vec<f64>, Vec<f64>, u
 
 /// Free-run NRMSE of the mixed model on a record, `J / std(y)` over the rows after its largest
 /// lag: the relative model error the gain uncertainty is derived from.
-pub fn record_nrmse(model: &MultiModel, data: &Dataset) -> Result<f64, TuneError> {
+pub(crate) fn record_nrmse(model: &MultiModel, data: &Dataset) -> Result<f64, TuneError> {
     let (y, sim, start) = free_run(model, data)?;
     let e: Vec<f64> = (start..y.len())
         .filter(|&k| !data.records().initial(k, start))
@@ -257,7 +257,7 @@ pub fn record_nrmse(model: &MultiModel, data: &Dataset) -> Result<f64, TuneError
 
 /// Relative model error from the model file alone: the largest mode's validation J over a
 /// quarter of the output's trained range (a spread of about one standard deviation).
-pub fn model_nrmse(model: &MultiModel) -> f64 {
+pub(crate) fn model_nrmse(model: &MultiModel) -> f64 {
     let r = model.modes()[0].ranges[0];
     let scale = 0.25 * (r.max - r.min);
     model
