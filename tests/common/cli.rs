@@ -3,10 +3,19 @@
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 
-/// A path in this test binary's own temporary directory.
+/// A path in this test binary's own temporary directory, made fresh when the binary starts
+/// (named by its process id and start time: a process id is reused, and the files an earlier
+/// binary of that id left must not be found there).
 pub fn tmp(name: &str) -> PathBuf {
-    let dir = std::env::temp_dir().join(format!("mmnarx-tests-{}", std::process::id()));
-    std::fs::create_dir_all(&dir).unwrap();
+    static DIR: std::sync::OnceLock<PathBuf> = std::sync::OnceLock::new();
+    let dir = DIR.get_or_init(|| {
+        let nanos = std::time::SystemTime::now()
+            .duration_since(std::time::UNIX_EPOCH)
+            .map_or(0, |d| d.as_nanos());
+        let dir = std::env::temp_dir().join(format!("mmnarx-tests-{}-{nanos}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        dir
+    });
     dir.join(name)
 }
 
