@@ -28,10 +28,14 @@ use crate::plants::{Plant, PlantError};
 /// One row of the closed-loop log, borrowed for writing: `k, r, y, u, u_ff, u_fb, w_1..w_N`.
 ///
 /// ```
-/// use mmnarx::closed_loop::LogRow;
+/// use mmnarx::closed_loop::{LogRow, LogSink, MemoryLog, Row};
 /// use mmnarx::control::law::Control;
-/// let row = LogRow { k: 0, r: 1.0, y: 0.0, control: Control::default(), weights: &[0.5, 0.5] };
-/// assert_eq!(row.r - row.y, 1.0);
+/// let control = Control { u: 1.5, u_ff: 1.0, u_fb: 0.5 };
+/// let mut log = MemoryLog::default();
+/// log.record(&LogRow { k: 4, r: 1.0, y: 0.9, control, weights: &[0.5, 0.5] })?;
+/// let stored = Row { k: 4, r: 1.0, y: 0.9, control, weights: vec![0.5, 0.5] };
+/// assert_eq!(log.rows(), [stored]);
+/// # Ok::<(), std::io::Error>(())
 /// ```
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct LogRow<'a> {
@@ -65,10 +69,14 @@ pub trait LogSink {
 /// One stored row of a [`MemoryLog`].
 ///
 /// ```
-/// use mmnarx::closed_loop::Row;
+/// use mmnarx::closed_loop::{LogRow, LogSink, MemoryLog};
 /// use mmnarx::control::law::Control;
-/// let row = Row { k: 3, r: 1.0, y: 0.9, control: Control::default(), weights: vec![1.0] };
-/// assert_eq!(row.weights, [1.0]);
+/// let mut log = MemoryLog::default();
+/// let weights = vec![0.25, 0.75];
+/// log.record(&LogRow { k: 3, r: 1.0, y: 0.9, control: Control::default(), weights: &weights })?;
+/// drop(weights); // the stored row owns a copy
+/// assert_eq!((log.rows()[0].k, &log.rows()[0].weights[..]), (3, &[0.25, 0.75][..]));
+/// # Ok::<(), std::io::Error>(())
 /// ```
 #[derive(Clone, Debug, PartialEq)]
 pub struct Row {
@@ -272,10 +280,28 @@ pub enum ClosedLoopError {
 /// Indices of a closed-loop run.
 ///
 /// ```
-/// use mmnarx::closed_loop::Summary;
-/// let s = Summary { j: 0.1, e_max: 0.3, j_u: 2.0, steps: 10, u_min_seen: -1.0, u_max_seen: 1.0,
-///                   nonfinite_measurements: 0 };
-/// assert!(s.e_max >= s.j);
+/// use mmnarx::closed_loop::{run, MemoryLog, Summary};
+/// use mmnarx::control::anti_windup::Bounds;
+/// use mmnarx::control::law::PiController;
+/// use mmnarx::plants::{Plant, PlantError};
+///
+/// /// A plant whose output stays 0 whatever the control.
+/// struct Dead { names: Vec<String> }
+/// impl Plant for Dead {
+///     fn signal_names(&self) -> &[String] { &self.names }
+///     fn initial(&mut self, out: &mut [f64]) -> Result<(), PlantError> { out[0] = 0.0; Ok(()) }
+///     fn step(&mut self, _: f64, out: &mut [f64]) -> Result<(), PlantError> { out[0] = 0.0; Ok(()) }
+/// }
+/// // no feedback, a constant feedforward 0.5: u = 0.5 at every sample
+/// let mut law = PiController::new(0.0, 0.0, Bounds::new(0.0, 1.0).unwrap(), 0)
+///     .unwrap()
+///     .with_feedforward(Box::new(|_: &[f64]| 0.5));
+/// let mut plant = Dead { names: vec!["y".into()] };
+/// let s = run(&mut plant, &mut law, &[1.0, 3.0], 0, &mut MemoryLog::default()).unwrap();
+/// // errors 1 and 3: J = sqrt((1 + 9) / 2), e_m = 3; J_u = 0.5²
+/// let by_hand = Summary { j: 5f64.sqrt(), e_max: 3.0, j_u: 0.25, steps: 2, u_min_seen: 0.5,
+///                         u_max_seen: 0.5, nonfinite_measurements: 0 };
+/// assert_eq!(s, by_hand);
 /// ```
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Summary {

@@ -16,7 +16,7 @@
 //!   closed-loop runner and the index J_u (19).
 //!
 //! * [`settings_search`]: the settings of a fit chosen by blocked cross-validation of the free
-//!   run (`mmnarx fit --auto`).
+//!   run.
 //!
 //! ## Quick start
 //!

@@ -409,9 +409,14 @@ pub fn newton(theta0: f64, residual: Residual, bounds: Bounds, beta: f64, k_step
 /// How [`AntiWindup`] minimises (16).
 ///
 /// ```
-/// use mmnarx::control::anti_windup::Solver;
-/// let paper = Solver::ProjectedGradient { gamma: 1e-4 };
-/// assert_ne!(paper, Solver::Newton);
+/// use mmnarx::control::anti_windup::{AntiWindup, Bounds, Solver};
+/// let b = Bounds::new(0.0, 1.0).unwrap();
+/// // Γ below 2 / (1 + 100²) for β = 100: many small steps to where Newton gets in a few
+/// let paper = AntiWindup::new(b, 100.0, Solver::ProjectedGradient { gamma: 1.5e-4 }, 150_000).unwrap();
+/// let newton = AntiWindup::new(b, 100.0, Solver::Newton, 20).unwrap();
+/// // minimise (16) for the residual 0 + 1·u − 0.3 from the previous control 0.9
+/// assert!((paper.solve(0.9, 0.0, 1.0, 0.3) - 0.3).abs() < 1e-6);
+/// assert!((newton.solve(0.9, 0.0, 1.0, 0.3) - 0.3).abs() < 1e-6);
 /// ```
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub enum Solver {

@@ -9,8 +9,13 @@ use super::pid::Saturation;
 /// and feedback parts (for the log; `u` is their sum, possibly limited to the bounds).
 ///
 /// ```
-/// use mmnarx::control::law::Control;
-/// assert_eq!(Control::default(), Control { u: 0.0, u_ff: 0.0, u_fb: 0.0 });
+/// use mmnarx::control::anti_windup::Bounds;
+/// use mmnarx::control::law::{Control, ControlLaw, PiController};
+/// let mut pi = PiController::new(1.0, 0.0, Bounds::new(0.0, 1.0).unwrap(), 0)
+///     .unwrap()
+///     .with_feedforward(Box::new(|_: &[f64]| 0.8));
+/// // e = 0.5: the parts sum to 1.3, the applied control is limited to u_max = 1
+/// assert_eq!(pi.step(&[0.0], &[0.5]), Control { u: 1.0, u_ff: 0.8, u_fb: 0.5 });
 /// ```
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub struct Control {

@@ -239,7 +239,7 @@ pub struct SearchSpec {
 }
 
 impl SearchSpec {
-    /// The defaults of `mmnarx fit`: n 1..3, p 0..3, nk 1, s_max 2, no intercept, κ weights
+    /// The default settings: n 1..3, p 0..3, nk 1, s_max 2, no intercept, κ weights
     /// 1,1,1, free-run errors, the rule `p ≥ n − 1`, refit on.
     pub fn new(y: &str, u: &str) -> Self {
         Self {

@@ -1137,7 +1137,7 @@ pub fn torque_zones(config: &EngineConfig) -> Vec<f64> {
 /// pressure and speed, with a multi-level perturbation `f` uniform in \[0.8, 1.2\], each level held
 /// for 2–25 samples (0.04–0.5 s): fast enough to excite the transport delay, the film and the
 /// sensor, so that the delay and the one-step gain a model-inversion controller relies on are
-/// identifiable (holds of 0.2–2 s left the delay ambiguous and the one-step gain 3× too small). Columns `u, lambda, torque, map, speed, throttle`; row `k`
+/// identifiable. Columns `u, lambda, torque, map, speed, throttle`; row `k`
 /// holds the measurements at `k` and the `u(k)` applied after them. Lambda stays within about
 /// 0.7–1.4 (99 % of the samples; steady state `1/((1 + ε) f)`, plus the wall-wetting
 /// transients of tip-ins and tip-outs).
@@ -1190,10 +1190,14 @@ pub fn identification_data(
 /// Writes the default engine's identification data into `dir`: [`generate_variant`] with
 /// `"default"`.
 ///
-/// ```no_run
+/// ```
 /// use mmnarx::plants::engine::generate;
-/// let meta = generate(std::path::Path::new("data/engine"), 1)?;
-/// assert_eq!(meta.output, "lambda");
+/// let dir = std::env::temp_dir().join(format!("mmnarx-doc-engine-generate-{}", std::process::id()));
+/// let meta = generate(&dir, 1)?;
+/// assert_eq!((meta.output.as_str(), meta.variant.as_str()), ("lambda", "default"));
+/// let written = std::fs::read_to_string(dir.join("meta.json")).unwrap();
+/// assert_eq!(serde_json::from_str::<mmnarx::plants::metadata::Metadata>(&written).unwrap(), meta);
+/// std::fs::remove_dir_all(&dir).unwrap();
 /// # Ok::<(), mmnarx::plants::engine::EngineError>(())
 /// ```
 pub fn generate(dir: &Path, seed: u64) -> Result<Metadata, EngineError> {
@@ -1202,14 +1206,18 @@ pub fn generate(dir: &Path, seed: u64) -> Result<Metadata, EngineError> {
 
 /// Writes `train.csv` ([`TRAIN_SAMPLES`] rows of [`identification_data`], `seed`), `test.csv`
 /// ([`TEST_SAMPLES`] rows, `seed + 1`), `reference.csv` (`r = 1`, lambda regulation, for every
-/// sample of [`DriveCycle::test_cycle`], the cycle `mmnarx plant engine` runs) and `meta.json`
+/// sample of [`DriveCycle::test_cycle`], the cycle of the built-in plant) and `meta.json`
 /// ([`Metadata::engine_variant`]) for the engine variant `variant` (one of [`VARIANTS`]) into
 /// `dir` (created if missing), and returns the metadata.
 ///
-/// ```no_run
+/// ```
 /// use mmnarx::plants::engine::generate_variant;
-/// let meta = generate_variant(std::path::Path::new("data/small"), "small", 1)?;
+/// let dir = std::env::temp_dir().join(format!("mmnarx-doc-engine-variant-{}", std::process::id()));
+/// let meta = generate_variant(&dir, "small", 1)?;
 /// assert_eq!((meta.variant.as_str(), meta.reference_samples), ("small", 3000));
+/// let written = std::fs::read_to_string(dir.join("meta.json")).unwrap();
+/// assert_eq!(serde_json::from_str::<mmnarx::plants::metadata::Metadata>(&written).unwrap(), meta);
+/// std::fs::remove_dir_all(&dir).unwrap();
 /// # Ok::<(), mmnarx::plants::engine::EngineError>(())
 /// ```
 pub fn generate_variant(dir: &Path, variant: &str, seed: u64) -> Result<Metadata, EngineError> {

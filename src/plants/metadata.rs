@@ -88,9 +88,10 @@ impl Column {
 /// ```
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Metadata {
-    /// The plant's name, as `mmnarx generate` and `mmnarx plant` take it.
+    /// The plant's name, as [`builtin_variant`](super::builtin_variant) and
+    /// [`generate`](super::generate) take it.
     pub plant: String,
-    /// The plant's parameter set (`default` unless `--variant` chose another).
+    /// The plant's parameter set (`default` unless another variant was chosen).
     #[serde(default = "default_variant")]
     pub variant: String,
     /// The columns, in CSV order.
@@ -117,8 +118,8 @@ pub struct Metadata {
     pub train_samples: usize,
     /// Rows of `test.csv`.
     pub test_samples: usize,
-    /// Rows of `reference.csv`: the steps of the test cycle the served plant
-    /// (`mmnarx plant NAME`) runs.
+    /// Rows of `reference.csv`: the steps of the test cycle the built-in plant
+    /// ([`builtin_variant`](super::builtin_variant)) runs.
     #[serde(default)]
     pub reference_samples: usize,
 }

@@ -225,8 +225,8 @@ pub fn builtin(name: &str, seed: u64) -> Result<Box<dyn Plant + Send>, PlantErro
     builtin_variant(name, "default", seed)
 }
 
-/// A built-in plant by name and variant, on its fixed test cycle (the one `mmnarx plant NAME`
-/// serves and `reference.csv` follows), with measurement noise seeded by `seed`:
+/// A built-in plant by name and variant, on its fixed test cycle (the one `reference.csv`
+/// follows), with measurement noise seeded by `seed`:
 ///
 /// * `"engine"`: an [`engine::Engine`] of [`engine::EngineConfig::variant`]`(variant)` on
 ///   [`drive_cycle::DriveCycle::test_cycle`];
@@ -272,10 +272,14 @@ pub fn builtin_variant(
 /// excitation and noise seeded by `seed`; returns the metadata. See [`engine::generate_variant`]
 /// and [`tanks::generate_variant`].
 ///
-/// ```no_run
+/// ```
 /// use mmnarx::plants::generate;
-/// let meta = generate("tanks", "default", std::path::Path::new("data/tanks"), 1)?;
+/// let dir = std::env::temp_dir().join(format!("mmnarx-doc-plants-generate-{}", std::process::id()));
+/// let meta = generate("tanks", "default", &dir, 1)?;
 /// assert_eq!(meta.output, "level");
+/// let written = std::fs::read_to_string(dir.join("meta.json")).unwrap();
+/// assert_eq!(serde_json::from_str::<mmnarx::plants::metadata::Metadata>(&written).unwrap(), meta);
+/// std::fs::remove_dir_all(&dir).unwrap();
 /// # Ok::<(), mmnarx::plants::PlantError>(())
 /// ```
 pub fn generate(

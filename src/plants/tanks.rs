@@ -825,10 +825,14 @@ impl Metadata {
 
 /// Writes the tanks' identification data into `dir`: [`generate_variant`] with `"default"`.
 ///
-/// ```no_run
+/// ```
 /// use mmnarx::plants::tanks::generate;
-/// let meta = generate(std::path::Path::new("data/tanks"), 1)?;
-/// assert_eq!(meta.plant, "tanks");
+/// let dir = std::env::temp_dir().join(format!("mmnarx-doc-tanks-generate-{}", std::process::id()));
+/// let meta = generate(&dir, 1)?;
+/// assert_eq!((meta.plant.as_str(), meta.variant.as_str()), ("tanks", "default"));
+/// let written = std::fs::read_to_string(dir.join("meta.json")).unwrap();
+/// assert_eq!(serde_json::from_str::<mmnarx::plants::metadata::Metadata>(&written).unwrap(), meta);
+/// std::fs::remove_dir_all(&dir).unwrap();
 /// # Ok::<(), mmnarx::plants::tanks::TanksError>(())
 /// ```
 pub fn generate(dir: &Path, seed: u64) -> Result<Metadata, TanksError> {
@@ -837,14 +841,18 @@ pub fn generate(dir: &Path, seed: u64) -> Result<Metadata, TanksError> {
 
 /// Writes `train.csv` ([`TRAIN_SAMPLES`] rows of [`identification_data`], `seed`), `test.csv`
 /// ([`TEST_SAMPLES`] rows, `seed + 1`), `reference.csv` ([`test_reference`], the set-points of
-/// the test cycle `mmnarx plant tanks` runs) and `meta.json` ([`Metadata::tanks`]) of the
+/// the test cycle of the built-in plant) and `meta.json` ([`Metadata::tanks`]) of the
 /// variant `variant` (one of [`VARIANTS`]) into `dir` (created if missing), and returns the
 /// metadata.
 ///
-/// ```no_run
+/// ```
 /// use mmnarx::plants::tanks::generate_variant;
-/// let meta = generate_variant(std::path::Path::new("data/tanks"), "default", 1)?;
+/// let dir = std::env::temp_dir().join(format!("mmnarx-doc-tanks-variant-{}", std::process::id()));
+/// let meta = generate_variant(&dir, "default", 1)?;
 /// assert_eq!(meta.reference_samples, 2000);
+/// let written = std::fs::read_to_string(dir.join("meta.json")).unwrap();
+/// assert_eq!(serde_json::from_str::<mmnarx::plants::metadata::Metadata>(&written).unwrap(), meta);
+/// std::fs::remove_dir_all(&dir).unwrap();
 /// # Ok::<(), mmnarx::plants::tanks::TanksError>(())
 /// ```
 pub fn generate_variant(dir: &Path, variant: &str, seed: u64) -> Result<Metadata, TanksError> {

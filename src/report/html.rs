@@ -42,10 +42,13 @@ pub struct Report {
 /// A headed section of a [`Report`].
 ///
 /// ```
-/// use mmnarx::report::html::{Block, Section};
+/// use mmnarx::report::html::{Block, Report, Section};
 ///
-/// let s = Section { heading: "Data".into(), blocks: vec![Block::Preformatted("n = 1000".into())] };
-/// assert_eq!(s.blocks.len(), 1);
+/// let data = Section { heading: "Data".into(), blocks: vec![Block::Preformatted("n = 1000".into())] };
+/// let fit = Section { heading: "Fit".into(), blocks: vec![] };
+/// let html = Report { sections: vec![data, fit], ..Report::default() }.to_html();
+/// assert!(html.contains("<h2>1. Data</h2>") && html.contains("<h2>2. Fit</h2>"));
+/// assert!(html.contains("<li><a href=\"#sec-2\">Fit</a></li>")); // the table of contents
 /// ```
 #[derive(Debug, Clone, Default, PartialEq)]
 pub struct Section {
@@ -58,15 +61,18 @@ pub struct Section {
 /// One piece of section content.
 ///
 /// ```
-/// use mmnarx::report::html::Block;
+/// use mmnarx::report::html::{Block, Report, Section};
 /// use mmnarx::report::table::Table;
 ///
 /// let blocks = vec![
-///     Block::Paragraph("Text; blank lines separate paragraphs.".into()),
+///     Block::Paragraph("Text; blank lines\n\nseparate paragraphs.".into()),
 ///     Block::Table(Table::default()),
-///     Block::Preformatted("mmnarx identify --data log.csv".into()),
+///     Block::Preformatted("a < b".into()),
 /// ];
-/// assert_eq!(blocks.len(), 3);
+/// let section = Section { heading: "Notes".into(), blocks };
+/// let html = Report { sections: vec![section], ..Report::default() }.to_html();
+/// assert!(html.contains("<pre>a &lt; b</pre>"));
+/// assert!(html.contains("Table 1."));
 /// ```
 #[derive(Debug, Clone, PartialEq)]
 pub enum Block {

@@ -59,12 +59,17 @@ const TEXT_COLOUR: RGBColor = RGBColor(0x22, 0x22, 0x22);
 /// How one series is drawn.
 ///
 /// ```
-/// use mmnarx::report::plot::Style;
+/// use mmnarx::report::plot::{render_svg, Chart, Series, Style};
 ///
-/// // The reference as a black dashed line, the control signal as a staircase.
-/// let reference = Style { colour: Some(6), dashed: true, ..Style::default() };
-/// let control = Style { step: true, ..Style::default() };
-/// assert!(reference.dashed && control.step);
+/// // The reference as a dashed line, the control signal as a staircase.
+/// let dashed = Style { colour: Some(6), dashed: true, ..Style::default() };
+/// let step = Style { step: true, ..Style::default() };
+/// let chart = |style| Chart::new("t", "x", "y")
+///     .with_series(Series::new("r", vec![0.0, 1.0, 2.0], vec![1.0, 2.0, 1.5]).with_style(style));
+/// let svg = |style| render_svg(&chart(style), 640, 320);
+/// assert_ne!(svg(dashed)?, svg(Style::default())?);
+/// assert_ne!(svg(step)?, svg(Style::default())?);
+/// # Ok::<(), mmnarx::report::ReportError>(())
 /// ```
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
 pub struct Style {

@@ -2,11 +2,11 @@
 //! partition, every mode's Gram matrix built in **one** pass over the data ([`fit::grams`](crate::identify::fit::grams) with
 //! one weight vector per mode), then the winners mixed into a [`MultiModel`].
 //!
-//! * `--local hard`: mode `m` is fitted on the rows whose schedule lies in its cell (weights 0/1,
-//!   [`Partition::mode_of`](super::partition::Partition::mode_of)); `--local weighted`: on all rows, weighted by its normalised
-//!   salience (7) (weighted least squares, as local linear model trees do). The CLI default is
-//!   `weighted`: on the Cascaded Tanks validation tail it gave the lower mixed free-run error
-//!   (see `tests/cascaded_tanks.rs`).
+//! * [`LocalFit::Hard`](super::spec::LocalFit::Hard): mode `m` is fitted on the rows whose
+//!   schedule lies in its cell (weights 0/1,
+//!   [`Partition::mode_of`](super::partition::Partition::mode_of));
+//!   [`LocalFit::Weighted`](super::spec::LocalFit::Weighted) (the default): on all rows, weighted by its
+//!   normalised salience (7) (weighted least squares, as local linear model trees do).
 //! * Per-mode κ (5) is scored on the validation rows with the same weights: with free-run errors
 //!   ([`ErrorKind::Simulation`](crate::identify::model::ErrorKind::Simulation)) the local model
 //!   alone is simulated on each contiguous run of validation rows where the mode's weight is
@@ -42,7 +42,7 @@ use crate::progress::Progress;
 /// Fits a multiple model: the partition of `multi` (split axes placed first, [`split`]), one
 /// structure search per mode (exhaustive or greedy as [`MultiSpec::search`] says; candidates
 /// from `spec`, κ scored as `validation` says, see the module documentation), the winners
-/// refitted on the whole record as [`search::search`](crate::identify::search::search) does:
+/// refitted on the whole record as [`search::search`] does:
 /// from the mode's Gram matrix of those rows, refined against the data. With
 /// [`MultiSpec::output_error`] the parameters are then re-estimated on the free-run error
 /// ([`output_error`]). Without a schedule and output error it is the single model's search.

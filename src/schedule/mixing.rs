@@ -166,7 +166,7 @@ impl Mixed {
 /// One [`LocalModel`] per mode of the [`Partition`] (each with its own structure, all reading the
 /// same signals), and per axis its [`ScheduleSource`]. A single local model is a `MultiModel`
 /// too ([`MultiModel::single`]): no partition, one mode of weight 1, so code written for the
-/// multiple model (the controller, the CLI) serves both. Deserialisation validates like
+/// multiple model (the controller, simulation, the model file) serves both. Deserialisation validates like
 /// [`MultiModel::new`].
 ///
 /// ```

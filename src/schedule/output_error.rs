@@ -8,7 +8,7 @@
 //! ([`refine`](super::refine::refine)), from one of two starts ([`Start`](super::spec::Start)):
 //!
 //! * [`Start::Global`](super::spec::Start::Global) — for short records, where per-mode least squares lets every mode fit its
-//!   own noise (on Cascaded Tanks the mixed least-squares model is worse than one global model):
+//!   own noise:
 //!   1. **global model**: the single model's structure search (its κ, its validation) on all
 //!      rows, then its parameters refined on the free-run error. Without a schedule, this is the
 //!      result: the output-error single model;

@@ -87,7 +87,7 @@ pub enum RefineError {
 }
 
 /// Why [`refine`] returned its starting model instead of the refined parameters (module
-/// documentation); its message is the warning `mmnarx fit` prints.
+/// documentation); its message is one line, fit to print as a warning.
 ///
 /// ```
 /// use mmnarx::schedule::refine::Rejection;

@@ -1,6 +1,6 @@
 //! Choosing multiple-model settings (zones, buffers, local fits, orders) on the training record
 //! alone, by **rolling-origin** validation: the validation tail of one split is a single short
-//! window and its free-run J predicts the error on new data poorly (Cascaded Tanks), so the
+//! window, and on a short record its free-run J can predict the error on new data poorly, so the
 //! setting is scored on several later windows instead, each by a model fitted only on the rows
 //! before it.
 //!

@@ -358,11 +358,11 @@ fn block_weights(
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub enum Start {
     /// Every mode a copy of the refined global model (one structure for all): for short records,
-    /// where per-mode least squares fits noise (Cascaded Tanks).
+    /// where per-mode least squares fits noise.
     #[default]
     Global,
     /// The paper's per-mode structure searches and least-squares estimates, refined jointly:
-    /// for records long enough to identify every mode on its own (the engine of `mmnarx demo`).
+    /// for records long enough to identify every mode on its own.
     Modes,
 }
 

@@ -2,9 +2,9 @@
 //! splitting** ([`Zones::Split`]), the way regression trees (CART) and local model trees
 //! (LOLIMOT, Nelles 2001) grow theirs.
 //!
-//! [`Zones::Auto`] clusters the scheduling values and never looks at the dynamics: on Cascaded
-//! Tanks it cuts the level range where the data are dense, not where the plant changes (the
-//! overflow at the top of the range). Splitting asks the model instead. Boundaries are placed
+//! [`Zones::Auto`] clusters the scheduling values and never looks at the dynamics: it cuts the
+//! range where the data are dense, which need not be where the plant changes. Splitting asks the
+//! model instead. Boundaries are placed
 //! one at a time; each is the candidate that gives the fitted multiple model (the whole fit of
 //! [`fit_multi`](super::local_fit::fit_multi): per-mode searches and least squares, or the output-error fit, on the fitting
 //! rows only) the smallest **free-run RMSE over the fitting rows**. The validation rows are not
@@ -17,12 +17,6 @@
 //! split in order, all boundaries of one before the next; an axis not split yet is left out of
 //! the partition. Ties go to the lower candidate. Each boundary costs one fit per candidate
 //! (in parallel).
-//!
-//! On Cascaded Tanks (`tests/cascaded_tanks.rs`, output-error fits) the split search puts most
-//! boundaries at 7.3–9.4 V, toward the overflow (k-means cuts at 4.93 and 7.61 V, where the
-//! data are dense), and 15 of the 18 settings `split:2..4` × buffer × μ test below the single
-//! model; on so short a record the candidates' training errors are close, and which one wins
-//! is not a strong signal.
 //!
 //! ```
 //! use mmnarx::identify::data::Dataset;

@@ -1,4 +1,4 @@
-//! The settings search of `fit --auto`: a fixed grid of fit settings (dictionary, `s_max`,
+//! The settings search: a fixed grid of fit settings (dictionary, `s_max`,
 //! intercept, exhaustive or greedy selection, least squares or output error, zones and local
 //! fit), every one scored by blocked cross-validation of the free run on the training record
 //! alone ([`cross_validate`]), the winner chosen by [`protocol::choose`].
@@ -351,7 +351,7 @@ fn least_squares(auto: &AutoSpec) -> Vec<Setting> {
     }
     dictionaries.push((with_output(base), 2));
     dictionaries.push((with_output(base), 3));
-    // `--inputs` naming the output makes `I` and `I ∪ {y}` the same dictionary
+    // inputs that name the output make `I` and `I ∪ {y}` the same dictionary
     dictionaries.dedup();
     [false, true]
         .into_iter()
