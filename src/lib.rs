@@ -47,7 +47,6 @@
 pub mod closed_loop;
 pub mod compare;
 pub mod control;
-#[cfg(feature = "report")]
 pub mod demo;
 pub mod identify;
 pub mod json_float;

@@ -1,7 +1,7 @@
 //! A model against a record: the measured output beside the model's free-run and one-step
 //! outputs with their fit indices, the residual tests (autocorrelation and cross-correlation with
 //! every input, with 95 % bands, and the Ljung–Box whiteness test) and the parameters' standard
-//! errors. What `mmnarx compare` prints and reports.
+//! errors.
 
 pub mod correlation;
 pub mod covariance;

@@ -1,4 +1,4 @@
-//! The tables and the HTML report of a [`Comparison`]: what `mmnarx compare` prints and writes.
+//! The tables and the HTML report of a [`Comparison`].
 
 use crate::compare::Comparison;
 

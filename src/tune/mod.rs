@@ -288,7 +288,7 @@ impl PiTuning {
     }
 }
 
-/// Everything `mmnarx tune` writes: one file per model and bounds.
+/// A tuning file's content ([`save`], [`load`]): one file per model and bounds.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Tuning {
     /// Always `"mmnarx-tuning"`.

@@ -9,7 +9,9 @@ use std::time::Instant;
 use clap::Args;
 use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
 
-use mmnarx::demo::{self, DemoOptions};
+mod experiment;
+
+use experiment::{self as demo, DemoOptions};
 
 #[derive(Debug, Args)]
 pub struct DemoArgs {
