@@ -16,7 +16,7 @@
 //!   closed-loop runner and the index J_u (19).
 //!
 //! * [`settings_search`]: the settings of a fit chosen by blocked cross-validation of the free
-//!   run (`mmnarx fit --auto`).
+//!   run.
 //!
 //! ## Quick start
 //!
@@ -47,7 +47,6 @@
 pub mod closed_loop;
 pub mod compare;
 pub mod control;
-#[cfg(feature = "report")]
 pub mod demo;
 pub mod identify;
 pub mod json_float;
