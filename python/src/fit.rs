@@ -3,7 +3,7 @@
 
 use mmnarx::identify::IdentifyError;
 use mmnarx::identify::metrics::KappaWeights;
-use mmnarx::identify::search::{self, Greedy, OrderRange, SearchKind, SearchSpec, Validation};
+use mmnarx::identify::search::{Greedy, OrderRange, SearchKind, SearchSpec, Validation};
 use mmnarx::model_file::ModelBody;
 use mmnarx::schedule::local_fit::fit_multi;
 use mmnarx::schedule::spec::{
@@ -287,12 +287,12 @@ pub fn fit(
     spec.order_rule = !no_order_rule;
     spec.invertible = invertible;
     let greedy = choice(search, "search", &[("exhaustive", false), ("greedy", true)])?;
-    let greedy = match (greedy, max_terms, min_gain) {
-        (true, max_terms, min_gain) => Some(Greedy {
+    let kind = match (greedy, max_terms, min_gain) {
+        (true, max_terms, min_gain) => SearchKind::Greedy(Greedy {
             max_terms,
             min_gain: min_gain.unwrap_or(Greedy::default().min_gain),
         }),
-        (false, None, None) => None,
+        (false, None, None) => SearchKind::Exhaustive,
         (false, _, _) => return Err(value_error("max_terms and min_gain need search='greedy'")),
     };
     let output_error = match (output_error, shrink, output_error_from) {
@@ -326,10 +326,6 @@ pub fn fit(
         "local",
         &[("weighted", LocalFit::Weighted), ("hard", LocalFit::Hard)],
     )?;
-    let kind = match greedy {
-        Some(g) => SearchKind::Greedy(g),
-        None => SearchKind::Exhaustive,
-    };
     let multi = if auto {
         None
     } else {
@@ -401,12 +397,10 @@ pub fn fit(
                 )
             })
             .map_err(Failure::Multi),
-        None => match greedy {
-            Some(g) => search::greedy_search(&train, &spec, validation, g, &()),
-            None => search::search(&train, &spec, validation, &()),
-        }
-        .map(|r| (ModelBody::single(r.model), None))
-        .map_err(Failure::Single),
+        None => kind
+            .run(&train, &spec, validation, &())
+            .map(|r| (ModelBody::single(r.model), None))
+            .map_err(Failure::Single),
     });
     let (body, rejected) = fitted.map_err(Failure::into_py)?;
     if let Some(why) = rejected {

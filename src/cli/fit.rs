@@ -212,12 +212,15 @@ pub struct FitArgs {
 }
 
 impl FitArgs {
-    /// The greedy selection's settings, `None` for the exhaustive search.
-    fn greedy(&self) -> Option<search::Greedy> {
-        (self.search == SearchArg::Greedy).then(|| search::Greedy {
-            max_terms: self.max_terms,
-            min_gain: self.min_gain.unwrap_or(search::Greedy::default().min_gain),
-        })
+    /// The structure search `--search` (with `--max-terms`, `--min-gain`) asks for.
+    fn search(&self) -> SearchKind {
+        match self.search {
+            SearchArg::Exhaustive => SearchKind::Exhaustive,
+            SearchArg::Greedy => SearchKind::Greedy(search::Greedy {
+                max_terms: self.max_terms,
+                min_gain: self.min_gain.unwrap_or(search::Greedy::default().min_gain),
+            }),
+        }
     }
 
     /// `--kappa`, or `default` if it is not given.
@@ -362,7 +365,7 @@ impl FitArgs {
                 schedule: Vec::new(),
                 local: LocalFit::default(),
                 joint_nk: false,
-                search: self.mode_search(),
+                search: self.search(),
                 output_error: Some(oe),
             }));
         }
@@ -409,16 +412,9 @@ impl FitArgs {
                 LocalArg::Weighted => LocalFit::Weighted,
             },
             joint_nk: self.joint_nk,
-            search: self.mode_search(),
+            search: self.search(),
             output_error,
         }))
-    }
-
-    fn mode_search(&self) -> SearchKind {
-        match self.greedy() {
-            Some(g) => SearchKind::Greedy(g),
-            None => SearchKind::Exhaustive,
-        }
     }
 }
 
@@ -488,15 +484,15 @@ fn fit(args: FitArgs) -> anyhow::Result<()> {
         (None, _, true) => Validation::InSample,
         (None, f, false) => Validation::Fraction(f.unwrap_or(0.3)),
     };
-    let greedy = args.greedy();
+    let kind = args.search();
     anyhow::ensure!(
-        greedy.is_some() || (args.max_terms.is_none() && args.min_gain.is_none()),
+        kind != SearchKind::Exhaustive || (args.max_terms.is_none() && args.min_gain.is_none()),
         "--max-terms and --min-gain need --search greedy"
     );
     let multi = args.multi()?;
     let fitted = Fitted {
         spec: &spec,
-        greedy,
+        search: kind,
         multi: multi.as_ref(),
         validation,
         auto: None,
@@ -507,7 +503,7 @@ fn fit(args: FitArgs) -> anyhow::Result<()> {
 /// What [`fit_with`] fits: the settings, and the leaderboard of `--auto` for the JSON line.
 struct Fitted<'a> {
     spec: &'a SearchSpec,
-    greedy: Option<search::Greedy>,
+    search: SearchKind,
     multi: Option<&'a MultiSpec>,
     validation: Validation<'a>,
     auto: Option<serde_json::Value>,
@@ -527,15 +523,11 @@ fn fit_auto(args: &FitArgs, data: &Dataset, auto: &AutoSpec) -> anyhow::Result<(
     if !args.json {
         print_leaderboard(&found, &range)?;
     }
-    let greedy = match setting.multi.search {
-        SearchKind::Greedy(g) => Some(g),
-        SearchKind::Exhaustive => None,
-    };
     let multi = (!setting.multi.schedule.is_empty() || setting.multi.output_error.is_some())
         .then_some(&setting.multi);
     let fitted = Fitted {
         spec: &setting.spec,
-        greedy,
+        search: setting.multi.search,
         multi,
         validation: Validation::Fraction(0.3),
         auto: Some(board),
@@ -713,7 +705,7 @@ fn print_leaderboard(found: &AutoResult, range: &str) -> anyhow::Result<()> {
 fn fit_with(args: &FitArgs, data: &Dataset, fitted: Fitted<'_>) -> anyhow::Result<()> {
     let Fitted {
         spec,
-        greedy,
+        search: kind,
         multi,
         validation,
         auto,
@@ -723,10 +715,7 @@ fn fit_with(args: &FitArgs, data: &Dataset, fitted: Fitted<'_>) -> anyhow::Resul
         return run_multi(args, data, spec, multi, validation, start, auto);
     }
     let progress = LateProgress::new();
-    let result = match greedy {
-        Some(settings) => search::greedy_search(data, spec, validation, settings, &progress),
-        None => search::search(data, spec, validation, &progress),
-    };
+    let result = kind.run(data, spec, validation, &progress);
     progress.finish();
     let result = result?;
     let seconds = start.elapsed().as_secs_f64();
@@ -739,7 +728,7 @@ fn fit_with(args: &FitArgs, data: &Dataset, fitted: Fitted<'_>) -> anyhow::Resul
     if args.json {
         json_line(&with_auto(
             json!({
-                "search": if greedy.is_some() { "greedy" } else { "exhaustive" },
+                "search": kind.name(),
                 "n": s.n, "p": s.p, "nk": s.nk, "l": s.l, "intercept": s.intercept,
                 "terms": terms, "theta": model.theta,
                 "kappa": num(ix.kappa), "J": num(ix.j), "e_m": num(ix.e_m), "eta": num(model.eta()),
@@ -764,10 +753,9 @@ fn fit_with(args: &FitArgs, data: &Dataset, fitted: Fitted<'_>) -> anyhow::Resul
     say!(
         "best of {} {} in {seconds:.2} s: n = {}, p = {}, nk = {}, l = {}{}",
         result.leaderboard.len(),
-        if greedy.is_some() {
-            "greedy selections"
-        } else {
-            "candidates"
+        match kind {
+            SearchKind::Exhaustive => "candidates",
+            SearchKind::Greedy(_) => "greedy selections",
         },
         s.n,
         s.p,
@@ -892,10 +880,7 @@ fn run_multi(
     if args.json {
         json_line(&with_auto(
             json!({
-                "search": match multi.search {
-                    SearchKind::Exhaustive => "exhaustive",
-                    SearchKind::Greedy(_) => "greedy",
-                },
+                "search": multi.search.name(),
                 // shrinkage and start concern the modes: an empty object for a single model
                 "output_error": multi.output_error.map(|oe| if multi.schedule.is_empty() {
                     json!({})

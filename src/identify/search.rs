@@ -807,7 +807,7 @@ pub fn search(
     validation: Validation<'_>,
     progress: &dyn Progress,
 ) -> Result<SearchResult, IdentifyError> {
-    single(data, spec, validation, SearchKind::Exhaustive, progress)
+    SearchKind::Exhaustive.run(data, spec, validation, progress)
 }
 
 /// When the forward selection of [`greedy_search`] stops.
@@ -925,8 +925,7 @@ pub fn greedy_search(
     greedy: Greedy,
     progress: &dyn Progress,
 ) -> Result<SearchResult, IdentifyError> {
-    greedy.check()?;
-    single(data, spec, validation, SearchKind::Greedy(greedy), progress)
+    SearchKind::Greedy(greedy).run(data, spec, validation, progress)
 }
 
 /// A leaderboard row and its model (when it could be fitted).
@@ -945,6 +944,52 @@ pub enum SearchKind {
 }
 
 impl SearchKind {
+    /// The single search of this kind on `data`: [`search`] or [`greedy_search`] (its settings
+    /// checked first), `progress` as they tell it.
+    ///
+    /// ```
+    /// use mmnarx::identify::data::Dataset;
+    /// use mmnarx::identify::search::{Greedy, SearchKind, SearchSpec, Validation};
+    /// // y(k) = 0.5 y(k-1) + u(k-1): both kinds find it
+    /// let u: Vec<f64> = (0..400).map(|k| ((k * 7919 % 13) as f64 - 6.0) / 6.0).collect();
+    /// let mut y = vec![0.0; 400];
+    /// for k in 1..400 { y[k] = 0.5 * y[k - 1] + u[k - 1]; }
+    /// let data = Dataset::new("doc", vec!["u".into(), "y".into()], vec![u, y])?;
+    /// let spec = SearchSpec::new("y", "u");
+    /// for kind in [SearchKind::Exhaustive, SearchKind::Greedy(Greedy::default())] {
+    ///     let found = kind.run(&data, &spec, Validation::Fraction(0.3), &())?;
+    ///     assert!((found.model.theta[0] - 0.5).abs() < 1e-9, "{}", kind.name());
+    /// }
+    /// let bad = SearchKind::Greedy(Greedy { max_terms: Some(0), ..Greedy::default() });
+    /// assert!(bad.run(&data, &spec, Validation::Fraction(0.3), &()).is_err());
+    /// # Ok::<(), mmnarx::identify::IdentifyError>(())
+    /// ```
+    pub fn run(
+        self,
+        data: &Dataset,
+        spec: &SearchSpec,
+        validation: Validation<'_>,
+        progress: &dyn Progress,
+    ) -> Result<SearchResult, IdentifyError> {
+        if let SearchKind::Greedy(greedy) = self {
+            greedy.check()?;
+        }
+        single(data, spec, validation, self, progress)
+    }
+
+    /// The kind's name: `"exhaustive"` or `"greedy"`.
+    ///
+    /// ```
+    /// use mmnarx::identify::search::SearchKind;
+    /// assert_eq!(SearchKind::Exhaustive.name(), "exhaustive");
+    /// ```
+    pub fn name(self) -> &'static str {
+        match self {
+            SearchKind::Exhaustive => "exhaustive",
+            SearchKind::Greedy(_) => "greedy",
+        }
+    }
+
     /// The structures tried: every candidate of `problem`, or its order triples
     /// ([`Problem::orders`]).
     fn candidates(self, problem: &Problem) -> Vec<Structure> {

@@ -35,7 +35,7 @@ use super::split;
 use crate::identify::data::Dataset;
 use crate::identify::metrics;
 use crate::identify::search::{
-    self, Problem, SearchKind, SearchSpec, Split, Validation, WeightedFit, Weighting,
+    Problem, SearchKind, SearchSpec, Split, Validation, WeightedFit, Weighting,
 };
 use crate::progress::Progress;
 
@@ -116,10 +116,7 @@ fn single(
     validation: Validation<'_>,
     progress: &dyn Progress,
 ) -> Result<MultiResult, MultiFitError> {
-    let found = match kind {
-        SearchKind::Exhaustive => search::search(data, spec, validation, progress)?,
-        SearchKind::Greedy(g) => search::greedy_search(data, spec, validation, g, progress)?,
-    };
+    let found = kind.run(data, spec, validation, progress)?;
     let problem = Problem::new(spec)?;
     let cols = problem.columns(data)?;
     let params = found.model.theta.len();

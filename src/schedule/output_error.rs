@@ -243,10 +243,7 @@ pub(crate) fn global_search(
         refit: false,
         ..spec.clone()
     };
-    Ok(match kind {
-        SearchKind::Exhaustive => search::search(data, &no_refit, validation, progress)?,
-        SearchKind::Greedy(g) => search::greedy_search(data, &no_refit, validation, g, progress)?,
-    })
+    Ok(kind.run(data, &no_refit, validation, progress)?)
 }
 
 /// [`Start::Modes`](super::spec::Start::Modes): the least-squares modes of `model` refined jointly on the record `cols` from
