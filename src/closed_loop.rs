@@ -295,7 +295,7 @@ pub enum ClosedLoopError {
 /// // no feedback, a constant feedforward 0.5: u = 0.5 at every sample
 /// let mut law = PiController::new(0.0, 0.0, Bounds::new(0.0, 1.0).unwrap(), 0)
 ///     .unwrap()
-///     .with_feedforward(Box::new(|_: &[f64]| 0.5));
+///     .with_feedforward(Box::new(|_: &[f64], _| 0.5));
 /// let mut plant = Dead { names: vec!["y".into()] };
 /// let s = run(&mut plant, &mut law, &[1.0, 3.0], 0, &mut MemoryLog::default()).unwrap();
 /// // errors 1 and 3: J = sqrt((1 + 9) / 2), e_m = 3; J_u = 0.5²

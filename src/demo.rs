@@ -3,11 +3,11 @@
 //! baseline starts from.
 
 use crate::control::ControlError;
+use crate::control::law::Feedforward;
 use crate::identify::metrics::KappaWeights;
 use crate::identify::search::{OrderRange, SearchSpec};
 use crate::plants::engine::{self, EngineConfig};
 use crate::tune::TuneError;
-use crate::tune::baseline::StaticMap;
 
 /// The identification settings: lambda from the pulse width, with manifold pressure, speed and
 /// torque in the polynomial terms; one delay for all modes (3..4 samples) and invertible models.
@@ -52,7 +52,7 @@ pub fn search_spec() -> SearchSpec {
 /// ```
 pub fn fuel_map(
     config: &EngineConfig,
-) -> impl Fn(&[String]) -> Result<StaticMap, TuneError> + Sync + '_ {
+) -> impl Fn(&[String]) -> Result<Feedforward, TuneError> + Sync + '_ {
     move |names: &[String]| {
         let find = |name: &str| {
             names.iter().position(|n| n == name).ok_or_else(|| {
@@ -66,7 +66,7 @@ pub fn fuel_map(
         let config = config.clone();
         Ok(
             Box::new(move |y: &[f64], r: f64| engine::base_fuel_map(&config, y[map], y[speed]) / r)
-                as StaticMap,
+                as Feedforward,
         )
     }
 }

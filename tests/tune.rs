@@ -5,11 +5,10 @@ mod common;
 use mmnarx::closed_loop::{MemoryLog, run};
 use mmnarx::control::anti_windup::Bounds;
 use mmnarx::control::controller::{Controller, Settings, Weighting};
-use mmnarx::control::law::ControlLaw;
+use mmnarx::control::law::{ControlLaw, PiController};
 use mmnarx::identify::model::{LocalModel, Range};
 use mmnarx::plants::Plant;
 use mmnarx::schedule::mixing::MultiModel;
-use mmnarx::tune::baseline::MapPi;
 use mmnarx::tune::perturbed::{Exogenous, Perturbation, PerturbedModel};
 use mmnarx::tune::{TuneOptions, Tuning, model_map, tune_from};
 
@@ -164,7 +163,9 @@ fn the_pi_takes_its_sign_from_the_model_and_regulates() {
     let (kp, ki) = tuning.pi.gains();
     assert!(kp <= 0.0 && ki < 0.0, "KP {kp}, KI {ki}");
     let map = model_map(&model, bounds())(&names()).unwrap();
-    let mut pi = MapPi::new(tuning.pi.kp, tuning.pi.ki, tuning.pi.gain, bounds(), 0, map).unwrap();
+    let mut pi =
+        PiController::around_map(tuning.pi.kp, tuning.pi.ki, tuning.pi.gain, bounds(), 0, map)
+            .unwrap();
     let mut pl = plant(&model, x_record(n), Perturbation::NOMINAL, n);
     let (e, _) = close(&mut pl, &mut pi, &r);
     assert!(settled(&e) < 0.05, "settled RMS {}", settled(&e));

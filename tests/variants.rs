@@ -17,13 +17,12 @@ use std::path::Path;
 use mmnarx::closed_loop::{MemoryLog, run};
 use mmnarx::control::anti_windup::Bounds;
 use mmnarx::control::controller::{Controller, Weighting};
-use mmnarx::control::law::ControlLaw;
+use mmnarx::control::law::{ControlLaw, PiController};
 use mmnarx::identify::data::Dataset;
 use mmnarx::model_file;
 use mmnarx::plants::engine::EngineConfig;
 use mmnarx::plants::{builtin_variant, generate};
 use mmnarx::schedule::mixing::MultiModel;
-use mmnarx::tune::baseline::MapPi;
 use mmnarx::tune::{MapBuilder, TuneOptions, Tuning, model_map, tune_from};
 
 use common::cli::{json_ok, run as cli, tmp};
@@ -107,7 +106,7 @@ fn prove(
         .unwrap()
     };
     let pi_map = map.unwrap_or(&own);
-    let mut pi = MapPi::new(
+    let mut pi = PiController::around_map(
         tuning.pi.kp,
         tuning.pi.ki,
         tuning.pi.gain,

@@ -17,7 +17,6 @@ use mmnarx::plants::Plant;
 use mmnarx::plants::protocol::{DEFAULT_TIMEOUT, ProcessPlant, end_plants_on_signals};
 use mmnarx::schedule::mixing::MultiModel;
 use mmnarx::text::Short;
-use mmnarx::tune::baseline::MapPi;
 use mmnarx::tune::{TuneOptions, Tuning, model_map, tune_from};
 
 use super::output::{self, json_line, parse_list};
@@ -368,7 +367,9 @@ pub fn run_cmd(args: ControlArgs) -> anyhow::Result<()> {
             // the map reads the model's inputs by name in the plant's measurement order
             let map = model_map(m, bounds)(&names)?;
             (
-                Box::new(MapPi::new(t.pi.kp, t.pi.ki, t.pi.gain, bounds, out, map)?),
+                Box::new(PiController::around_map(
+                    t.pi.kp, t.pi.ki, t.pi.gain, bounds, out, map,
+                )?),
                 out,
             )
         }

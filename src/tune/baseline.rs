@@ -1,11 +1,10 @@
-//! The model's steady state (its static map from inputs and output to the control that holds
-//! them) and the PI-with-map baseline the model-based controller is compared with.
+//! The model's steady state: its static map from inputs and output to the control that holds
+//! them, the map the PI baseline ([`PiController::around_map`]) runs around.
+//!
+//! [`PiController::around_map`]: crate::control::law::PiController::around_map
 
 use crate::control::ControlError;
-use crate::control::anti_windup::Bounds;
 use crate::control::feedforward::UnionModel;
-use crate::control::law::{Control, ControlLaw};
-use crate::control::pid::Saturation;
 use crate::identify::regressors::Regressor;
 use crate::schedule::mixing::MultiModel;
 use crate::schedule::partition::Partition;
@@ -132,125 +131,6 @@ pub struct Scratch {
     sched: Vec<f64>,
 }
 
-/// The static map of a [`MapPi`]: the control for the measurements and the reference (it may
-/// keep working memory of its own).
-pub type StaticMap = Box<dyn FnMut(&[f64], f64) -> f64 + Send>;
-
-/// The baseline: a static map plus a PI in output units scaled by the model's steady gain,
-/// `u(k) = P[map(y(k), r(k)) + (k_p e(k) + k_i Σ e) / Ĝ]`, `e = r − y`, `P` the projection onto
-/// the bounds. The sign of the correction is the sign of `Ĝ`, taken from the model, so the gains
-/// `k_p, k_i ≥ 0` are dimensionless loop gains. Conditional integration: `e(k)` is left out of
-/// the sum while the previous control sat at a bound and integrating would push it further out.
-/// A non-finite measurement or map value holds the previous control.
-///
-/// ```
-/// use mmnarx::control::law::ControlLaw;
-/// use mmnarx::control::anti_windup::Bounds;
-/// use mmnarx::tune::baseline::MapPi;
-/// // map u = r / 4, plant gain −2 (u up, y down): the correction has the gain's sign
-/// let map = Box::new(|_: &[f64], r: f64| r / 4.0);
-/// let mut pi = MapPi::new(0.5, 0.1, -2.0, Bounds::new(-10.0, 10.0)?, 0, map)?;
-/// let c = pi.step(&[1.0], &[2.0]);
-/// // e = 1: u = 0.5 + (0.5·1 + 0.1·1) / (−2) = 0.2
-/// assert!((c.u - 0.2).abs() < 1e-15);
-/// # Ok::<(), mmnarx::control::ControlError>(())
-/// ```
-pub struct MapPi {
-    kp: f64,
-    ki: f64,
-    gain: f64,
-    bounds: Bounds,
-    output: usize,
-    map: StaticMap,
-    integral: f64,
-    last: Control,
-}
-
-impl std::fmt::Debug for MapPi {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.debug_struct("MapPi")
-            .field("kp", &self.kp)
-            .field("ki", &self.ki)
-            .field("gain", &self.gain)
-            .field("integral", &self.integral)
-            .finish()
-    }
-}
-
-impl MapPi {
-    /// A PI on measurement `output` with loop gains `kp, ki ≥ 0`, around `map`, for a plant of
-    /// steady gain `gain ≠ 0`.
-    pub fn new(
-        kp: f64,
-        ki: f64,
-        gain: f64,
-        bounds: Bounds,
-        output: usize,
-        map: StaticMap,
-    ) -> Result<Self, ControlError> {
-        for (name, value) in [("kp", kp), ("ki", ki)] {
-            if !(value.is_finite() && value >= 0.0) {
-                return Err(ControlError::InvalidParameter {
-                    name,
-                    value,
-                    requirement: "a loop gain must be finite and ≥ 0 (its sign comes from the model)",
-                });
-            }
-        }
-        if !(gain.is_finite() && gain != 0.0) {
-            return Err(ControlError::InvalidParameter {
-                name: "steady gain",
-                value: gain,
-                requirement: "must be finite and non-zero",
-            });
-        }
-        Ok(Self {
-            kp,
-            ki,
-            gain,
-            bounds,
-            output,
-            map,
-            integral: 0.0,
-            last: Control {
-                u: bounds.midpoint(),
-                u_ff: bounds.midpoint(),
-                u_fb: 0.0,
-            },
-        })
-    }
-}
-
-impl ControlLaw for MapPi {
-    fn step(&mut self, measurements: &[f64], reference: &[f64]) -> Control {
-        let (Some(&y), Some(&r)) = (measurements.get(self.output), reference.first()) else {
-            return self.last;
-        };
-        let e = r - y;
-        let ff = (self.map)(measurements, r);
-        if !e.is_finite() || !ff.is_finite() {
-            return self.last;
-        }
-        // the correction's direction in u is sign(Ĝ)·e
-        let push = e * self.gain.signum();
-        let winds_up = match self.bounds.saturation(self.last.u) {
-            Saturation::None => false,
-            Saturation::Upper => self.ki * push > 0.0,
-            Saturation::Lower => self.ki * push < 0.0,
-        };
-        if !winds_up {
-            self.integral += e;
-        }
-        let u_fb = (self.kp * e + self.ki * self.integral) / self.gain;
-        self.last = Control {
-            u: self.bounds.clamp(ff + u_fb),
-            u_ff: ff,
-            u_fb,
-        };
-        self.last
-    }
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -294,21 +174,5 @@ mod tests {
         assert!((g - 8.0).abs() < 1e-6, "{g}");
         // x = 0: no control gain
         assert!(map.control(&[0.0], 2.0, &mut w).is_none());
-    }
-
-    #[test]
-    fn pi_does_not_wind_up_against_a_bound() {
-        let map: StaticMap = Box::new(|_: &[f64], _| 0.0);
-        let b = Bounds::new(0.0, 1.0).unwrap();
-        let mut pi = MapPi::new(0.0, 1.0, 1.0, b, 0, map).unwrap();
-        for _ in 0..100 {
-            pi.step(&[0.0], &[5.0]);
-        }
-        // pinned at u_max the sum stopped growing after the first samples
-        assert_eq!(pi.step(&[0.0], &[5.0]).u, 1.0);
-        assert!(pi.integral <= 10.0, "{}", pi.integral);
-        // a negative loop gain is refused: the sign is the model's
-        let map: StaticMap = Box::new(|_: &[f64], _| 0.0);
-        assert!(MapPi::new(-1.0, 0.0, 1.0, b, 0, map).is_err());
     }
 }

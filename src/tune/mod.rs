@@ -49,13 +49,13 @@ use thiserror::Error;
 use crate::control::ControlError;
 use crate::control::anti_windup::Bounds;
 use crate::control::controller::{Controller, Fallback, Settings, Weighting};
-use crate::control::law::ControlLaw;
+use crate::control::law::{ControlLaw, Feedforward, PiController};
 use crate::control::pid::PidGains;
 use crate::identify::data::DataError;
 use crate::plants::Plant;
 use crate::schedule::mixing::MultiModel;
 
-use baseline::{MapPi, StaticMap, SteadyMap};
+use baseline::SteadyMap;
 use perturbed::{Perturbation, PerturbedModel};
 use scenario::Scenario;
 
@@ -771,14 +771,14 @@ pub(crate) fn tune_law(
 }
 
 /// Builds the static map of the PI baseline for a plant measuring the given signals.
-pub type MapBuilder<'a> = dyn Fn(&[String]) -> Result<StaticMap, TuneError> + Sync + 'a;
+pub type MapBuilder<'a> = dyn Fn(&[String]) -> Result<Feedforward, TuneError> + Sync + 'a;
 
 /// The model's own steady state as the baseline's map: the control that holds `r` with the
 /// measured inputs ([`SteadyMap::control`]), the bounds' midpoint where it does not exist.
 pub fn model_map(
     model: &MultiModel,
     bounds: Bounds,
-) -> impl Fn(&[String]) -> Result<StaticMap, TuneError> + Sync + '_ {
+) -> impl Fn(&[String]) -> Result<Feedforward, TuneError> + Sync + '_ {
     move |names: &[String]| {
         let map = SteadyMap::new(model)?;
         let signals = &model.modes()[0].signals;
@@ -803,7 +803,7 @@ pub fn model_map(
                 map.control(&x, r, &mut scratch)
                     .unwrap_or(bounds.midpoint()),
             )
-        }) as StaticMap)
+        }) as Feedforward)
     }
 }
 
@@ -855,7 +855,14 @@ pub(crate) fn tune_pi(
     for kp in [0.0, 0.3, 1.0] {
         for ki in [0.01, 0.03, 0.1, 0.3] {
             let law = |names: &[String]| -> Result<Box<dyn ControlLaw + Send>, TuneError> {
-                Ok(Box::new(MapPi::new(kp, ki, gain, bounds, 0, map(names)?)?))
+                Ok(Box::new(PiController::around_map(
+                    kp,
+                    ki,
+                    gain,
+                    bounds,
+                    0,
+                    map(names)?,
+                )?))
             };
             let s = bounded_score(bench, &law, best.score)?.0;
             if s < best.score {

@@ -28,7 +28,7 @@ use mmnarx::closed_loop::{self, ClosedLoopError, MemoryLog, Row};
 use mmnarx::control::ControlError;
 use mmnarx::control::anti_windup::Bounds;
 use mmnarx::control::controller::{Controller, Settings, Weighting};
-use mmnarx::control::law::ControlLaw;
+use mmnarx::control::law::{ControlLaw, PiController};
 use mmnarx::demo::{fuel_map, search_spec};
 use mmnarx::identify::IdentifyError;
 use mmnarx::identify::data::{DataError, Dataset};
@@ -45,7 +45,6 @@ use mmnarx::schedule::mixing::{MultiModel, Switching};
 use mmnarx::schedule::spec::{
     LocalFit, MultiFitError, MultiSpec, OutputError, ScheduleSpec, Start, Zones,
 };
-use mmnarx::tune::baseline::MapPi;
 use mmnarx::tune::{TuneError, TuneOptions, Tuning, tune_from};
 
 /// Everything that can stop the demo.
@@ -363,7 +362,7 @@ pub fn run(opts: &DemoOptions, progress: &mut dyn FnMut(&str)) -> Result<DemoRes
         ),
         (
             "PI + fuel map",
-            Box::new(MapPi::new(
+            Box::new(PiController::around_map(
                 tuning.pi.kp,
                 tuning.pi.ki,
                 tuning.pi.gain,
