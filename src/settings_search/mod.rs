@@ -192,12 +192,35 @@ pub enum AutoError {
 
 /// Runs the settings search of the module documentation on `data`. `progress` counts settings.
 ///
-/// ```no_run
+/// ```
 /// use mmnarx::identify::data::Dataset;
-/// use mmnarx::settings_search::{AutoSpec, run};
-/// let data = Dataset::load(std::path::Path::new("train.csv"))?;
-/// let found = run(&data, &AutoSpec::new("y", "u", false), &())?;
-/// println!("{} settings, the winner {:?}", found.entries.len(), found.setting());
+/// use mmnarx::identify::search::OrderRange;
+/// use mmnarx::settings_search::{AutoSpec, Outcome, run};
+/// // a record of y(k) = 0.5 y(k-1) + u(k-1) written to a CSV file, as a user's log would be
+/// let dir = std::env::temp_dir().join(format!("mmnarx-doc-auto-{}", std::process::id()));
+/// std::fs::create_dir_all(&dir)?;
+/// let (mut csv, mut y) = (String::from("u,y\n"), 0.0);
+/// for k in 0..1000 {
+///     let u = ((k * 7919 % 13) as f64 - 6.0) / 6.0;
+///     csv.push_str(&format!("{u},{y}\n"));
+///     y = 0.5 * y + u;
+/// }
+/// std::fs::write(dir.join("train.csv"), csv)?;
+/// let data = Dataset::load(&dir.join("train.csv"))?;
+/// std::fs::remove_dir_all(&dir)?;
+/// let auto = AutoSpec {
+///     base: mmnarx::identify::search::SearchSpec {
+///         n: OrderRange::single(1), p: OrderRange::new(0, 1)?, nk: OrderRange::single(1),
+///         ..AutoSpec::new("y", "u", false).base
+///     },
+///     ..AutoSpec::new("y", "u", false)
+/// };
+/// let found = run(&data, &auto, &())?;
+/// // every setting of the grid tried, the winner predicting the held-out blocks exactly
+/// let winner = &found.entries[found.chosen];
+/// let Outcome::Scored(score) = &winner.outcome else { panic!("the winner is scored") };
+/// assert!(score.j < 1e-9, "J_cv {}", score.j);
+/// assert!(found.entries.len() > 1);
 /// # Ok::<(), Box<dyn std::error::Error>>(())
 /// ```
 pub fn run(
