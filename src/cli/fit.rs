@@ -5,7 +5,6 @@ use std::time::Instant;
 
 use anyhow::Context;
 use clap::{Args, ValueEnum};
-use serde_json::json;
 
 use mmnarx::identify::IdentifyError;
 use mmnarx::identify::data::Dataset;
@@ -14,16 +13,16 @@ use mmnarx::identify::model::ErrorKind;
 use mmnarx::identify::search::{self, OrderRange, SearchKind, SearchSpec, SpecError, Validation};
 use mmnarx::model_file::{self, ModelBody};
 use mmnarx::schedule::local_fit;
-use mmnarx::schedule::select::{RollingOrigin, cross_validate, rolling_origin};
+use mmnarx::schedule::select::{CvScore, RollingOrigin, cross_validate, rolling_origin};
 use mmnarx::schedule::spec::{
-    LocalFit, MultiFitError, MultiSpec, OutputError, ScheduleSpec, Start, Zones,
+    LocalFit, MultiFitError, MultiResult, MultiSpec, OutputError, ScheduleSpec, Start, Zones,
 };
 use mmnarx::settings_search::{self, AutoResult, AutoSpec, Outcome, Setting, Stage};
 
-use super::output::{say, tell};
-use mmnarx::json_float::value as num;
+use super::output::{self, LateProgress, json_line, parse_list, say, tell};
+use line::{AutoLine, MultiLine, SingleLine};
 
-use super::output::{self, LateProgress, json_line, parse_list};
+mod line;
 
 /// Simulation or prediction errors.
 #[derive(Debug, Clone, Copy, ValueEnum)]
@@ -418,14 +417,6 @@ impl FitArgs {
     }
 }
 
-/// `line` with the leaderboard of `--auto` under the key `auto`, if there is one.
-fn with_auto(mut line: serde_json::Value, auto: Option<serde_json::Value>) -> serde_json::Value {
-    if let (Some(board), Some(object)) = (auto, line.as_object_mut()) {
-        object.insert("auto".to_owned(), board);
-    }
-    line
-}
-
 /// `mmnarx fit`: [`fit`], library errors followed by the flags they concern.
 pub fn run(args: FitArgs) -> anyhow::Result<()> {
     fit(args).map_err(with_flags)
@@ -506,7 +497,7 @@ struct Fitted<'a> {
     search: SearchKind,
     multi: Option<&'a MultiSpec>,
     validation: Validation<'a>,
-    auto: Option<serde_json::Value>,
+    auto: Option<AutoLine>,
 }
 
 /// `mmnarx fit --auto`: the settings search, its leaderboard, then the chosen setting's fit.
@@ -519,7 +510,7 @@ fn fit_auto(args: &FitArgs, data: &Dataset, auto: &AutoSpec) -> anyhow::Result<(
         .setting()
         .context("the settings search chose no setting")?;
     let range = range_flags(&setting.spec);
-    let board = leaderboard_json(&found, &range);
+    let board = AutoLine::new(&found, &range);
     if !args.json {
         print_leaderboard(&found, &range)?;
     }
@@ -608,35 +599,6 @@ fn stage_name(stage: Stage) -> &'static str {
     }
 }
 
-/// The leaderboard of `--auto` as the `auto` object of the JSON line.
-fn leaderboard_json(found: &AutoResult, range: &str) -> serde_json::Value {
-    let entries: Vec<serde_json::Value> = found
-        .entries
-        .iter()
-        .map(|e| {
-            let (status, score) = match &e.outcome {
-                Outcome::Scored(c) => ("scored", Some(*c)),
-                Outcome::Failed(_) => ("failed", None),
-                Outcome::Skipped => ("skipped", None),
-            };
-            json!({
-                "stage": stage_name(e.stage), "flags": setting_flags(&e.setting), "status": status,
-                "cv_J": score.map(|c| num(c.j)), "cv_e_m": score.map(|c| num(c.e_m)),
-                "params": score.map(|c| c.params), "seconds": e.seconds,
-                "reason": match &e.outcome {
-                    Outcome::Failed(why) => Some(why.to_string()),
-                    _ => None,
-                },
-            })
-        })
-        .collect();
-    json!({
-        "blocks": found.blocks, "range": range, "chosen": found.chosen,
-        "flags": found.entries.get(found.chosen).map(|e| setting_flags(&e.setting)),
-        "settings": entries,
-    })
-}
-
 /// The leaderboard of `--auto`, one row per setting in the order tried.
 fn print_leaderboard(found: &AutoResult, range: &str) -> anyhow::Result<()> {
     let scored = found
@@ -712,34 +674,34 @@ fn fit_with(args: &FitArgs, data: &Dataset, fitted: Fitted<'_>) -> anyhow::Resul
     } = fitted;
     let start = Instant::now();
     if let Some(multi) = multi {
-        return run_multi(args, data, spec, multi, validation, start, auto);
+        return run_multi(args, data, (spec, multi), validation, start, auto);
     }
     let progress = LateProgress::new();
     let result = kind.run(data, spec, validation, &progress);
     progress.finish();
     let result = result?;
     let seconds = start.elapsed().as_secs_f64();
-    let model = result.model;
-    let body = ModelBody::single(model.clone());
-    model_file::save(&args.out, &body)?;
+    model_file::save(&args.out, &ModelBody::single(result.model.clone()))?;
+    if args.json {
+        let line = SingleLine::new(kind, &result, (seconds, &args.out), auto);
+        return json_line(&line);
+    }
+    print_single(args, data, (kind, validation), &result, seconds)
+}
+
+/// The human summary of a single-model fit: the winner, its indices and parameters, the top
+/// of the leaderboard.
+fn print_single(
+    args: &FitArgs,
+    data: &Dataset,
+    (kind, validation): (SearchKind, Validation<'_>),
+    result: &search::SearchResult,
+    seconds: f64,
+) -> anyhow::Result<()> {
+    let model = &result.model;
     let terms = model.term_names();
     let s = model.structure;
     let ix = model.indices;
-    if args.json {
-        json_line(&with_auto(
-            json!({
-                "search": kind.name(),
-                "n": s.n, "p": s.p, "nk": s.nk, "l": s.l, "intercept": s.intercept,
-                "terms": terms, "theta": model.theta,
-                "kappa": num(ix.kappa), "J": num(ix.j), "e_m": num(ix.e_m), "eta": num(model.eta()),
-                "error": ix.error, "scored_samples": ix.samples,
-                "candidates": result.leaderboard.len(), "refitted": result.refitted,
-                "seconds": seconds, "model": args.out,
-            }),
-            auto,
-        ))?;
-        return Ok(());
-    }
     let scored_on = match validation {
         Validation::Fraction(f) if data.records().count() > 1 => format!(
             "the last {:.0} % of the {} records",
@@ -825,14 +787,15 @@ fn fit_with(args: &FitArgs, data: &Dataset, fitted: Fitted<'_>) -> anyhow::Resul
     Ok(())
 }
 
+/// `mmnarx fit` of a multiple model (or an output-error fit): fitted, scored by `--cv`, written
+/// to `--out` and reported.
 fn run_multi(
     args: &FitArgs,
     data: &Dataset,
-    spec: &SearchSpec,
-    multi: &MultiSpec,
+    (spec, multi): (&SearchSpec, &MultiSpec),
     validation: Validation<'_>,
     start: Instant,
-    auto: Option<serde_json::Value>,
+    auto: Option<AutoLine>,
 ) -> anyhow::Result<()> {
     let progress = LateProgress::new();
     let result = local_fit::fit_multi(data, spec, multi, validation, &progress);
@@ -842,72 +805,53 @@ fn run_multi(
         tell!("warning: {why}");
     }
     let cv = match args.cv {
-        Some(folds) if multi.output_error.is_some() => {
-            Some(cross_validate(data, spec, multi, folds)?)
-        }
-        Some(folds) => {
-            let inner = match validation {
-                Validation::Fraction(f) => f,
-                _ => 0.3,
-            };
-            let cv = RollingOrigin {
-                folds,
-                first: 0.5,
-                inner,
-            };
-            Some(rolling_origin(data, spec, multi, cv)?)
-        }
+        Some(folds) => Some(cv_score(data, (spec, multi), validation, folds)?),
         None => None,
     };
     let seconds = start.elapsed().as_secs_f64();
-    let body = ModelBody::from_multi(result.model.clone());
-    model_file::save(&args.out, &body)?;
-    let modes: Vec<serde_json::Value> = result
-        .model
-        .modes()
-        .iter()
-        .zip(&result.modes)
-        .map(|(m, r)| {
-            let s = m.structure;
-            json!({
-                "range": r.description, "samples": r.samples,
-                "n": s.n, "p": s.p, "nk": s.nk, "l": s.l, "terms": m.term_names(),
-                "kappa": num(m.indices.kappa), "J": num(m.indices.j), "e_m": num(m.indices.e_m),
-                "eta": num(m.eta()),
-            })
-        })
-        .collect();
+    model_file::save(&args.out, &ModelBody::from_multi(result.model.clone()))?;
     if args.json {
-        json_line(&with_auto(
-            json!({
-                "search": multi.search.name(),
-                // shrinkage and start concern the modes: an empty object for a single model
-                "output_error": multi.output_error.map(|oe| if multi.schedule.is_empty() {
-                    json!({})
-                } else {
-                    json!({
-                        "shrink": oe.shrink,
-                        "from": match oe.start {
-                            Start::Global => "global",
-                            Start::Modes => "modes",
-                        },
-                    })
-                }),
-                "modes": modes, "zones": result.boundaries, "buffers": result.buffers,
-                "J": num(result.j), "e_m": num(result.e_m), "scored_samples": result.samples,
-                "refitted": result.refitted, "seconds": seconds, "model": args.out,
-                "output_error_kept_start": result.rejected.map(|why| why.to_string()),
-            "output_error_iterations": multi.output_error.map(|_| result.iterations),
-                "cv_J": cv.map(|c| num(c.j)), "cv_e_m": cv.map(|c| num(c.e_m)),
-                "cv_samples": cv.map(|c| c.samples),
-            }),
-            auto,
-        ))?;
-        return Ok(());
+        let line = MultiLine::new(multi, &result, cv, (seconds, &args.out), auto);
+        return json_line(&line);
     }
+    print_multi(args, multi, &result, cv, seconds)
+}
+
+/// `--cv folds`: the output-error fit by blocked cross-validation, a least-squares multiple
+/// model by rolling-origin validation (its inner validation fraction that of `validation`).
+fn cv_score(
+    data: &Dataset,
+    (spec, multi): (&SearchSpec, &MultiSpec),
+    validation: Validation<'_>,
+    folds: usize,
+) -> anyhow::Result<CvScore> {
+    if multi.output_error.is_some() {
+        return Ok(cross_validate(data, spec, multi, folds)?);
+    }
+    let inner = match validation {
+        Validation::Fraction(f) => f,
+        _ => 0.3,
+    };
+    let cv = RollingOrigin {
+        folds,
+        first: 0.5,
+        inner,
+    };
+    Ok(rolling_origin(data, spec, multi, cv)?)
+}
+
+/// The human summary of a multiple-model fit: the modes, the mixed indices, the cross-validation
+/// score.
+fn print_multi(
+    args: &FitArgs,
+    multi: &MultiSpec,
+    result: &MultiResult,
+    cv: Option<CvScore>,
+    seconds: f64,
+) -> anyhow::Result<()> {
     say!(
         "{} modes in {seconds:.2} s; zones {:?}, buffers {:?}",
-        modes.len(),
+        result.modes.len(),
         result.boundaries,
         result.buffers
     )?;

@@ -44,9 +44,19 @@ pub fn warn_line(line: std::fmt::Arguments<'_>) {
     let _ = writeln!(std::io::stderr().lock(), "{line}");
 }
 
-/// Prints `value` as one line of JSON on stdout.
-pub fn json_line(value: &serde_json::Value) -> anyhow::Result<()> {
+/// Prints `value` as one line of JSON on stdout, its objects' keys in alphabetical order.
+pub fn json_line(value: &impl serde::Serialize) -> anyhow::Result<()> {
+    let value = serde_json::to_value(value)?;
     say!("{value}")
+}
+
+/// Serializes an optional number as `null` or as [`mmnarx::json_float`] does (for
+/// `#[serde(serialize_with = "serialize_num_opt")]` on an `Option<f64>`).
+pub fn serialize_num_opt<S: serde::Serializer>(v: &Option<f64>, s: S) -> Result<S::Ok, S::Error> {
+    match v {
+        Some(v) => mmnarx::json_float::serialize(v, s),
+        None => s.serialize_none(),
+    }
 }
 
 /// A progress bar on stderr that appears only when stderr is a terminal and the work has taken
