@@ -303,19 +303,24 @@ pub enum ClosedLoopError {
 ///                         u_max_seen: 0.5, nonfinite_measurements: 0 };
 /// assert_eq!(s, by_hand);
 /// ```
-#[derive(Clone, Copy, Debug, PartialEq)]
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize)]
 pub struct Summary {
     /// `J = sqrt(N⁻¹ Σ (r(k) − y(k))²)` of (5) over the samples with a finite `y(k)` (NaN if none).
+    #[serde(rename = "J", with = "crate::json_float")]
     pub j: f64,
     /// `e_m = max |r(k) − y(k)|` of (5) over the same samples.
+    #[serde(with = "crate::json_float")]
     pub e_max: f64,
     /// Control energy (19), `J_u = N⁻¹ Σ u(k)²` over all samples.
+    #[serde(rename = "J_u", with = "crate::json_float")]
     pub j_u: f64,
     /// Number of samples `N` run.
     pub steps: usize,
     /// Smallest control applied.
+    #[serde(with = "crate::json_float")]
     pub u_min_seen: f64,
     /// Largest control applied.
+    #[serde(with = "crate::json_float")]
     pub u_max_seen: f64,
     /// Number of non-finite values among all measurements received (every signal, every sample).
     pub nonfinite_measurements: usize,

@@ -1,17 +1,52 @@
 //! `mmnarx compare`: a model against a record — fit, residual tests, parameter standard errors.
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 
 use anyhow::Context;
 use clap::Args;
+use serde::Serialize;
 
 use mmnarx::compare::{Comparison, Fit, compare};
 use mmnarx::identify::data::Dataset;
 use mmnarx::model_file;
 use mmnarx::report::compare as tables;
-use serde_json::json;
 
 use super::output::{self, json_line, say};
+
+/// The `--json` line: the comparison of the one record, or each record's and the pooled fits;
+/// the report's path with `--out`.
+#[derive(Serialize)]
+#[serde(untagged)]
+enum Line<'a> {
+    One {
+        #[serde(flatten)]
+        comparison: &'a Comparison,
+        #[serde(skip_serializing_if = "Option::is_none")]
+        report: Option<&'a Path>,
+    },
+    Several {
+        records: Vec<Record<'a>>,
+        pooled: Pooled,
+        #[serde(skip_serializing_if = "Option::is_none")]
+        report: Option<&'a Path>,
+    },
+}
+
+/// One record's comparison and its file.
+#[derive(Serialize)]
+struct Record<'a> {
+    #[serde(flatten)]
+    comparison: &'a Comparison,
+    data: &'a Path,
+}
+
+/// The fits over the scored rows of every record.
+#[derive(Serialize)]
+struct Pooled {
+    simulation: Fit,
+    prediction: Fit,
+    samples: usize,
+}
 
 #[derive(Debug, Args)]
 pub struct CompareArgs {
@@ -93,27 +128,29 @@ pub fn run(args: CompareArgs) -> anyhow::Result<()> {
     let prediction = pooled(|c| &c.one_step);
     let samples: usize = compared.iter().map(|(_, c)| c.samples).sum();
     if args.json {
-        let mut v = match compared.as_slice() {
-            [(_, c)] => serde_json::to_value(c)?,
-            several => {
-                let records = several
+        let report = args.out.as_deref();
+        let line = match compared.as_slice() {
+            [(_, c)] => Line::One {
+                comparison: c,
+                report,
+            },
+            several => Line::Several {
+                records: several
                     .iter()
-                    .map(|(path, c)| {
-                        let mut v = serde_json::to_value(c)?;
-                        v["data"] = json!(path);
-                        Ok(v)
+                    .map(|(path, comparison)| Record {
+                        comparison,
+                        data: path,
                     })
-                    .collect::<anyhow::Result<Vec<_>>>()?;
-                json!({
-                    "records": records,
-                    "pooled": {"simulation": simulation, "prediction": prediction, "samples": samples},
-                })
-            }
+                    .collect(),
+                pooled: Pooled {
+                    simulation,
+                    prediction,
+                    samples,
+                },
+                report,
+            },
         };
-        if let Some(out) = &args.out {
-            v["report"] = json!(out);
-        }
-        return json_line(&v);
+        return json_line(&line);
     }
     for (i, (path, c)) in compared.iter().enumerate() {
         let gap = if i == 0 { "" } else { "\n" };

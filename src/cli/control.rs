@@ -4,14 +4,12 @@ use std::path::PathBuf;
 use std::time::Duration;
 
 use clap::{Args, ValueEnum};
-use serde_json::json;
 
 use mmnarx::closed_loop::{ClosedLoopError, CsvLog, LogSink, MemoryLog, Summary, run};
 use mmnarx::control::anti_windup::Bounds;
 use mmnarx::control::controller::{Controller, Settings, Weighting};
 use mmnarx::control::law::{ControlLaw, PiController};
 use mmnarx::control::pid::PidGains;
-use mmnarx::json_float::value as num;
 use mmnarx::model_file;
 use mmnarx::plants::Plant;
 use mmnarx::plants::protocol::{DEFAULT_TIMEOUT, ProcessPlant, end_plants_on_signals};
@@ -262,13 +260,23 @@ pub fn report(
     fallback: usize,
 ) -> anyhow::Result<()> {
     if json {
-        json_line(&json!({
-            "tuning": tuning, "fallback_steps": fallback,
-            "J": num(summary.j), "e_max": num(summary.e_max), "J_u": num(summary.j_u),
-            "steps": summary.steps,
-            "u_min_seen": num(summary.u_min_seen), "u_max_seen": num(summary.u_max_seen),
-            "nonfinite_measurements": summary.nonfinite_measurements.max(nonfinite),
-        }))
+        /// The line: the summary, where the controller's tuning came from, the samples on its
+        /// fallback.
+        #[derive(serde::Serialize)]
+        struct Line<'a> {
+            #[serde(flatten)]
+            summary: Summary,
+            tuning: &'a str,
+            fallback_steps: usize,
+        }
+        json_line(&Line {
+            summary: Summary {
+                nonfinite_measurements: summary.nonfinite_measurements.max(nonfinite),
+                ..*summary
+            },
+            tuning,
+            fallback_steps: fallback,
+        })
     } else {
         say!(
             "{label}: {} steps, J = {:.6}, e_m = {:.6}, J_u = {:.6}, u in [{:.4}, {:.4}], {} non-finite measurements",

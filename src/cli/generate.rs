@@ -3,7 +3,6 @@
 use std::path::PathBuf;
 
 use clap::{Args, ValueEnum};
-use serde_json::json;
 
 use mmnarx::plants;
 
@@ -71,7 +70,16 @@ pub fn run(args: GenerateArgs) -> anyhow::Result<()> {
     );
     let meta = plants::generate(name, &args.variant, &args.out, args.seed)?;
     if args.json {
-        json_line(&json!({ "dir": args.out, "meta": meta }))?;
+        /// The line: the directory written and the metadata of the data.
+        #[derive(serde::Serialize)]
+        struct Line<'a, M> {
+            dir: &'a std::path::Path,
+            meta: M,
+        }
+        json_line(&Line {
+            dir: &args.out,
+            meta: &meta,
+        })?;
     } else {
         say!(
             "{name} (variant {}) identification data (seed {}) written to {}: train.csv, test.csv, reference.csv, meta.json",

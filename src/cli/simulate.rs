@@ -1,15 +1,16 @@
 //! `mmnarx simulate` and `mmnarx predict`: a model on a CSV log.
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 
 use clap::{Args, ValueEnum};
-use serde_json::json;
+use serde::Serialize;
 
 use mmnarx::compare::{CompareError, Fit, Scored, score};
 use mmnarx::identify::data::Dataset;
 use mmnarx::identify::model::{ErrorKind, LocalModel};
-use mmnarx::json_float::value as num;
+use mmnarx::json_float;
 use mmnarx::model_file;
+use mmnarx::schedule::mixing::MultiModel;
 use mmnarx::schedule::mixing::{Adapt, Switching};
 use mmnarx::text::Short;
 
@@ -95,6 +96,11 @@ fn range_warnings(model: &LocalModel, columns: &[&[f64]]) -> Vec<String> {
 /// One record's file, measured output and model output.
 type Run<'a> = (&'a PathBuf, Vec<f64>, Scored);
 
+/// One record's file, fit and scored samples.
+type RecordFit<'a> = (&'a PathBuf, Fit, usize);
+
+/// `mmnarx simulate` (`kind` simulation) and `mmnarx predict` (prediction): every record run
+/// alone, the outputs written to `--out`, the fits reported.
 pub fn run(args: SimArgs, kind: ErrorKind) -> anyhow::Result<()> {
     if let Some(out) = &args.out {
         let mut inputs = output::data_inputs(&args.data);
@@ -102,7 +108,36 @@ pub fn run(args: SimArgs, kind: ErrorKind) -> anyhow::Result<()> {
         output::ensure_not_an_input(out, &inputs)?;
     }
     let multi = model_file::load(&args.model)?.into_multi();
-    // weights belong to a partition: on a single model the options would do nothing
+    let (switching, adapt) = combination(&args, &multi)?;
+    let runs = run_records(&args, &multi, kind, (switching, adapt))?;
+    if let Some(out) = &args.out {
+        write_outputs(out, &multi, &runs)?;
+    }
+    let start = args.skip.max(multi.max_lag());
+    let per_record: Vec<RecordFit<'_>> = runs
+        .iter()
+        .map(|(path, y, scored)| (*path, scored.fit, y.len() - start))
+        .collect();
+    // the scored rows of every record, pooled
+    let (pooled_y, pooled_model): (Vec<f64>, Vec<f64>) = runs
+        .iter()
+        .flat_map(|(_, y, scored)| {
+            y[start..]
+                .iter()
+                .copied()
+                .zip(scored.output.y[start..].iter().copied())
+        })
+        .unzip();
+    let pooled = (Fit::of(&pooled_y, &pooled_model), pooled_y.len());
+    if args.json {
+        return json_line(&SimLine::new(&per_record, pooled, start, kind));
+    }
+    print_fits(&args, &multi, kind, (&per_record, pooled), start)
+}
+
+/// How `--switching` and `--adapt` combine the local models (refused on a single model: they
+/// would do nothing).
+fn combination(args: &SimArgs, multi: &MultiModel) -> anyhow::Result<(Switching, Option<Adapt>)> {
     for (given, option) in [
         (args.adapt.is_some(), "--adapt"),
         (args.switching.is_some(), "--switching"),
@@ -118,18 +153,32 @@ pub fn run(args: SimArgs, kind: ErrorKind) -> anyhow::Result<()> {
         Some(SwitchingArg::Hierarchical) => Switching::Hierarchical,
         Some(SwitchingArg::Mixing) | None => Switching::Mixing,
     };
-    let model = &multi.modes()[0];
-    let names: Vec<&str> = model.signals.iter().map(|s| s.name.as_str()).collect();
-    let what = match kind {
+    Ok((switching, adapt))
+}
+
+/// What `kind` is called in the messages.
+fn what(kind: ErrorKind) -> &'static str {
+    match kind {
         ErrorKind::Simulation => "free-run simulation",
         ErrorKind::Prediction => "one-step prediction",
-    };
-    // every record run alone, from its own measured initial rows
+    }
+}
+
+/// Every record of `--data` run alone, from its own measured initial rows (range warnings on
+/// stderr).
+fn run_records<'a>(
+    args: &'a SimArgs,
+    multi: &MultiModel,
+    kind: ErrorKind,
+    (switching, adapt): (Switching, Option<Adapt>),
+) -> anyhow::Result<Vec<Run<'a>>> {
+    let model = &multi.modes()[0];
+    let names: Vec<&str> = model.signals.iter().map(|s| s.name.as_str()).collect();
     let mut runs = Vec::new();
     for path in &args.data {
         let data = Dataset::load_with_delayed(path, &names)?;
         let columns = model.columns(&data)?;
-        let scored = score(&multi, &columns, args.skip, kind, switching, adapt);
+        let scored = score(multi, &columns, args.skip, kind, switching, adapt);
         if let Err(e @ CompareError::NothingToScore { .. }) = &scored {
             anyhow::bail!("{}: {e}", path.display());
         }
@@ -141,85 +190,121 @@ pub fn run(args: SimArgs, kind: ErrorKind) -> anyhow::Result<()> {
         }
         let scored = scored.map_err(|e| match e {
             CompareError::Diverged { row, .. } => anyhow::anyhow!(
-                "{}: the model output is not finite from line {} on (row {row}): the {what} diverged; the model is unstable on this data (outside its training range?)",
+                "{}: the model output is not finite from line {} on (row {row}): the {} diverged; the model is unstable on this data (outside its training range?)",
                 path.display(),
                 row + 2,
+                what(kind),
             ),
             e => anyhow::Error::new(e).context(path.display().to_string()),
         })?;
         runs.push((path, columns[0].to_vec(), scored));
     }
-    if let Some(out) = &args.out {
-        let mut names = vec!["y".to_owned(), "y_sim".to_owned()];
-        let column =
-            |f: &dyn Fn(&Run) -> Vec<f64>| -> Vec<f64> { runs.iter().flat_map(f).collect() };
-        let mut values = vec![column(&|r| r.1.clone()), column(&|r| r.2.output.y.clone())];
-        if runs.len() > 1 {
-            names.push("record".to_owned());
-            values.push(
-                runs.iter()
-                    .enumerate()
-                    .flat_map(|(i, r)| vec![(i + 1) as f64; r.1.len()])
-                    .collect(),
-            );
-        }
-        if multi.partition().is_some() {
-            for m in 0..runs[0].2.output.modes {
-                names.push(format!("w_{}", m + 1));
-                values.push(column(&|r| {
-                    (0..r.1.len())
-                        .map(|k| r.2.output.weights[k * r.2.output.modes + m])
-                        .collect()
-                }));
-            }
-        }
-        let sim = Dataset::new(out.display().to_string(), names, values).map_err(|_| {
-            anyhow::anyhow!("the model output is not finite: the simulation diverged")
-        })?;
-        sim.write_csv(out)?;
+    Ok(runs)
+}
+
+/// `--out`: the measured and model outputs of every run (a `record` column numbering them when
+/// there are several, the weights `w_*` of a multiple model).
+fn write_outputs(out: &Path, multi: &MultiModel, runs: &[Run<'_>]) -> anyhow::Result<()> {
+    let mut names = vec!["y".to_owned(), "y_sim".to_owned()];
+    let column = |f: &dyn Fn(&Run) -> Vec<f64>| -> Vec<f64> { runs.iter().flat_map(f).collect() };
+    let mut values = vec![column(&|r| r.1.clone()), column(&|r| r.2.output.y.clone())];
+    if runs.len() > 1 {
+        names.push("record".to_owned());
+        values.push(
+            runs.iter()
+                .enumerate()
+                .flat_map(|(i, r)| vec![(i + 1) as f64; r.1.len()])
+                .collect(),
+        );
     }
-    let start = args.skip.max(multi.max_lag());
-    let per_record: Vec<(&PathBuf, Fit, usize)> = runs
-        .iter()
-        .map(|(path, y, scored)| (*path, scored.fit, y.len() - start))
-        .collect();
-    // the scored rows of every record, pooled
-    let (pooled_y, pooled_model): (Vec<f64>, Vec<f64>) = runs
-        .iter()
-        .flat_map(|(_, y, scored)| {
-            y[start..]
-                .iter()
-                .copied()
-                .zip(scored.output.y[start..].iter().copied())
-        })
-        .unzip();
-    let pooled = Fit::of(&pooled_y, &pooled_model);
-    let samples = pooled_y.len();
-    let json_fit = |f: &Fit| json!({"rmse": num(f.rmse), "max_abs_error": num(f.max_abs_error), "nrmse": num(f.nrmse)});
-    if args.json {
-        let mut line = json!({
-            "rmse": num(pooled.rmse), "max_abs_error": num(pooled.max_abs_error),
-            "nrmse": num(pooled.nrmse), "samples": samples,
-            "skip": start, "error": kind,
-        });
-        if per_record.len() > 1 {
-            line["records"] = per_record
-                .iter()
-                .map(|(path, f, n)| {
-                    let mut r = json_fit(f);
-                    r["data"] = json!(path);
-                    r["samples"] = json!(n);
-                    r
-                })
-                .collect();
+    if multi.partition().is_some() {
+        for m in 0..runs[0].2.output.modes {
+            names.push(format!("w_{}", m + 1));
+            values.push(column(&|r| {
+                (0..r.1.len())
+                    .map(|k| r.2.output.weights[k * r.2.output.modes + m])
+                    .collect()
+            }));
         }
-        json_line(&line)?;
-        return Ok(());
     }
-    for (path, f, n) in &per_record {
+    let sim = Dataset::new(out.display().to_string(), names, values)
+        .map_err(|_| anyhow::anyhow!("the model output is not finite: the simulation diverged"))?;
+    sim.write_csv(out)?;
+    Ok(())
+}
+
+/// The fit of one record in the line.
+#[derive(Serialize)]
+struct FitLine<'a> {
+    #[serde(with = "json_float")]
+    rmse: f64,
+    #[serde(with = "json_float")]
+    max_abs_error: f64,
+    #[serde(with = "json_float")]
+    nrmse: f64,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    data: Option<&'a Path>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    samples: Option<usize>,
+}
+
+impl<'a> FitLine<'a> {
+    fn new(fit: &Fit, data: Option<&'a Path>, samples: Option<usize>) -> Self {
+        Self {
+            rmse: fit.rmse,
+            max_abs_error: fit.max_abs_error,
+            nrmse: fit.nrmse,
+            data,
+            samples,
+        }
+    }
+}
+
+/// The `--json` line: the pooled fit, and each record's when there are several.
+#[derive(Serialize)]
+struct SimLine<'a> {
+    #[serde(flatten)]
+    pooled: FitLine<'a>,
+    skip: usize,
+    error: ErrorKind,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    records: Option<Vec<FitLine<'a>>>,
+}
+
+impl<'a> SimLine<'a> {
+    fn new(
+        per_record: &'a [RecordFit<'a>],
+        (pooled, samples): (Fit, usize),
+        skip: usize,
+        error: ErrorKind,
+    ) -> Self {
+        Self {
+            pooled: FitLine::new(&pooled, None, Some(samples)),
+            skip,
+            error,
+            records: (per_record.len() > 1).then(|| {
+                per_record
+                    .iter()
+                    .map(|(path, f, n)| FitLine::new(f, Some(path.as_path()), Some(*n)))
+                    .collect()
+            }),
+        }
+    }
+}
+
+/// The human summary: each record's fit, the pooled one when there are several.
+fn print_fits(
+    args: &SimArgs,
+    multi: &MultiModel,
+    kind: ErrorKind,
+    (per_record, (pooled, samples)): (&[RecordFit<'_>], (Fit, usize)),
+    start: usize,
+) -> anyhow::Result<()> {
+    let (what, output) = (what(kind), &multi.modes()[0].signals[0].name);
+    for (path, f, n) in per_record {
         say!(
             "{what} of '{}' on {} ({n} scored samples after {start} initial rows):",
-            model.signals[0].name,
+            output,
             path.display(),
         )?;
         say!(

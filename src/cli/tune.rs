@@ -3,7 +3,6 @@
 use std::path::{Path, PathBuf};
 
 use clap::Args;
-use serde_json::json;
 
 use mmnarx::control::anti_windup::Bounds;
 use mmnarx::identify::data::Dataset;
@@ -150,7 +149,16 @@ pub fn run(args: TuneArgs) -> anyhow::Result<()> {
     let tuning = tune_from(&model, data.as_ref(), r.as_deref(), bounds, options, None)?;
     mmnarx::tune::save(&args.out, &tuning)?;
     if args.json {
-        json_line(&json!({ "out": args.out, "tuning": tuning }))?;
+        /// The line: the tuning file written and its contents.
+        #[derive(serde::Serialize)]
+        struct Line<'a, T> {
+            out: &'a std::path::Path,
+            tuning: T,
+        }
+        json_line(&Line {
+            out: &args.out,
+            tuning: &tuning,
+        })?;
     } else {
         print_summary(&tuning)?;
         say!("tuning written to {}", args.out.display())?;

@@ -164,21 +164,14 @@ impl<'a> MultiLine<'a> {
         (seconds, out): (f64, &'a Path),
         auto: Option<AutoLine>,
     ) -> Self {
-        let output_error = multi
-            .output_error
-            .map(|oe| match multi.schedule.is_empty() {
-                true => OutputErrorLine {
-                    shrink: None,
-                    from: None,
-                },
-                false => OutputErrorLine {
-                    shrink: Some(oe.shrink),
-                    from: Some(match oe.start {
-                        Start::Global => "global",
-                        Start::Modes => "modes",
-                    }),
-                },
-            });
+        let modes = !multi.schedule.is_empty();
+        let output_error = multi.output_error.map(|oe| OutputErrorLine {
+            shrink: modes.then_some(oe.shrink),
+            from: modes.then_some(match oe.start {
+                Start::Global => "global",
+                Start::Modes => "modes",
+            }),
+        });
         Self {
             search: multi.search.name(),
             output_error,
