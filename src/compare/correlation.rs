@@ -3,7 +3,7 @@
 //! portmanteau test of whiteness.
 
 /// Two-sided 95 % point of the standard normal distribution.
-pub const Z_95: f64 = 1.959_963_984_540_054;
+pub(crate) const Z_95: f64 = 1.959_963_984_540_054;
 /// One-sided 95 % point of the standard normal distribution.
 const Z_95_ONE_SIDED: f64 = 1.644_853_626_951_472_2;
 

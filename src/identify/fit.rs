@@ -40,7 +40,7 @@ pub const PIVOT_TOL: f64 = 1e-10;
 
 /// In the QR fit, `|R_ii| / ‖φ_i‖` below this means the regressor lies in the span of the ones
 /// before it to machine precision: truly collinear.
-pub const QR_RANK_TOL: f64 = 1e-11;
+pub(crate) const QR_RANK_TOL: f64 = 1e-11;
 
 /// Why a least-squares fit has no unique answer.
 #[derive(Debug, Clone, PartialEq, Error)]
@@ -682,7 +682,7 @@ impl<'a> LazyQr<'a> {
 /// `refined_fit` refines the Gram solution rather than fitting by QR: iterative refinement
 /// contracts the error by about `cond(A) · ε` per pass, so up to `1e8` two passes bring it to the
 /// accuracy of the residuals themselves, as a QR fit's.
-pub const REFINE_COND: f64 = 1e8;
+pub(crate) const REFINE_COND: f64 = 1e8;
 
 /// `refined_fit` stops refining once the correction is at most this fraction of `‖θ‖`.
 const REFINE_TOL: f64 = 1e-12;

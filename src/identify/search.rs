@@ -1328,9 +1328,9 @@ const LOG2_LARGEST_SUM: i32 = f64::MAX_EXP - f64::MANTISSA_DIGITS as i32;
 /// headroom above the smallest normal `f64`, below which products lose precision (subnormals).
 const LOG2_SMALLEST_SUM: i32 = f64::MIN_EXP - 1 + f64::MANTISSA_DIGITS as i32;
 /// `f64::MAX / 2^53 ≈ 2^971 ≈ 2e292` ([`check_magnitudes`]).
-pub const LARGEST_SUM: f64 = f64::MAX / 9007199254740992.0;
+pub(crate) const LARGEST_SUM: f64 = f64::MAX / 9007199254740992.0;
 /// `f64::MIN_POSITIVE · 2^53 = 2^−969 ≈ 2e−292` ([`check_magnitudes`]).
-pub const SMALLEST_SUM: f64 = f64::MIN_POSITIVE * 9007199254740992.0;
+pub(crate) const SMALLEST_SUM: f64 = f64::MIN_POSITIVE * 9007199254740992.0;
 
 /// Refuses columns whose magnitudes the least squares cannot represent: with `m_s = max |x_s|`
 /// of each signal over its `rows` rows, every regressor `Π x_s^{p_s}` of `problem.full` (and

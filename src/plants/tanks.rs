@@ -70,7 +70,7 @@ pub const VALVE_RANGE: [f64; 2] = [0.6, 1.0];
 /// Suggested zone boundaries of the lower level \[cm\] for the schedule: equal steps of
 /// `√h_2` (2, 3, 4 √cm), i.e. of the steady outflow and of the steady gain at a given valve
 /// opening.
-pub const LEVEL_ZONES: [f64; 3] = [4.0, 9.0, 16.0];
+pub(crate) const LEVEL_ZONES: [f64; 3] = [4.0, 9.0, 16.0];
 /// Length of the test cycle \[s\].
 pub const TEST_CYCLE_S: f64 = 2000.0;
 /// Level set-points of the test cycle, `(start [s], lower level [cm])`, each held until the

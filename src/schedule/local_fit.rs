@@ -42,7 +42,7 @@ use crate::progress::Progress;
 /// Fits a multiple model: the partition of `multi` (split axes placed first, [`split`]), one
 /// structure search per mode (exhaustive or greedy as [`MultiSpec::search`] says; candidates
 /// from `spec`, κ scored as `validation` says, see the module documentation), the winners
-/// refitted on the whole record as [`search::search`] does:
+/// refitted on the whole record as [`search`](crate::identify::search::search) does:
 /// from the mode's Gram matrix of those rows, refined against the data. With
 /// [`MultiSpec::output_error`] the parameters are then re-estimated on the free-run error
 /// ([`output_error`]). Without a schedule and output error it is the single model's search.
@@ -106,8 +106,8 @@ pub(crate) fn dispatch(
     }
 }
 
-/// The least-squares single model: the structure search of `kind` ([`search::search`] or
-/// [`search::greedy_search`], the winner refitted as `spec` says), as a one-mode result whose
+/// The least-squares single model: the structure search of `kind` ([`SearchKind::run`], the
+/// winner refitted as `spec` says), as a one-mode result whose
 /// validation indices are the winner's.
 fn single(
     data: &Dataset,

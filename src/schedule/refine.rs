@@ -282,7 +282,7 @@ pub fn refine(
 /// neither fitted nor differentiated through (their sensitivities are 0: measured, not
 /// simulated). `progress` is told the largest number of iterations and ticks once per
 /// iteration.
-pub fn refine_records(
+pub(crate) fn refine_records(
     model: &MultiModel,
     (columns, records): (&[&[f64]], &Records),
     start: usize,

@@ -268,7 +268,7 @@ pub struct MultiResult {
 }
 
 /// Effective fitting rows a mode needs for `params` parameters: `2 · params + 10`.
-pub fn needed_samples(params: usize) -> usize {
+pub(crate) fn needed_samples(params: usize) -> usize {
     2 * params + 10
 }
 

@@ -37,7 +37,7 @@ use crate::schedule::spec::{
 use protocol::{TooShort, blocks, choose};
 
 /// The largest number of modes stage 4 tries.
-pub const MAX_MODES: usize = 6;
+pub(crate) const MAX_MODES: usize = 6;
 
 /// What the settings search is given: the columns, the search range every setting shares, and
 /// the budget.

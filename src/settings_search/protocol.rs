@@ -4,13 +4,13 @@
 use thiserror::Error;
 
 /// Held-out blocks when the record is long enough: `B = 5`.
-pub const MAX_BLOCKS: usize = 5;
+pub(crate) const MAX_BLOCKS: usize = 5;
 /// The fewest held-out blocks a record may give.
-pub const MIN_BLOCKS: usize = 3;
+pub(crate) const MIN_BLOCKS: usize = 3;
 /// The fewest rows a held-out block holds.
-pub const MIN_BLOCK_ROWS: usize = 200;
+pub(crate) const MIN_BLOCK_ROWS: usize = 200;
 /// A setting within this fraction of the best `J_cv` with fewer parameters wins.
-pub const PARSIMONY: f64 = 0.01;
+pub(crate) const PARSIMONY: f64 = 0.01;
 
 /// The record is too short for the protocol.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Error)]

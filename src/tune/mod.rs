@@ -327,7 +327,7 @@ pub struct Tuning {
 }
 
 /// The tuning file's format name.
-pub const FORMAT: &str = "mmnarx-tuning";
+pub(crate) const FORMAT: &str = "mmnarx-tuning";
 
 impl Tuning {
     /// Controller settings for `bounds` from the tuned law of `weighting` (mixing, or
@@ -961,7 +961,7 @@ pub fn tune(model: &MultiModel, input: &TuneInput<'_>) -> Result<Tuning, TuneErr
 }
 
 /// The largest delay spread [`tune_from`] accepts, in samples.
-pub const MAX_DELAY_SPREAD: usize = 20;
+pub(crate) const MAX_DELAY_SPREAD: usize = 20;
 
 /// The default delay spread `Δ` of a model: its modes' largest input-lag count `p`, held to
 /// `[2, 6]` samples (module documentation).
