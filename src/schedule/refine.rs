@@ -550,11 +550,8 @@ fn jacobian<'w>(
     let yhat = &sim.y;
     let n = yhat.len();
     let start = start.max(model.max_lag()).min(n);
-    let rows = n - start;
     let lags = model.max_lag().max(1);
     let modes = model.modes();
-    let axes = model.schedule_sources().len();
-    let scheduled_on_output = model.output_scheduled();
     // a row of a later record's initial window is measured: no weight, no feedback gain, so its
     // sensitivities are 0
     let initial = |k: usize| records.initial(k, model.max_lag());
@@ -630,7 +627,6 @@ fn jacobian<'w>(
             Regressor::Intercept => None,
         })
         .collect();
-    let phi = |j: usize, i: usize| value[j].map_or(1.0, |c| c[i]);
     // each mode's weight on the rows start..
     let mode_weights: Vec<Vec<f64>> = (0..modes.len())
         .map(|m| (start..n).map(|k| weight(k, m)).collect())
@@ -648,13 +644,41 @@ fn jacobian<'w>(
                 .collect()
         })
         .collect();
-    // g_ℓ(k), row-major: row k − start holds g_1 … g_L
+    feedback_gains(
+        model,
+        (columns, records),
+        (yhat, start),
+        &held,
+        (&mode_weights, &value),
+        gains,
+    )?;
+    sensitivities(jacobian, &owners, (&mode_weights, &value), gains, lags);
+    Ok(jacobian)
+}
+
+/// The feedback gains `g_ℓ(k)` of [`jacobian`] on the rows `start..` of the model's own output
+/// `yhat`, row-major into `gains` (row `k − start` holds `g_1 … g_L`), from each mode's
+/// output-holding regressors `held`, the modes' weights and the regressor values `value` on
+/// those rows (`None`: the intercept), blocks of rows in parallel.
+fn feedback_gains(
+    model: &MultiModel,
+    (columns, records): (&[&[f64]], &Records),
+    (yhat, start): (&[f64], usize),
+    held: &[Vec<GainTerm<'_>>],
+    (mode_weights, value): (&[Vec<f64>], &[Option<&[f64]>]),
+    gains: &mut Vec<f64>,
+) -> Result<(), RefineError> {
+    let rows = yhat.len() - start;
+    let lags = model.max_lag().max(1);
+    let modes = model.modes();
+    let axes = model.schedule_sources().len();
+    let scheduled_on_output = model.output_scheduled();
+    let initial = |k: usize| records.initial(k, model.max_lag());
+    let phi = |j: usize, i: usize| value[j].map_or(1.0, |c| c[i]);
     gains.clear();
     gains.resize(rows * lags, 0.0);
-    gains
-        .par_chunks_mut(BLOCK * lags)
-        .enumerate()
-        .try_for_each(|(b, block)| -> Result<(), RefineError> {
+    gains.par_chunks_mut(BLOCK * lags).enumerate().try_for_each(
+        |(b, block)| -> Result<(), RefineError> {
             let mut slopes = vec![0.0; modes.len()];
             let (mut xs, mut dxs) = (vec![0.0; axes], vec![0.0; axes]);
             for (i, g) in block.chunks_mut(lags).enumerate() {
@@ -668,7 +692,7 @@ fn jacobian<'w>(
                     model.weight_slopes(columns, y_prev, k, &mut xs, &mut dxs, &mut slopes)?;
                 }
                 let mut j = 0;
-                for (m, (mode, held)) in modes.iter().zip(&held).enumerate() {
+                for (m, (mode, held)) in modes.iter().zip(held).enumerate() {
                     let first = j;
                     j += mode.theta.len();
                     let (wm, dm) = (mode_weights[m][i], slopes[m]);
@@ -693,13 +717,24 @@ fn jacobian<'w>(
                 }
             }
             Ok(())
-        })?;
-    let gains = &*gains;
+        },
+    )
+}
+
+/// The sensitivities `s_j(k)` of [`jacobian`], one column per parameter of `owners` (its mode
+/// first) into `jacobian`: `s_j(k) = w φ(k) + Σ_ℓ g_ℓ(k) s_j(k − ℓ)` with the gains `gains` of
+/// [`feedback_gains`] (the lags reaching back no further than `start`, summed in order), a few
+/// parameters side by side: each row waits on the one before, so one recursion alone leaves the
+/// processor idle.
+fn sensitivities(
+    jacobian: &mut Vec<Vec<f64>>,
+    owners: &[(usize, Regressor, f64)],
+    (mode_weights, value): (&[Vec<f64>], &[Option<&[f64]>]),
+    gains: &[f64],
+    lags: usize,
+) {
     jacobian.resize_with(owners.len(), Vec::new);
     jacobian.truncate(owners.len());
-    // s_j(k) = w φ(k) + Σ_ℓ g_ℓ(k) s_j(k − ℓ) (the lags reaching back no further than
-    // `start`, summed in order), a few parameters side by side: each row waits on the one
-    // before, so one recursion alone leaves the processor idle
     jacobian
         .par_chunks_mut(LANES)
         .enumerate()
@@ -722,7 +757,6 @@ fn jacobian<'w>(
                 }
             }
         });
-    Ok(jacobian)
 }
 
 /// An output-holding regressor of one mode in the gains pass of [`jacobian`]: it adds
