@@ -500,16 +500,84 @@ fn build_report(
     cycle: &DriveCycle,
     tuning: &Tuning,
 ) -> Result<Report, DemoError> {
-    let (pole, adapt) = (tuning.mixing.pole, tuning.mixing.adapt);
-    let pi = tuning.pi.gains();
-    let reweighting = match adapt {
-        Some((alpha, m)) => format!("with the online re-weighting (8), α = {alpha}, M = {m}"),
-        None => "without re-weighting (8)".to_owned(),
-    };
+    let chosen_row = &identification[chosen];
+    Ok(Report {
+        title: "mmnarx demo: air-to-fuel-ratio control of a spark-ignition engine".into(),
+        intro: format!(
+            "Everything below was produced by `mmnarx demo --seed {}` from built-in data: a mean-value engine model (manifold filling, speed-density air charge, x–τ wall wetting, speed-dependent exhaust transport delay, first-order lambda sensor, measurement noise) identified by local NARX models scheduled by engine torque, then controlled by inverting the mixed model. The data, model files and closed-loop logs are beside this report.",
+            opts.seed
+        ),
+        sections: vec![
+            Section {
+                heading: "Identification (Table 1 analogue)".into(),
+                blocks: identification_blocks(identification, chosen, model, test)?,
+            },
+            Section {
+                heading: "Closed loop (Table 2 analogue)".into(),
+                blocks: closed_loop_blocks(control, logs, cycle, tuning)?,
+            },
+            Section {
+                heading: "Re-deriving the numbers".into(),
+                blocks: rederive_blocks(opts, chosen_row),
+            },
+        ],
+    })
+}
+
+/// A figure of the report.
+fn figure(svg: String, caption: &str, stem: &str) -> Block {
+    Block::Figure {
+        svg,
+        caption: caption.to_owned(),
+        file_stem: stem.to_owned(),
+    }
+}
+
+/// The identification section: the settings, Table 1, the validation and salience figures.
+fn identification_blocks(
+    identification: &[IdentRow],
+    chosen: usize,
+    model: &MultiModel,
+    test: &Dataset,
+) -> Result<Vec<Block>, DemoError> {
     let spec = search_spec();
     let t1 = table1(identification, chosen);
-    let t2 = table2(control);
-    // validation figure: measured vs simulated lambda on the test record
+    let chosen_row = &identification[chosen];
+    let validation = validation_chart(model, test)?;
+    let salience = salience_chart(model);
+    Ok(vec![
+        Block::Paragraph(format!(
+            "Lambda is modelled from the fuel pulse width u with {} in the polynomial terms (s_max {}, intercept), n {}..{}, p {}..{}, one input delay nk ∈ {}..{} for all modes, and only minimum-phase (invertible) candidates, since the controller inverts the model. J and e_m are free-run errors on the last 30 % of the training record.",
+            spec.inputs.join(", "),
+            spec.smax,
+            spec.n.min,
+            spec.n.max,
+            spec.p.min,
+            spec.p.max,
+            spec.nk.min,
+            spec.nk.max
+        )),
+        Block::Table(t1),
+        Block::Paragraph(format!(
+            "The model with the lowest validation J ({}, buffer {} N·m) is used for control.",
+            chosen_row.label, chosen_row.buffer
+        )),
+        figure(
+            render_svg(&validation, 900, 320)?,
+            "Measured and simulated lambda on the test record (free run from the inputs only).",
+            "validation",
+        ),
+        figure(
+            render_svg(&salience, 900, 300)?,
+            "Salience functions over torque for the partition used in the loop.",
+            "salience",
+        ),
+    ])
+}
+
+/// Measured against the free-run mixed model's lambda on (the first 1500 samples of) the test
+/// record.
+fn validation_chart(model: &MultiModel, test: &Dataset) -> Result<Chart, DemoError> {
     let names: Vec<&str> = model.modes()[0]
         .signals
         .iter()
@@ -525,7 +593,7 @@ fn build_report(
         .map(|m| m.y)
         .unwrap_or_default();
     let t = time_axis(shown);
-    let validation = Chart::new(
+    Ok(Chart::new(
         "Lambda on the test record: measured vs free-run mixed model",
         "time [s]",
         "lambda [-]",
@@ -539,8 +607,11 @@ fn build_report(
         "mixed model (free run)",
         t,
         sim.get(..shown).map(<[f64]>::to_vec).unwrap_or_default(),
-    ));
-    // salience over torque
+    )))
+}
+
+/// The normalised salience of each mode over torque.
+fn salience_chart(model: &MultiModel) -> Chart {
     let torque: Vec<f64> = (0..=420).map(|i| -10.0 + i as f64 * 0.5).collect();
     let mut salience = Chart::new(
         "Normalised salience (7) of each mode over torque",
@@ -562,7 +633,23 @@ fn build_report(
                 salience.with_series(Series::new(format!("mode {}", i + 1), torque.clone(), ys));
         }
     }
-    // closed loop
+    salience
+}
+
+/// The closed-loop section: the controllers' settings, Table 2, the loop and cycle figures.
+fn closed_loop_blocks(
+    control: &[LoopRow],
+    logs: &[(String, Vec<Row>)],
+    cycle: &DriveCycle,
+    tuning: &Tuning,
+) -> Result<Vec<Block>, DemoError> {
+    let (pole, adapt) = (tuning.mixing.pole, tuning.mixing.adapt);
+    let pi = tuning.pi.gains();
+    let reweighting = match adapt {
+        Some((alpha, m)) => format!("with the online re-weighting (8), α = {alpha}, M = {m}"),
+        None => "without re-weighting (8)".to_owned(),
+    };
+    let t2 = table2(control);
     let n = logs.first().map_or(0, |l| l.1.len());
     let t = time_axis(n);
     let mut lambda = Chart::new(
@@ -618,97 +705,50 @@ fn build_report(
         t.clone(),
         (0..n).map(|k| cycle.speed(k)).collect(),
     ));
-    let fig = |svg: String, caption: &str, stem: &str| Block::Figure {
-        svg,
-        caption: caption.to_owned(),
-        file_stem: stem.to_owned(),
-    };
-    let chosen_row = &identification[chosen];
-    Ok(Report {
-        title: "mmnarx demo: air-to-fuel-ratio control of a spark-ignition engine".into(),
-        intro: format!(
-            "Everything below was produced by `mmnarx demo --seed {}` from built-in data: a mean-value engine model (manifold filling, speed-density air charge, x–τ wall wetting, speed-dependent exhaust transport delay, first-order lambda sensor, measurement noise) identified by local NARX models scheduled by engine torque, then controlled by inverting the mixed model. The data, model files and closed-loop logs are beside this report.",
-            opts.seed
+    Ok(vec![
+        Block::Paragraph(format!(
+            "Lambda is regulated to 1 through a 60 s drive cycle with sharp tip-ins and tip-outs. The model-based controllers invert the mixed model (feedforward (12) with a Smith predictor over the input delay, error pole {pole}), add the nonlinear PID (13) in output units and keep u in [0.5, 20] ms with the anti-windup (14)–(18). Hierarchical switching uses the mode of largest salience with hysteresis; mixing blends the local models by the normalised salience (7), {reweighting}. The baseline is the production structure: the base fuel map (with its calibration error) plus a PI correction (KP {}, KI {}). Every setting was chosen by `mmnarx tune` on the identified model and the validation part of the training record, robustly over an uncertainty set of input delays and gains (tuning.json); the engine is met only on the test cycle.",
+            pi.0, pi.1
+        )),
+        Block::Table(t2),
+        figure(
+            render_stacked_svg(&[lambda, fuel, weights], 900, 260)?,
+            "Closed-loop lambda (with the ±10 % band), fuel pulse width and mixing weights.",
+            "closed_loop",
         ),
-        sections: vec![
-            Section {
-                heading: "Identification (Table 1 analogue)".into(),
-                blocks: vec![
-                    Block::Paragraph(format!(
-                        "Lambda is modelled from the fuel pulse width u with {} in the polynomial terms (s_max {}, intercept), n {}..{}, p {}..{}, one input delay nk ∈ {}..{} for all modes, and only minimum-phase (invertible) candidates, since the controller inverts the model. J and e_m are free-run errors on the last 30 % of the training record.",
-                        spec.inputs.join(", "),
-                        spec.smax,
-                        spec.n.min,
-                        spec.n.max,
-                        spec.p.min,
-                        spec.p.max,
-                        spec.nk.min,
-                        spec.nk.max
-                    )),
-                    Block::Table(t1),
-                    Block::Paragraph(format!(
-                        "The model with the lowest validation J ({}, buffer {} N·m) is used for control.",
-                        chosen_row.label, chosen_row.buffer
-                    )),
-                    fig(
-                        render_svg(&validation, 900, 320)?,
-                        "Measured and simulated lambda on the test record (free run from the inputs only).",
-                        "validation",
-                    ),
-                    fig(
-                        render_svg(&salience, 900, 300)?,
-                        "Salience functions over torque for the partition used in the loop.",
-                        "salience",
-                    ),
-                ],
-            },
-            Section {
-                heading: "Closed loop (Table 2 analogue)".into(),
-                blocks: vec![
-                    Block::Paragraph(format!(
-                        "Lambda is regulated to 1 through a 60 s drive cycle with sharp tip-ins and tip-outs. The model-based controllers invert the mixed model (feedforward (12) with a Smith predictor over the input delay, error pole {pole}), add the nonlinear PID (13) in output units and keep u in [0.5, 20] ms with the anti-windup (14)–(18). Hierarchical switching uses the mode of largest salience with hysteresis; mixing blends the local models by the normalised salience (7), {reweighting}. The baseline is the production structure: the base fuel map (with its calibration error) plus a PI correction (KP {}, KI {}). Every setting was chosen by `mmnarx tune` on the identified model and the validation part of the training record, robustly over an uncertainty set of input delays and gains (tuning.json); the engine is met only on the test cycle.",
-                        pi.0, pi.1
-                    )),
-                    Block::Table(t2),
-                    fig(
-                        render_stacked_svg(&[lambda, fuel, weights], 900, 260)?,
-                        "Closed-loop lambda (with the ±10 % band), fuel pulse width and mixing weights.",
-                        "closed_loop",
-                    ),
-                    fig(
-                        render_stacked_svg(&[cycle_chart, speed_chart], 900, 200)?,
-                        "The test drive cycle: throttle and speed.",
-                        "drive_cycle",
-                    ),
-                ],
-            },
-            Section {
-                heading: "Re-deriving the numbers".into(),
-                blocks: vec![Block::Preformatted(format!(
-                    "mmnarx fit --data data/train.csv --y lambda --u u {} --schedule torque --zones {} --buffer {} --joint-nk{} --out model.json\nmmnarx simulate --model model.json --data data/test.csv --skip 10\nmmnarx tune --model {model} --data data/validation.csv --reference data/reference.csv --u-min 0.5 --u-max 20 --out tuning.json\nmmnarx control --model {model} --tuning tuning.json --plant-cmd 'mmnarx plant engine --seed {}' --reference data/reference.csv --u-min 0.5 --u-max 20 --out log.csv",
-                    spec_options(&spec),
-                    chosen_row
-                        .zones
-                        .iter()
-                        .map(|z| format!("{z}"))
-                        .collect::<Vec<_>>()
-                        .join(","),
-                    chosen_row.buffer,
-                    if chosen_row.output_error {
-                        " --output-error --output-error-from modes --shrink 0"
-                    } else {
-                        ""
-                    },
-                    opts.seed.wrapping_add(7),
-                    model = chosen_row
-                        .model
-                        .strip_prefix(&opts.out)
-                        .unwrap_or(&chosen_row.model)
-                        .display(),
-                ))],
-            },
-        ],
-    })
+        figure(
+            render_stacked_svg(&[cycle_chart, speed_chart], 900, 200)?,
+            "The test drive cycle: throttle and speed.",
+            "drive_cycle",
+        ),
+    ])
+}
+
+/// The command lines that re-derive the numbers.
+fn rederive_blocks(opts: &DemoOptions, chosen_row: &IdentRow) -> Vec<Block> {
+    let spec = search_spec();
+    vec![Block::Preformatted(format!(
+        "mmnarx fit --data data/train.csv --y lambda --u u {} --schedule torque --zones {} --buffer {} --joint-nk{} --out model.json\nmmnarx simulate --model model.json --data data/test.csv --skip 10\nmmnarx tune --model {model} --data data/validation.csv --reference data/reference.csv --u-min 0.5 --u-max 20 --out tuning.json\nmmnarx control --model {model} --tuning tuning.json --plant-cmd 'mmnarx plant engine --seed {}' --reference data/reference.csv --u-min 0.5 --u-max 20 --out log.csv",
+        spec_options(&spec),
+        chosen_row
+            .zones
+            .iter()
+            .map(|z| format!("{z}"))
+            .collect::<Vec<_>>()
+            .join(","),
+        chosen_row.buffer,
+        if chosen_row.output_error {
+            " --output-error --output-error-from modes --shrink 0"
+        } else {
+            ""
+        },
+        opts.seed.wrapping_add(7),
+        model = chosen_row
+            .model
+            .strip_prefix(&opts.out)
+            .unwrap_or(&chosen_row.model)
+            .display(),
+    ))]
 }
 
 /// Table 1 as a printable table.
