@@ -316,35 +316,7 @@ pub fn run_cmd(args: ControlArgs) -> anyhow::Result<()> {
         None => None,
     };
     if let (Some(m), Some(p)) = (&model, &args.model) {
-        // weights belong to a partition: on a single model these options would do nothing
-        for (given, option) in [
-            (
-                args.adapt.as_deref().is_some_and(|a| a.trim() != "off"),
-                "--adapt",
-            ),
-            (
-                matches!(args.switching, SwitchingArg::Hierarchical),
-                "--switching hierarchical",
-            ),
-        ] {
-            anyhow::ensure!(
-                !given || m.partition().is_some(),
-                "{option} applies to a multiple model, but {} holds a single model",
-                p.display()
-            );
-        }
-    }
-    if let Some(m) = &model {
-        // a model the controller cannot use is an error before any warning
-        mmnarx::control::feedforward::UnionModel::new(m.modes()).map_err(|e| match e {
-            mmnarx::control::ControlError::DelaysDiffer { .. } => {
-                anyhow::anyhow!("{e} (mmnarx fit --joint-nk)")
-            }
-            e => e.into(),
-        })?;
-        for w in mmnarx::tune::preflight::warnings(m, bounds, &r) {
-            tell!("warning: {w}");
-        }
+        check_model(&args, (m, p), bounds, &r)?;
     }
     // tune before the plant starts: nothing of the plant is used
     let tuning = match (&model, args.controller, &args.pi) {
@@ -359,11 +331,77 @@ pub fn run_cmd(args: ControlArgs) -> anyhow::Result<()> {
     };
     let timeout = Duration::from_secs_f64(args.plant_timeout);
     end_plants_on_signals();
-    let mut plant = ProcessPlant::spawn_with_timeout(&args.plant_cmd, timeout)?;
+    let plant = ProcessPlant::spawn_with_timeout(&args.plant_cmd, timeout)?;
+    let (mut law, output) = control_law(&args, &plant, (model.as_ref(), tuning.as_ref()), bounds)?;
+    let summary = run_logged(&args, plant, law.as_mut(), &r, output)?;
+    let source = match (&tuning, &args.tuning) {
+        (None, _) => "none",
+        (Some(_), Some(_)) => "file",
+        (Some(_), None) => "self-tuned on the model file",
+    };
+    report(
+        &summary,
+        args.json,
+        0,
+        "closed loop",
+        source,
+        law.fallback_steps(),
+    )?;
+    Ok(())
+}
+
+/// The model `m` of `--model` (the file `path`) checked for the loop before any plant starts: `--adapt` and
+/// `--switching hierarchical` need a multiple model, the controller must be able to use it
+/// (one input delay), and what the reference asks of it is warned about.
+fn check_model(
+    args: &ControlArgs,
+    (m, path): (&MultiModel, &std::path::Path),
+    bounds: Bounds,
+    r: &[f64],
+) -> anyhow::Result<()> {
+    // weights belong to a partition: on a single model these options would do nothing
+    for (given, option) in [
+        (
+            args.adapt.as_deref().is_some_and(|a| a.trim() != "off"),
+            "--adapt",
+        ),
+        (
+            matches!(args.switching, SwitchingArg::Hierarchical),
+            "--switching hierarchical",
+        ),
+    ] {
+        anyhow::ensure!(
+            !given || m.partition().is_some(),
+            "{option} applies to a multiple model, but {} holds a single model",
+            path.display()
+        );
+    }
+    // a model the controller cannot use is an error before any warning
+    mmnarx::control::feedforward::UnionModel::new(m.modes()).map_err(|e| match e {
+        mmnarx::control::ControlError::DelaysDiffer { .. } => {
+            anyhow::anyhow!("{e} (mmnarx fit --joint-nk)")
+        }
+        e => e.into(),
+    })?;
+    for w in mmnarx::tune::preflight::warnings(m, bounds, r) {
+        tell!("warning: {w}");
+    }
+    Ok(())
+}
+
+/// The law `--controller` asks for against `plant`, and the index of the measured output it
+/// tracks: the model-based controller or the PI around the model's map (both tuned), or the
+/// PI of fixed gains `--pi`.
+fn control_law(
+    args: &ControlArgs,
+    plant: &ProcessPlant,
+    (model, tuning): (Option<&MultiModel>, Option<&Tuning>),
+    bounds: Bounds,
+) -> anyhow::Result<(Box<dyn ControlLaw>, usize)> {
     let names: Vec<String> = plant.signal_names().to_vec();
-    let (mut law, output): (Box<dyn ControlLaw>, usize) = match (args.controller, &model, &tuning) {
+    Ok(match (args.controller, model, tuning) {
         (LawArg::Model, Some(m), Some(t)) => {
-            let ctl = model_controller(m, settings(&args, bounds, t)?, &names)?;
+            let ctl = model_controller(m, settings(args, bounds, t)?, &names)?;
             let y_name = ctl.output_name().to_owned();
             let out = plant.require(&[y_name.as_str()])?[0];
             (Box::new(ctl), out)
@@ -395,7 +433,18 @@ pub fn run_cmd(args: ControlArgs) -> anyhow::Result<()> {
             };
             (Box::new(PiController::new(g[0], g[1], bounds, out)?), out)
         }
-    };
+    })
+}
+
+/// Runs `law` against `plant` through the reference `r`, logging to `--out` (or to memory), and
+/// ends the plant: a loop that stops says where the partial log is.
+fn run_logged(
+    args: &ControlArgs,
+    mut plant: ProcessPlant,
+    law: &mut dyn ControlLaw,
+    r: &[f64],
+    output: usize,
+) -> anyhow::Result<Summary> {
     let weight_names: Vec<String> = (1..=law.weights().len())
         .map(|i| format!("w_{i}"))
         .collect();
@@ -413,7 +462,7 @@ pub fn run_cmd(args: ControlArgs) -> anyhow::Result<()> {
     };
     // keep the error's chain (the plant's own reason), and say where the partial log is (a log
     // that could not be written leaves the file as it was)
-    let summary = run(&mut plant, law.as_mut(), &r, output, sink).map_err(|e| match &args.out {
+    let summary = run(&mut plant, law, r, output, sink).map_err(|e| match &args.out {
         Some(p) if !matches!(e, ClosedLoopError::Log { .. }) => {
             anyhow::Error::new(e).context(format!(
                 "the closed loop stopped (the log so far is in {})",
@@ -426,18 +475,5 @@ pub fn run_cmd(args: ControlArgs) -> anyhow::Result<()> {
     if let (Some(log), Some(p)) = (csv, &args.out) {
         log.finish().map_err(|e| cannot_write(p, e))?;
     }
-    let source = match (&tuning, &args.tuning) {
-        (None, _) => "none",
-        (Some(_), Some(_)) => "file",
-        (Some(_), None) => "self-tuned on the model file",
-    };
-    report(
-        &summary,
-        args.json,
-        0,
-        "closed loop",
-        source,
-        law.fallback_steps(),
-    )?;
-    Ok(())
+    Ok(summary)
 }
