@@ -1,5 +1,6 @@
 //! Close the loop on the built-in engine: identify lambda from the fuel pulse width with three
-//! torque-scheduled local models (for control: invertible, one input delay for all modes), tune
+//! torque-scheduled local models (for control: invertible, one input delay for all modes; with a
+//! constant term and fitted on the free-run error, as `mmnarx fit` does by default), tune
 //! the controller on the model and a validation record (never on the engine), then regulate
 //! lambda through the test drive cycle and print J, e_m and J_u (19).
 //!
@@ -12,7 +13,7 @@ use mmnarx::identify::data::Dataset;
 use mmnarx::identify::search::{OrderRange, SearchKind, SearchSpec, Validation};
 use mmnarx::plants::{builtin_variant, generate};
 use mmnarx::schedule::local_fit::fit_multi;
-use mmnarx::schedule::spec::{LocalFit, MultiSpec, ScheduleSpec, Zones};
+use mmnarx::schedule::spec::{LocalFit, MultiSpec, OutputError, ScheduleSpec, Zones};
 use mmnarx::tune::{TuneOptions, model_map, tune_from};
 
 /// The closed loop's indices on the test cycle.
@@ -29,6 +30,7 @@ fn regulate() -> Result<Summary, Box<dyn std::error::Error>> {
         p: OrderRange::new(0, 4)?,
         nk: OrderRange::new(1, 10)?,
         invertible: true,
+        intercept: true,
         ..SearchSpec::new("lambda", "u")
     };
     let multi = MultiSpec {
@@ -40,7 +42,7 @@ fn regulate() -> Result<Summary, Box<dyn std::error::Error>> {
         local: LocalFit::Weighted,
         joint_nk: true,
         search: SearchKind::Exhaustive,
-        output_error: None,
+        output_error: Some(OutputError::default()),
     };
     let model = fit_multi(&train, &spec, &multi, Validation::Fraction(0.3), &())?.model;
     let bounds = Bounds::new(0.5, 20.0)?;
@@ -83,6 +85,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
 #[test]
 fn the_example_regulates_lambda() {
     let s = regulate().unwrap();
-    // the mixing controller of tests/variants.rs on the same engine and recipe
-    assert!(s.j < 0.05 && s.e_max < 1.0, "J {} e_m {}", s.j, s.e_max);
+    // the mixing controller of tests/variants.rs on the same engine and recipe, which beats the
+    // PI on the engine's fuel map there (J 0.0401, e_m 0.458)
+    assert!(s.j < 0.0401 && s.e_max < 0.458, "J {} e_m {}", s.j, s.e_max);
 }

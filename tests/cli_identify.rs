@@ -468,6 +468,7 @@ fn fit_with_greedy_search_json_and_human() {
             "--smax",
             "3",
             "--intercept",
+            "--least-squares",
             "--kappa",
             "1,1,0",
             "--n",
@@ -789,4 +790,53 @@ fn non_finite_numbers_in_json_are_strings() {
     assert!(String::from_utf8_lossy(&text.stdout).contains("NRMSE = inf"));
     let v = json_ok(&run(&[&args[..], &["--json"]].concat()));
     assert_eq!(v["nrmse"], "inf");
+}
+
+/// A plain `fit` has a constant term and refines its parameters on the free-run error (the
+/// defaults `fit --auto`'s protocol chooses most often); `--no-intercept --least-squares` is the
+/// paper's model and estimate; of two opposite flags the later wins.
+#[test]
+fn the_defaults_are_an_intercept_and_output_error() {
+    let model = |name: &str, extra: &[&str]| {
+        let out = tmp(name);
+        let mut args = vec![
+            "fit", "--data", TANKS, "--y", "y", "--u", "u", "--n", "2", "--p", "1", "--out",
+        ];
+        args.push(out.to_str().unwrap());
+        args.extend_from_slice(extra);
+        args.push("--json");
+        let v = json_ok(&run(&args));
+        (v, std::fs::read(&out).unwrap())
+    };
+    let (plain, plain_file) = model("defaults-plain.json", &[]);
+    assert!(
+        plain["output_error_iterations"].as_u64().unwrap() > 0,
+        "{plain}"
+    );
+    let structure = |file: &[u8]| {
+        let v: serde_json::Value = serde_json::from_slice(file).unwrap();
+        assert_eq!(v["kind"], "single", "{v}");
+        v["model"]["structure"]["intercept"].clone()
+    };
+    assert_eq!(structure(&plain_file), true);
+    let (_, explicit) = model("defaults-explicit.json", &["--intercept", "--output-error"]);
+    assert_eq!(plain_file, explicit);
+    let (paper, paper_file) = model(
+        "defaults-paper.json",
+        &["--no-intercept", "--least-squares"],
+    );
+    assert!(paper["output_error_iterations"].is_null(), "{paper}");
+    assert_eq!(paper["intercept"], false, "{paper}");
+    // the later of two opposite flags wins
+    let (_, overridden) = model(
+        "defaults-override.json",
+        &[
+            "--intercept",
+            "--output-error",
+            "--no-intercept",
+            "--least-squares",
+        ],
+    );
+    assert_eq!(paper_file, overridden);
+    assert_ne!(plain_file, paper_file);
 }

@@ -41,6 +41,8 @@ fn write_data() -> PathBuf {
     p
 }
 
+/// The paper's least-squares fit of a two-lag model with an intercept (a later `--output-error`
+/// overrides `--least-squares`).
 fn base<'a>(data: &'a str, out: &'a str) -> Vec<&'a str> {
     vec![
         "fit",
@@ -57,6 +59,7 @@ fn base<'a>(data: &'a str, out: &'a str) -> Vec<&'a str> {
         "--smax",
         "1",
         "--intercept",
+        "--least-squares",
         "--out",
         out,
     ]
@@ -231,7 +234,7 @@ fn bad_multiple_inputs_are_one_line_errors() {
             "auto:100000 on 'u': only",
         ),
         (&["--cv", "3"], "--cv needs --schedule"),
-        (&["--shrink", "0.1"], "need --output-error"),
+        (&["--shrink", "0.1"], "not --least-squares"),
         (&["--output-error", "--shrink", "0.1"], "need --schedule"),
         (
             &[
@@ -432,6 +435,8 @@ fn a_fit_whose_validation_free_run_diverges_is_an_error_and_writes_no_model() {
         "--smax",
         "1",
         "--no-order-rule",
+        "--no-intercept",
+        "--least-squares",
         "--schedule",
         "u",
         "--zones",

@@ -33,7 +33,8 @@ fn engine_data() -> (PathBuf, PathBuf) {
     d
 }
 
-/// The plain recipe: three torque modes, every delay from 1 to 10, invertible.
+/// The plain recipe: three torque modes, every delay from 1 to 10, invertible, with the
+/// paper's least-squares fit it was written for.
 fn fit_plain(out: &str) -> PathBuf {
     let (train, _) = engine_data();
     let m = tmp(out);
@@ -63,6 +64,8 @@ fn fit_plain(out: &str) -> PathBuf {
         "8",
         "--joint-nk",
         "--invertible",
+        "--no-intercept",
+        "--least-squares",
         "--out",
         m.to_str().unwrap(),
         "--json",

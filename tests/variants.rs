@@ -9,6 +9,8 @@
 //! mmnarx fit --data train.csv --y lambda --u u --inputs throttle,speed,map --n 1..3 --p 0..4 \
 //!     --nk 1..10 --smax 2 --schedule torque --zones auto:3 --joint-nk --invertible --out m.json
 //! ```
+//!
+//! with `fit`'s defaults: a constant term, the parameters fitted on the free-run error.
 
 mod common;
 
@@ -166,9 +168,9 @@ const ENGINE_RECIPE: [&str; 20] = [
     "--invertible",
 ];
 
-/// Identify, tune and close the loop on one engine variant; the assertions of the issue. With
-/// `peak` the mixing controller must also have the smaller maximum error.
-fn engine(variant: &str, peak: bool) {
+/// Identify, tune and close the loop on one engine variant; the assertions of the issue: the
+/// loop never diverges, and mixing beats the PI on the fuel map on J and on the maximum error.
+fn engine(variant: &str) {
     let config = EngineConfig::variant(variant).unwrap();
     let b = Bounds::new(config.u_min_ms, config.u_max_ms).unwrap();
     let map = mmnarx::demo::fuel_map(&config);
@@ -188,7 +190,7 @@ fn engine(variant: &str, peak: bool) {
         );
     }
     assert!(
-        mix.j < pi.j && (mix.e_m < pi.e_m || !peak),
+        mix.j < pi.j && mix.e_m < pi.e_m,
         "{variant}: mixing J {} e_m {} against PI + fuel map J {} e_m {}",
         mix.j,
         mix.e_m,
@@ -197,32 +199,29 @@ fn engine(variant: &str, peak: bool) {
     );
 }
 
-/// The default engine with this plain recipe is the one miss: mixing wins on J but not on the
-/// maximum error, a lean spike at the sharpest tip-out of the test cycle, where the three-mode
-/// least-squares model cuts the fuel to the lower bound while the wall film still evaporates.
 #[test]
 fn engine_default() {
-    engine("default", false);
+    engine("default");
 }
 
 #[test]
 fn engine_small() {
-    engine("small", true);
+    engine("small");
 }
 
 #[test]
 fn engine_large() {
-    engine("large", true);
+    engine("large");
 }
 
 #[test]
 fn engine_slow_sensor() {
-    engine("slow-sensor", true);
+    engine("slow-sensor");
 }
 
 #[test]
 fn engine_wet() {
-    engine("wet", true);
+    engine("wet");
 }
 
 #[test]
@@ -249,7 +248,6 @@ fn cascaded_tanks() {
         "auto:3",
         "--joint-nk",
         "--invertible",
-        "--intercept",
     ];
     let [mix, hier, pi] = prove("tanks", "default", &recipe, b, None);
     report("tanks", [&mix, &hier, &pi]);

@@ -171,7 +171,9 @@ impl Failure {
 /// Identifies a model of `y` from `u` (and `inputs`) on `data`: the exhaustive (or greedy)
 /// structure search of `mmnarx fit`, or with `schedule` one search per mode of a partition of
 /// the schedule columns. The options are the command's long options with `_` for `-`, with the
-/// same defaults and the same model as its model file, byte for byte.
+/// same defaults and the same model as its model file, byte for byte: `intercept` and
+/// `output_error` default to `True`; `intercept=False` is `--no-intercept`, `output_error=False`
+/// is `--least-squares`.
 ///
 /// `data` (and `validation`) map column names to 1-D arrays: a dict of numpy arrays or a pandas
 /// DataFrame. Orders `n`, `p`, `nk` are `N`, `(MIN, MAX)` or `"MIN..MAX"`; `zones` a list of
@@ -186,10 +188,10 @@ impl Failure {
 /// `(1, 4)`, `(0, 4)`, `(0, 3)` or `(1, 4)` with `invertible`, `(1, 1, 0)`).
 #[pyfunction]
 #[pyo3(signature = (
-    data, *, y, u, inputs=None, n=None, p=None, nk=None, smax=None, intercept=false, kappa=None,
+    data, *, y, u, inputs=None, n=None, p=None, nk=None, smax=None, intercept=None, kappa=None,
     error=None, validation=None, validation_fraction=None, in_sample=false, no_refit=false,
     invertible=false, search=None, max_terms=None, min_gain=None, no_order_rule=false,
-    schedule=None, zones=None, buffer=None, local=None, joint_nk=false, output_error=false,
+    schedule=None, zones=None, buffer=None, local=None, joint_nk=false, output_error=None,
     shrink=None, output_error_from=None, auto=false, budget=None,
 ))]
 #[allow(clippy::too_many_arguments)] // one keyword argument per option of `mmnarx fit`
@@ -203,7 +205,7 @@ pub fn fit(
     p: Option<Order>,
     nk: Option<Order>,
     smax: Option<u32>,
-    intercept: bool,
+    intercept: Option<bool>,
     kappa: Option<(f64, f64, f64)>,
     error: Option<&str>,
     validation: Option<&Bound<'_, PyAny>>,
@@ -220,7 +222,7 @@ pub fn fit(
     buffer: Option<Numbers>,
     local: Option<&str>,
     joint_nk: bool,
-    output_error: bool,
+    output_error: Option<bool>,
     shrink: Option<f64>,
     output_error_from: Option<&str>,
     auto: bool,
@@ -229,7 +231,7 @@ pub fn fit(
     if auto {
         let chosen = [
             ("smax", smax.is_some()),
-            ("intercept", intercept),
+            ("intercept", intercept.is_some()),
             ("error", error.is_some()),
             ("validation", validation.is_some()),
             ("validation_fraction", validation_fraction.is_some()),
@@ -241,7 +243,7 @@ pub fn fit(
             ("zones", zones.is_some()),
             ("buffer", buffer.is_some()),
             ("local", local.is_some()),
-            ("output_error", output_error),
+            ("output_error", output_error.is_some()),
             ("shrink", shrink.is_some()),
             ("output_error_from", output_error_from.is_some()),
         ];
@@ -272,7 +274,7 @@ pub fn fit(
         }
     }
     spec.smax = smax.unwrap_or(spec.smax);
-    spec.intercept = intercept;
+    spec.intercept = intercept.unwrap_or(true);
     if let Some((k1, k2, k3)) = kappa {
         let k = [k1, k2, k3];
         if !(k.iter().all(|v| *v >= 0.0) && k.iter().any(|v| *v > 0.0)) {
@@ -295,11 +297,11 @@ pub fn fit(
         (false, None, None) => None,
         (false, _, _) => return Err(value_error("max_terms and min_gain need search='greedy'")),
     };
-    let output_error = match (output_error, shrink, output_error_from) {
+    let output_error = match (output_error.unwrap_or(true), shrink, output_error_from) {
         (false, None, None) => None,
         (false, _, _) => {
             return Err(value_error(
-                "shrink and output_error_from need output_error",
+                "shrink and output_error_from concern the output-error fit, not output_error=False",
             ));
         }
         (true, shrink, from) => Some(OutputError {

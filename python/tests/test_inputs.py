@@ -21,10 +21,15 @@ def record(rows=400):
 
 
 def test_a_known_system_is_identified_exactly():
-    model = mmnarx.fit(record(), y="y", u="u", n=1, p=0)
+    # the paper's model and estimate: no constant term, least squares
+    model = mmnarx.fit(record(), y="y", u="u", n=1, p=0, intercept=False, output_error=False)
     assert model.terms == [["y(k-1)", "u(k-1)"]]
     np.testing.assert_allclose(model.theta[0], [0.5, 1.0], atol=1e-12)
     assert model.indices(record(), skip=3)["rmse"] < 1e-12
+    # the defaults add a constant term, which the data leave at zero
+    default = mmnarx.fit(record(), y="y", u="u", n=1, p=0)
+    assert default.terms == [["y(k-1)", "u(k-1)", "1"]]
+    np.testing.assert_allclose(default.theta[0], [0.5, 1.0, 0.0], atol=1e-9)
 
 
 def test_integer_and_strided_columns_give_the_same_model():

@@ -17,6 +17,10 @@ TANKS_FITS = [
     ),
     (["--output-error", "--n", "2", "--p", "1"], dict(output_error=True, n=2, p=1)),
     (
+        ["--no-intercept", "--least-squares", "--n", "2", "--p", "1"],
+        dict(intercept=False, output_error=False, n=2, p=1),
+    ),
+    (
         ["--schedule", "y", "--zones", "5", "--buffer", "1", "--local", "hard"],
         dict(schedule="y", zones=[5.0], buffer=1.0, local="hard"),
     ),

@@ -62,9 +62,10 @@ pub enum FromArg {
 }
 
 /// The flags `--auto` chooses itself.
-const AUTO_CONFLICTS: [&str; 17] = [
+const AUTO_CONFLICTS: [&str; 19] = [
     "smax",
     "intercept",
+    "no_intercept",
     "error",
     "validation",
     "validation_fraction",
@@ -78,6 +79,7 @@ const AUTO_CONFLICTS: [&str; 17] = [
     "local",
     "cv",
     "output_error",
+    "least_squares",
     "shrink",
     "output_error_from",
 ];
@@ -115,9 +117,12 @@ pub struct FitArgs {
     /// Largest degree of the polynomial input terms.
     #[arg(long, default_value_t = 2)]
     smax: u32,
-    /// Add a constant term.
-    #[arg(long)]
+    /// Add a constant term (the default; kept as an explicit choice).
+    #[arg(long, overrides_with = "no_intercept")]
     intercept: bool,
+    /// No constant term (the paper's model). The later of --intercept and --no-intercept wins.
+    #[arg(long, overrides_with = "intercept")]
+    no_intercept: bool,
     /// κ weights K1,K2,K3 of κ = K1/J + K2/e_m + K3·η [default: 1,1,1; with --auto 1,1,0].
     #[arg(long)]
     kappa: Option<String>,
@@ -177,11 +182,16 @@ pub struct FitArgs {
     #[arg(long, value_name = "K")]
     cv: Option<usize>,
     /// Fit the parameters on the free-run (output) error by Levenberg–Marquardt, from the
-    /// least-squares estimate. With --schedule every mode starts as the refined global model
-    /// (the per-mode structure search is not run) or, with --output-error-from modes, as its own
-    /// least-squares fit, and is shrunk toward that start by --shrink.
-    #[arg(long)]
+    /// least-squares estimate (the default; kept as an explicit choice). With --schedule every
+    /// mode starts as the refined global model (the per-mode structure search is not run) or,
+    /// with --output-error-from modes, as its own least-squares fit, and is shrunk toward that
+    /// start by --shrink.
+    #[arg(long, overrides_with = "least_squares")]
     output_error: bool,
+    /// Keep the least-squares estimate (the paper's fit): no output-error refinement. The later
+    /// of --output-error and --least-squares wins.
+    #[arg(long, overrides_with = "output_error")]
+    least_squares: bool,
     /// With --output-error and --schedule: the shrinkage μ of the modes toward their start
     /// (0: free modes; large: the start kept).
     #[arg(long, value_name = "MU")]
@@ -292,6 +302,8 @@ impl FitArgs {
 
     /// The search settings these arguments ask for.
     pub fn spec(&self) -> anyhow::Result<SearchSpec> {
+        // clap's `requires` lets it through when a flag that conflicts with --auto is given
+        anyhow::ensure!(self.auto || self.budget.is_none(), "--budget needs --auto");
         let mut spec = self.ranges(SearchSpec {
             n: OrderRange::new(1, 3)?,
             p: OrderRange::new(0, 3)?,
@@ -300,7 +312,7 @@ impl FitArgs {
             ..SearchSpec::new(&self.y, &self.u)
         })?;
         spec.smax = self.smax;
-        spec.intercept = self.intercept;
+        spec.intercept = !self.no_intercept;
         spec.error = match self.error {
             ErrorArg::Simulation => ErrorKind::Simulation,
             ErrorArg::Prediction => ErrorKind::Prediction,
@@ -320,12 +332,12 @@ impl FitArgs {
         cols
     }
 
-    /// The output-error settings, if `--output-error` was given.
+    /// The output-error settings; none with `--least-squares`.
     fn output_error(&self) -> anyhow::Result<Option<OutputError>> {
-        if !self.output_error {
+        if self.least_squares {
             anyhow::ensure!(
                 self.shrink.is_none() && self.output_error_from.is_none(),
-                "--shrink and --output-error-from need --output-error"
+                "--shrink and --output-error-from concern the output-error fit, not --least-squares"
             );
             return Ok(None);
         }
@@ -356,7 +368,7 @@ impl FitArgs {
             );
             anyhow::ensure!(
                 self.cv.is_none() || output_error.is_some(),
-                "--cv needs --schedule or --output-error"
+                "--cv needs --schedule or the output-error fit (not --least-squares)"
             );
             return Ok(output_error.map(|oe| MultiSpec {
                 schedule: Vec::new(),
@@ -573,15 +585,25 @@ fn setting_flags(setting: &Setting) -> String {
         f.push(format!("--inputs {}", spec.inputs.join(",")));
     }
     f.push(format!("--smax {}", spec.smax));
-    if spec.intercept {
-        f.push("--intercept".to_owned());
-    }
+    f.push(
+        if spec.intercept {
+            "--intercept"
+        } else {
+            "--no-intercept"
+        }
+        .to_owned(),
+    );
     if let SearchKind::Greedy(_) = multi.search {
         f.push("--search greedy".to_owned());
     }
-    if multi.output_error.is_some() {
-        f.push("--output-error".to_owned());
-    }
+    f.push(
+        if multi.output_error.is_some() {
+            "--output-error"
+        } else {
+            "--least-squares"
+        }
+        .to_owned(),
+    );
     if !multi.schedule.is_empty() {
         let columns: Vec<&str> = multi.schedule.iter().map(|s| s.column.as_str()).collect();
         f.push(format!("--schedule {}", columns.join(",")));

@@ -57,14 +57,6 @@ pub enum RefineError {
         /// Parameters of all modes.
         params: usize,
     },
-    /// The starting model's free run is not finite on the data.
-    #[error(
-        "the least-squares model diverges in free run on the refinement rows (RMS error {rmse}): nothing to refine from; try other orders or other local fits"
-    )]
-    Diverged {
-        /// The starting free-run RMS error (∞ or NaN).
-        rmse: f64,
-    },
     /// A prior of the wrong length or with a negative or non-finite `μ` or `d_j`.
     #[error(
         "the shrinkage prior needs {params} reference values and {params} scales d_j ≥ 0, and a finite μ ≥ 0"
@@ -97,6 +89,15 @@ pub enum RefineError {
 /// ```
 #[derive(Debug, Clone, Copy, PartialEq, Error)]
 pub enum Rejection {
+    /// The start's own free run is not finite on the fitted rows (or a mode of it is unstable):
+    /// there is no error to lower, and the start is what a least-squares fit returns.
+    #[error(
+        "the least-squares model's free run diverges on the fitting rows (RMS error {rmse}): there is nothing to refine from, the least-squares model is kept"
+    )]
+    StartDiverged {
+        /// The start's free-run RMS error (∞ or NaN).
+        rmse: f64,
+    },
     /// The refined free-run error on the fitted rows is not below the start's.
     #[error(
         "output error did not lower the free-run RMS error on the fitting rows ({before} → {after}): the least-squares model is kept"
@@ -361,12 +362,20 @@ pub fn refine_records(
     };
     let total_weight: f64 = w.iter().sum();
     let rms = |v: f64| (v / total_weight).sqrt();
+    let kept = |rmse: f64| Refined {
+        information: vec![0.0; params],
+        model: model.clone(),
+        rmse_before: rmse,
+        rmse_after: rmse,
+        iterations: 0,
+        rejected: Some(Rejection::StartDiverged { rmse }),
+    };
     let Some(mut sim) = run(&theta0, false)? else {
-        return Err(RefineError::Diverged { rmse: f64::NAN });
+        return Ok(kept(f64::NAN));
     };
     let mut v = cost(&sim);
     if !v.is_finite() {
-        return Err(RefineError::Diverged { rmse: rms(v) });
+        return Ok(kept(rms(v)));
     }
     let before = v;
     let penalty = |theta: &[f64]| prior.map_or(0.0, |p| p.penalty(theta));
@@ -1308,16 +1317,16 @@ mod tests {
             refine(&m, &cols, 1, Refine::default(), Some(&short), None),
             Err(RefineError::Prior { params: 2 })
         );
-        // an unstable least-squares start: nothing to refine from
-        let err = refine(
-            &first_order(1.5, 0.3),
-            &cols,
-            1,
-            Refine::default(),
-            None,
-            None,
+        // an unstable least-squares start: nothing to refine from, the start is kept as it is
+        let unstable = first_order(1.5, 0.3);
+        let kept = refine(&unstable, &cols, 1, Refine::default(), None, None).unwrap();
+        assert!(
+            matches!(kept.rejected, Some(Rejection::StartDiverged { .. })),
+            "{:?}",
+            kept.rejected
         );
-        assert!(matches!(err, Err(RefineError::Diverged { .. })), "{err:?}");
+        assert_eq!(kept.model, unstable);
+        assert_eq!(kept.iterations, 0);
     }
 
     /// The free-run RMS error of `model` on `cols` from row 1.

@@ -34,10 +34,16 @@ pub fn run(args: &[&str]) -> Output {
         .unwrap()
 }
 
-/// `mmnarx fit --data DATA --y y --u u EXTRA… --out OUT`.
+/// `mmnarx fit --data DATA --y y --u u --no-intercept --least-squares EXTRA… --out OUT`: the
+/// paper's fit, which `--intercept` or `--output-error` in EXTRA override (the later flag wins);
+/// with `--auto` in EXTRA, the settings search's own choice. The tool's defaults are tested on
+/// their own (`tests/cli_identify.rs`).
 pub fn fit(data: &Path, out: &Path, extra: &[&str]) -> Output {
     let (d, o) = (data.to_str().unwrap(), out.to_str().unwrap());
     let mut args = vec!["fit", "--data", d, "--y", "y", "--u", "u"];
+    if !extra.contains(&"--auto") {
+        args.extend(["--no-intercept", "--least-squares"]);
+    }
     args.extend_from_slice(extra);
     args.extend_from_slice(&["--out", o]);
     run(&args)

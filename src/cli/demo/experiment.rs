@@ -185,12 +185,16 @@ pub fn spec_options(spec: &SearchSpec) -> String {
     for (on, flag) in [
         (!spec.order_rule, " --no-order-rule"),
         (spec.invertible, " --invertible"),
-        (spec.intercept, " --intercept"),
     ] {
         if on {
             o.push_str(flag);
         }
     }
+    o.push_str(if spec.intercept {
+        " --intercept"
+    } else {
+        " --no-intercept"
+    });
     o.push_str(&format!(" --kappa {},{},{}", k.k1, k.k2, k.k3));
     o
 }
@@ -698,7 +702,7 @@ fn build_report(
                     if chosen_row.output_error {
                         " --output-error --output-error-from modes --shrink 0"
                     } else {
-                        ""
+                        " --least-squares"
                     },
                     opts.seed.wrapping_add(7),
                     model = chosen_row
