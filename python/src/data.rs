@@ -12,9 +12,10 @@ use numpy::{
     PyArray1, PyArrayDescrMethods, PyArrayMethods, PyReadonlyArray1, PyUntypedArray,
     PyUntypedArrayMethods,
 };
+use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
 use pyo3::sync::PyOnceLock;
-use pyo3::types::PyString;
+use pyo3::types::{PyList, PyString, PyTuple};
 
 use crate::errors::value_error;
 
@@ -70,11 +71,38 @@ impl<'py> Columns<'py> {
 /// The library's [`Dataset`] of the columns `names` of `data` (delayed copies `NAME@D` derived
 /// after the plain columns, as [`Dataset::load_with_delayed`] orders them). The values are
 /// copied: the fit's dataset owns its columns.
+///
+/// A list (or tuple) of tables is several records, as `--data` repeated: each read and its
+/// delayed copies made on its own, then joined with [`Dataset::concat`] (no regressor spans two
+/// records); an error names the record, counted from 0.
 pub fn dataset(data: &Bound<'_, PyAny>, names: &[&str]) -> PyResult<Dataset> {
+    if data.is_instance_of::<PyList>() || data.is_instance_of::<PyTuple>() {
+        let mut records = Vec::new();
+        for (i, table) in data.try_iter()?.enumerate() {
+            let name = format!("record {i}");
+            let record = one_record(&table?, names, &name).map_err(|e| {
+                if e.is_instance_of::<PyValueError>(data.py()) {
+                    value_error(format!("{name}: {}", e.value(data.py())))
+                } else {
+                    e
+                }
+            })?;
+            records.push(record);
+        }
+        if records.is_empty() {
+            return Err(value_error("an empty list of records"));
+        }
+        return Dataset::concat(records).map_err(|e| value_error(e.to_string()));
+    }
+    one_record(data, names, "data")
+}
+
+/// One table as a record named `name`.
+fn one_record(data: &Bound<'_, PyAny>, names: &[&str], name: &str) -> PyResult<Dataset> {
     let base = base_columns(names).map_err(|e| value_error(e.to_string()))?;
     let columns = read_columns(data, &base)?;
     let mut dataset = Dataset::new(
-        "data",
+        name,
         base.iter().map(|n| (*n).to_owned()).collect(),
         columns.iter().map(|c| c.values().to_vec()).collect(),
     )

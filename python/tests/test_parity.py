@@ -2,6 +2,8 @@
 for byte, and the same simulated outputs and indices, on the shipped Cascaded Tanks record and
 on the built-in engine."""
 
+import json
+
 import numpy as np
 import pytest
 
@@ -102,3 +104,41 @@ def test_auto_refuses_the_settings_it_chooses(tanks):
         mmnarx.fit(data, y="y", u="u", budget=10.0)
     with pytest.raises(ValueError, match="rows are too few"):
         mmnarx.fit({k: v[:500] for k, v in data.items()}, y="y", u="u", auto=True)
+
+
+def test_several_records_equal_the_cli(tmp_path, tanks):
+    """A list of tables is several records, as `--data` repeated; an error names the record."""
+    train = read_csv(tanks / "train.csv")
+    half = len(train["y"]) // 2
+    parts = [{k: v[:half] for k, v in train.items()}, {k: v[half:] for k, v in train.items()}]
+    paths = []
+    for i, part in enumerate(parts):
+        path = tmp_path / f"part{i}.csv"
+        names = list(part)
+        rows = np.column_stack([part[n] for n in names])
+        with open(path, "w") as f:
+            f.write(",".join(names) + "\n")
+            for row in rows:
+                f.write(",".join(repr(float(v)) for v in row) + "\n")
+        paths.append(path)
+    out = tmp_path / "records.json"
+    flags = ["--n", "2", "--p", "1", "--least-squares"]
+    cli("fit", "--data", paths[0], "--data", paths[1], "--y", "y", "--u", "u", *flags, "--out", out)
+    model = mmnarx.fit(parts, y="y", u="u", n=2, p=1, output_error=False)
+    assert model.to_json() == out.read_text()
+    # not the naive concatenation: the second record's first rows are its own initial condition
+    joined = mmnarx.fit(train, y="y", u="u", n=2, p=1, output_error=False)
+    assert joined.to_json() != model.to_json()
+    # several validation records: `--validation` repeated, each free run from its own first rows
+    cli(
+        "fit", "--data", tanks / "train.csv", "--validation", paths[0], "--validation", paths[1],
+        "--y", "y", "--u", "u", *flags, "--out", out,
+    )
+    scored = mmnarx.fit(train, y="y", u="u", n=2, p=1, output_error=False, validation=parts)
+    assert scored.to_json() == out.read_text()
+    lag = scored.max_lag
+    assert json.loads(out.read_text())["model"]["indices"]["samples"] == len(train["y"]) - 2 * lag
+    with pytest.raises(ValueError, match="record 1: .*'y'"):
+        mmnarx.fit([parts[0], {"u": parts[1]["u"]}], y="y", u="u", n=2, p=1)
+    with pytest.raises(ValueError, match="empty list of records"):
+        mmnarx.fit([], y="y", u="u")

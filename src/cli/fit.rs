@@ -129,9 +129,10 @@ pub struct FitArgs {
     /// Errors κ is scored with.
     #[arg(long, value_enum, default_value = "simulation")]
     error: ErrorArg,
-    /// Score κ on this separate record.
+    /// Score κ on this separate record. Repeat for several (the same columns in each): each
+    /// free run restarts from its own first rows, the errors pooled.
     #[arg(long, conflicts_with_all = ["validation_fraction", "in_sample"])]
-    validation: Option<PathBuf>,
+    validation: Vec<PathBuf>,
     /// Score κ on the last fraction F of the record.
     #[arg(long, conflicts_with = "in_sample")]
     validation_fraction: Option<f64>,
@@ -481,7 +482,11 @@ pub fn load_records(paths: &[PathBuf], columns: &[&str]) -> anyhow::Result<Datas
 /// `mmnarx fit`.
 fn fit(args: FitArgs) -> anyhow::Result<()> {
     let mut inputs = output::data_inputs(&args.data);
-    inputs.push(("--validation", args.validation.as_deref()));
+    inputs.extend(
+        args.validation
+            .iter()
+            .map(|v| ("--validation", Some(v.as_path()))),
+    );
     output::ensure_not_an_input(&args.out, &inputs)?;
     if args.auto {
         let auto = args.auto()?;
@@ -491,9 +496,10 @@ fn fit(args: FitArgs) -> anyhow::Result<()> {
     let spec = args.spec()?;
     let columns = args.columns();
     let data = load_records(&args.data, &columns)?;
-    let validation_data = match &args.validation {
-        Some(p) => Some(Dataset::load_with_delayed(p, &columns)?),
-        None => None,
+    let validation_data = if args.validation.is_empty() {
+        None
+    } else {
+        Some(load_records(&args.validation, &columns)?)
     };
     let validation = match (&validation_data, args.validation_fraction, args.in_sample) {
         (Some(v), _, _) => Validation::Data(v),
