@@ -302,7 +302,8 @@ pub fn run_cmd(args: ControlArgs) -> anyhow::Result<()> {
         )?;
     }
     check_options(&args)?;
-    let bounds = Bounds::new(args.u_min, args.u_max)?;
+    let bounds =
+        Bounds::new(args.u_min, args.u_max).map_err(mmnarx::control::ControlError::from)?;
     let r = tune_cmd::reference(&args.reference)?;
     let model = match &args.model {
         Some(p) => Some(model_file::load(p)?.into_multi()),

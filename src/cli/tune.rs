@@ -122,7 +122,8 @@ pub fn run(args: TuneArgs) -> anyhow::Result<()> {
     inputs.push(("--model", Some(&args.model)));
     inputs.push(("--reference", args.reference.as_deref()));
     output::ensure_not_an_input(&args.out, &inputs)?;
-    let bounds = Bounds::new(args.u_min, args.u_max)?;
+    let bounds =
+        Bounds::new(args.u_min, args.u_max).map_err(mmnarx::control::ControlError::from)?;
     let model = model_file::load(&args.model)?.into_multi();
     let data = if args.data.is_empty() {
         None

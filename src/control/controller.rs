@@ -40,25 +40,18 @@
 
 use crate::control::law::{Control, ControlLaw};
 use crate::identify::model::LocalModel;
-use crate::schedule::hysteresis::HierarchicalSwitch;
 use crate::schedule::partition::Partition;
 use crate::schedule::reweight::Reweighting;
+use mmnarx_core::controller::{Model, Scalars, State};
+use mmnarx_core::model::History;
 
 use super::ControlError;
 use super::anti_windup::{AntiWindup, Bounds, Solver, beta_for_range};
-use super::feedforward::{History, UnionModel};
-use super::pid::{NonlinearPid, PidGains, Saturation};
+use super::feedforward::UnionModel;
+use super::pid::{NonlinearPid, PidGains};
 use super::poles::error_dynamics;
 
-/// How the local models' weights are formed in the loop.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
-pub enum Weighting {
-    /// Normalised salience (7): the paper's mixing.
-    #[default]
-    Mixing,
-    /// The mode of largest salience, with hysteresis: the paper's baseline.
-    Hierarchical,
-}
+pub use mmnarx_core::controller::{Fallback, Weighting};
 
 /// The longest inversion horizon [`Controller::new`] accepts, in samples.
 pub const MAX_HORIZON: usize = 1000;
@@ -101,65 +94,6 @@ pub struct Settings {
     /// [`Fallback`]). `None` (default): the control is held where the gain is too small, and the
     /// inversion runs everywhere else.
     pub fallback: Option<Fallback>,
-}
-
-/// The feedback that replaces the inversion while the measured output is outside the range the
-/// models were trained on and the inversion does not move the control the way that brings it
-/// back (the regressors are clamped there, so the model cannot see how far out the plant is, and
-/// a mode whose gain has the wrong sign out there would hold the control at a bound for good),
-/// and where the inversion gain is too small to invert: an incremental PI on the measured error,
-/// from the last control sent,
-///
-/// `u(k) = P[u(k−1) + k_p (e(k) − e(k−1)) + k_i e(k)]`, `e = r − y` (measured),
-///
-/// `P` the projection onto the bounds; the inversion takes over again at the first sample where
-/// it corrects (or the output is back inside the range). The nonlinear PID does not integrate
-/// meanwhile. The gains are in control units per output unit, so their sign is the plant
-/// gain's (the direction the inversion is checked against).
-///
-/// ```
-/// use mmnarx::control::controller::Fallback;
-/// let f = Fallback::new(-0.5, -0.05).unwrap();
-/// assert_eq!(f.increment(0.2, 0.1), -0.5 * 0.1 - 0.05 * 0.2);
-/// assert!(Fallback::new(0.5, -0.05).is_err()); // gains of opposite signs
-/// assert!(Fallback::new(0.0, 0.0).is_err()); // no sign
-/// ```
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct Fallback {
-    kp: f64,
-    ki: f64,
-}
-
-impl Fallback {
-    /// Gains `k_p`, `k_i`: finite, `k_i ≠ 0`, `k_p` zero or of the sign of `k_i`.
-    pub fn new(kp: f64, ki: f64) -> Result<Self, ControlError> {
-        if !(ki.is_finite() && ki != 0.0) {
-            return Err(ControlError::InvalidParameter {
-                name: "fallback integral gain",
-                value: ki,
-                requirement: "must be finite and non-zero (its sign is the plant gain's)",
-            });
-        }
-        if !(kp.is_finite() && kp * ki >= 0.0) {
-            return Err(ControlError::InvalidParameter {
-                name: "fallback proportional gain",
-                value: kp,
-                requirement: "must be finite, zero or of the integral gain's sign",
-            });
-        }
-        Ok(Self { kp, ki })
-    }
-
-    /// The change of control `k_p (e(k) − e(k−1)) + k_i e(k)` for the error `e` at `k` and its
-    /// change `de`.
-    pub fn increment(&self, e: f64, de: f64) -> f64 {
-        self.kp * de + self.ki * e
-    }
-
-    /// The sign of the plant gain these gains assume (`+1` or `−1`).
-    fn sign(&self) -> f64 {
-        self.ki.signum()
-    }
 }
 
 impl Settings {
@@ -215,12 +149,14 @@ struct Inputs {
     range: Vec<(f64, f64)>,
 }
 
-/// The combined controller; see the module documentation.
+/// The combined controller; see the module documentation. It owns and checks the storage;
+/// the step itself is the controller core's (`mmnarx_core::controller::State::step`).
 #[derive(Debug)]
 pub struct Controller {
     union: UnionModel,
     partition: Option<Partition>,
-    switch: Option<HierarchicalSwitch>,
+    /// The hysteresis band of each axis: its buffer `Δ_Z`.
+    bands: Vec<f64>,
     reweight: Option<Reweighting>,
     a: Vec<f64>,
     horizon: usize,
@@ -229,18 +165,15 @@ pub struct Controller {
     min_gain: f64,
     rho: f64,
     fallback: Option<Fallback>,
+    weighting: Weighting,
     inputs: Inputs,
     // state
-    history: History,
+    past: Vec<f64>,
+    depth: usize,
+    future: Vec<f64>,
     r_past: Vec<f64>,
-    started: bool,
-    last_u: f64,
-    last_sat: Saturation,
-    disturbance: f64,
-    last_error: f64,
-    nonfinite: usize,
-    weak_gain: usize,
-    fallback_steps: usize,
+    zones: Vec<usize>,
+    scalars: Scalars,
     // scratch (allocated once)
     sched: Vec<f64>,
     sbar: Vec<f64>,
@@ -352,22 +285,17 @@ impl Controller {
             ),
             None => None,
         };
-        let switch = match (&partition, settings.weighting) {
-            (Some(p), Weighting::Hierarchical) => Some(HierarchicalSwitch::new(p)),
-            _ => None,
+        let bands = match &partition {
+            Some(p) => p.axes().iter().map(|a| a.buffer()).collect(),
+            None => Vec::new(),
         };
         // past outputs needed: the regressors' lags and the error dynamics' z + 1 terms
         let depth = union.max_lag.max(a.len()) + 1;
-        let history = History::new(
-            union.signals.len(),
-            depth,
-            union.nk.saturating_sub(1) + settings.horizon + 1,
-        );
         let d = union.regressors.len();
         let n_sched = schedule.len();
         Ok(Self {
             partition,
-            switch,
+            bands,
             reweight,
             r_past: vec![0.0; a.len() + 1],
             eps: vec![0.0; a.len() + settings.horizon + 1],
@@ -378,20 +306,17 @@ impl Controller {
             min_gain: settings.min_gain,
             rho,
             fallback: settings.fallback,
+            weighting: settings.weighting,
             inputs: Inputs {
                 signal,
                 schedule,
                 range,
             },
-            history,
-            started: false,
-            last_u: settings.bounds.midpoint(),
-            last_sat: Saturation::None,
-            disturbance: 0.0,
-            last_error: 0.0,
-            nonfinite: 0,
-            weak_gain: 0,
-            fallback_steps: 0,
+            past: vec![0.0; union.signals.len() * depth],
+            depth,
+            future: vec![0.0; union.nk.saturating_sub(1) + settings.horizon + 1],
+            zones: vec![0; n_sched],
+            scalars: Scalars::new(settings.bounds.midpoint()),
             sched: vec![0.0; n_sched],
             sbar: vec![0.0; modes],
             weights: vec![if modes == 1 { 1.0 } else { 0.0 }; modes],
@@ -405,12 +330,12 @@ impl Controller {
 
     /// Non-finite measurements seen (each held the last control).
     pub fn nonfinite_measurements(&self) -> usize {
-        self.nonfinite
+        self.scalars.nonfinite
     }
 
     /// Steps at which the model's control gain was too small to invert (control held).
     pub fn weak_gain_steps(&self) -> usize {
-        self.weak_gain
+        self.scalars.weak_gain
     }
 
     /// Name of the controlled output.
@@ -422,290 +347,50 @@ impl Controller {
     pub fn delay(&self) -> usize {
         self.union.nk
     }
-
-    /// The mixed model's output at the horizon last evaluated.
-    fn mixed_output(&self) -> f64 {
-        dot(&self.theta, &self.values)
-    }
-
-    /// The mixed model's output at `k` with the whole control history set to `u`.
-    fn output_with_steady_control(&mut self, u: f64) -> f64 {
-        self.history.fill(1, u);
-        self.union
-            .evaluate(&self.history, 0, &mut self.values, &mut self.gains);
-        self.mixed_output()
-    }
-
-    /// The steady control that holds the current output with the current inputs: the model's
-    /// fixed point, affine in the control. Used to start the control history.
-    fn steady_control(&mut self) -> f64 {
-        let b = self.anti_windup.bounds();
-        let y0 = self.output_with_steady_control(0.0);
-        let y1 = self.output_with_steady_control(1.0);
-        let y = self.history.at(0, 0);
-        let gain = y1 - y0;
-        let u = if gain.abs() > self.min_gain && ((y - y0) / gain).is_finite() {
-            b.clamp((y - y0) / gain)
-        } else {
-            b.midpoint()
-        };
-        self.history.fill(1, u);
-        u
-    }
-
-    fn compute_weights(&mut self, measurements: &[f64]) {
-        let Some(p) = &self.partition else {
-            return;
-        };
-        for (v, &pos) in self.sched.iter_mut().zip(&self.inputs.schedule) {
-            *v = measurements[pos];
-        }
-        let ok = match &mut self.switch {
-            Some(sw) => sw.select(p, &self.sched, &mut self.sbar).is_ok(),
-            None => p.salience(&self.sched, &mut self.sbar).is_ok(),
-        };
-        if !ok {
-            return; // keep the previous weights
-        }
-        match &self.reweight {
-            Some(rw) => {
-                if rw.apply(&self.sbar, &mut self.weights).is_err() {
-                    self.weights.copy_from_slice(&self.sbar);
-                }
-            }
-            None => self.weights.copy_from_slice(&self.sbar),
-        }
-    }
-
-    /// `(F_H, G_H, target_H)` over the horizon `H`: the output at `k + nk + H` with the control
-    /// held at `v` from `k` on, `F_H + G_H v`, from the model run at two held values (exactly
-    /// affine when no output-holding term multiplies the control or the output by itself; the
-    /// secant otherwise), and the target there: the reference plus the designed error
-    /// `ε(j+1) = Σ A_i ε(j−i)` iterated from the errors known at `k + nk − 1` and before.
-    /// The predicted outputs up to `k + nk − 1` must be in the history already.
-    fn over_horizon(&mut self, reference: &[f64], d: f64) -> (f64, f64, f64) {
-        let nk = self.union.nk;
-        let end = nk + self.horizon;
-        let b = self.anti_windup.bounds();
-        let v0 = self.last_u;
-        let dv = 0.01 * (b.max() - b.min());
-        let mut out = [0.0; 2];
-        for (o, v) in out.iter_mut().zip([v0, v0 + dv]) {
-            for h in nk..=end {
-                self.union
-                    .evaluate_held(&self.history, h, v, &mut self.values);
-                let y = self.mixed_output() + d;
-                self.history.set(0, h as isize, y);
-            }
-            *o = self.history.at(0, end as isize);
-        }
-        let g = (out[1] - out[0]) / dv;
-        let f = out[0] - g * v0;
-        // designed errors: the known ones up to k + nk − 1, then the recursion to k + nk + H
-        let r_at = |off: isize, r_past: &[f64]| -> f64 {
-            if off >= 0 {
-                let i = (off as usize).min(reference.len().saturating_sub(1));
-                reference.get(i).copied().unwrap_or(0.0)
-            } else {
-                r_past.get((-off) as usize).copied().unwrap_or(0.0)
-            }
-        };
-        let z = self.a.len();
-        for i in 0..z {
-            let off = nk as isize - z as isize + i as isize;
-            self.eps[i] = self.history.at(0, off) - r_at(off, &self.r_past);
-        }
-        for j in z..self.eps.len() {
-            self.eps[j] = (0..z).map(|i| self.a[i] * self.eps[j - 1 - i]).sum();
-        }
-        let eps_end = self.eps.last().copied().unwrap_or(0.0);
-        (f, g, r_at(end as isize, &self.r_past) + eps_end)
-    }
-
-    /// One step of the [`Fallback`]: the last control changed by `increment`, held to the bounds.
-    fn fall_back(&mut self, increment: f64) -> Control {
-        self.fallback_steps += 1;
-        let held = self.last_u;
-        let u = self.anti_windup.bounds().clamp(held + increment);
-        self.last_sat = Saturation::None;
-        self.last_u = u;
-        Control {
-            u,
-            u_ff: held,
-            u_fb: u - held,
-        }
-    }
-
-    fn hold(&self) -> Control {
-        Control {
-            u: self.last_u,
-            u_ff: self.last_u,
-            u_fb: 0.0,
-        }
-    }
 }
 
 impl ControlLaw for Controller {
     fn step(&mut self, measurements: &[f64], reference: &[f64]) -> Control {
-        let finite = |pos: usize| measurements.get(pos).is_some_and(|v| v.is_finite());
-        let needed_finite = self
-            .inputs
-            .signal
-            .iter()
-            .enumerate()
-            .filter(|(s, _)| *s != 1)
-            .chain(self.inputs.schedule.iter().enumerate())
-            .all(|(_, &pos)| finite(pos));
-        let r_now = reference.first().copied().unwrap_or(f64::NAN);
-        if !self.started && (!needed_finite || !r_now.is_finite()) {
-            self.nonfinite += 1;
-            return self.hold();
-        }
-        // 1. history: shift and write the measurements at k, the control sent at k−1; a
-        // non-finite value keeps the signal's last finite one, so the time alignment holds
-        if self.started {
-            self.history.shift();
-            self.history.set(1, -1, self.last_u);
-            self.r_past.rotate_right(1);
-        }
-        for (s, &pos) in self.inputs.signal.iter().enumerate() {
-            if s == 1 {
-                continue;
-            }
-            // every signal the model reads held to its trained range
-            let (lo, hi) = self.inputs.range[s];
-            let value = measurements[pos].clamp(lo, hi);
-            if !self.started {
-                self.history.fill(s, value);
-            } else if finite(pos) {
-                self.history.set(s, 0, value);
-            } else {
-                let held = self.history.at(s, -1);
-                self.history.set(s, 0, held);
-            }
-        }
-        if !needed_finite || !r_now.is_finite() {
-            self.r_past[0] = self.r_past.get(1).copied().unwrap_or(0.0);
-            self.nonfinite += 1;
-            return self.hold();
-        }
-        self.r_past[0] = r_now;
-        // the measured output for the PID; the model's regressors read it held to its range
-        let y_measured = measurements[self.inputs.signal[0]];
-        let y = self.history.at(0, 0);
-        if !self.started {
-            self.compute_weights(measurements);
-            self.union.mix(&self.weights, &mut self.theta);
-            self.last_u = self.steady_control();
-            self.r_past.iter_mut().for_each(|r| *r = r_now);
-            self.last_error = r_now - y_measured;
-            self.started = true;
-        }
-        // 2. one-step predictions of y(k) by every mode, re-weighting (8), weights, mixing (11)
-        self.union
-            .evaluate(&self.history, 0, &mut self.values, &mut self.gains);
-        if let Some(rw) = &mut self.reweight {
-            for (e, th) in self.errors.iter_mut().zip(&self.union.thetas) {
-                *e = y - dot(th, &self.values);
-            }
-            // a wrong length cannot happen (sized at construction); ignore defensively
-            let _ = rw.push(&self.errors);
-        }
-        self.compute_weights(measurements);
-        self.union.mix(&self.weights, &mut self.theta);
-        // 3. disturbance estimate: the mixed one-step prediction error, low-pass filtered
-        self.disturbance =
-            self.rho * self.disturbance + (1.0 - self.rho) * (y - self.mixed_output());
-        let d = self.disturbance;
-        // 4. predicted outputs up to k+nk−1, then F and G at k+nk (10)
-        let nk = self.union.nk;
-        for h in 1..nk {
-            self.union
-                .evaluate(&self.history, h, &mut self.values, &mut self.gains);
-            let yh = self.mixed_output() + d;
-            self.history.set(0, h as isize, yh);
-        }
-        self.union
-            .evaluate(&self.history, nk, &mut self.values, &mut self.gains);
-        let f = self.mixed_output() + d;
-        let g = dot(&self.theta, &self.gains);
-        // 5. target with the designed error dynamics and the PID in output units
-        let r_at = |off: isize| -> f64 {
-            if off >= 0 {
-                let i = (off as usize).min(reference.len().saturating_sub(1));
-                reference.get(i).copied().unwrap_or(r_now)
-            } else {
-                self.r_past.get((-off) as usize).copied().unwrap_or(r_now)
-            }
+        let model = Model {
+            union: self.union.core(),
+            axes: self.partition.as_ref().map_or(&[][..], |p| p.axes()),
+            bands: &self.bands,
+            weighting: self.weighting,
+            a: &self.a,
+            horizon: self.horizon,
+            anti_windup: self.anti_windup,
+            min_gain: self.min_gain,
+            rho: self.rho,
+            fallback: self.fallback,
+            signal: &self.inputs.signal,
+            schedule: &self.inputs.schedule,
+            range: &self.inputs.range,
         };
-        let mut target = r_at(nk as isize);
-        for (i, a) in self.a.iter().enumerate() {
-            let off = nk as isize - 1 - i as isize;
-            target += a * (self.history.at(0, off) - r_at(off));
-        }
-        let (f, g, target) = if self.horizon == 0 {
-            (f, g, target)
-        } else {
-            self.over_horizon(reference, d)
+        let mut state = State {
+            history: History {
+                past: &mut self.past,
+                depth: self.depth,
+                future: &mut self.future,
+            },
+            r_past: &mut self.r_past,
+            eps: &mut self.eps,
+            sched: &mut self.sched,
+            zones: &mut self.zones,
+            sbar: &mut self.sbar,
+            weights: &mut self.weights,
+            errors: &mut self.errors,
+            theta: &mut self.theta,
+            values: &mut self.values,
+            gains: &mut self.gains,
+            reweight: self.reweight.as_mut().map(Reweighting::core_mut),
+            pid: &mut self.pid,
+            scalars: &mut self.scalars,
         };
-        let e = r_now - y_measured;
-        let de = e - self.last_error;
-        self.last_error = e;
-        let invertible = g.abs() > self.min_gain && f.is_finite() && target.is_finite();
-        if let Some(fallback) = self.fallback {
-            let (lo, hi) = self.inputs.range[0];
-            // out of range, the inversion only sees the clamped output: it keeps control as long
-            // as its control moves the way that brings the output back
-            // (or already sits at the bound in that direction)
-            let toward = e * fallback.sign();
-            let b = self.anti_windup.bounds();
-            let u_inv = b.clamp((target - f) / g);
-            let at_limit = if toward > 0.0 {
-                u_inv >= b.max()
-            } else {
-                u_inv <= b.min()
-            };
-            let outside = (y_measured > hi || y_measured < lo)
-                && (u_inv - self.last_u) * toward <= 0.0
-                && !at_limit;
-            if outside || !invertible {
-                return self.fall_back(fallback.increment(e, de));
-            }
-        }
-        let sat = match (self.last_sat, g < 0.0) {
-            (Saturation::None, _) => Saturation::None,
-            (s, false) => s,
-            (Saturation::Upper, true) => Saturation::Lower,
-            (Saturation::Lower, true) => Saturation::Upper,
-        };
-        let fb = self.pid.step(e, sat);
-        // the target held to the output range the model knows: beyond it the inversion would
-        // extrapolate (an output pinned outside, at a fuel cut say, would ask for a slow decay
-        // the model can only reach by pushing further out)
-        let (lo, hi) = self.inputs.range[0];
-        let target = (target + fb).clamp(lo, hi);
-        // 6. inversion with anti-windup
-        if !invertible {
-            self.weak_gain += 1;
-            return self.hold();
-        }
-        let u = self.anti_windup.solve(self.last_u, f, g, target);
-        // saturated when the unconstrained inversion lies beyond a bound (the barrier keeps the
-        // admissible control just inside it, so u itself never touches the bound)
-        let bounds = self.anti_windup.bounds();
-        let wanted = (target - f) / g;
-        self.last_sat = if wanted > bounds.max() {
-            Saturation::Upper
-        } else if wanted < bounds.min() {
-            Saturation::Lower
-        } else {
-            Saturation::None
-        };
-        self.last_u = u;
+        let c = state.step(&model, measurements, reference);
         Control {
-            u,
-            u_ff: (target - fb - f) / g,
-            u_fb: fb / g,
+            u: c.u,
+            u_ff: c.u_ff,
+            u_fb: c.u_fb,
         }
     }
 
@@ -715,10 +400,6 @@ impl ControlLaw for Controller {
 
     /// Samples at which the [`Fallback`] replaced the inversion.
     fn fallback_steps(&self) -> usize {
-        self.fallback_steps
+        self.scalars.fallback_steps
     }
-}
-
-fn dot(a: &[f64], b: &[f64]) -> f64 {
-    a.iter().zip(b).map(|(x, y)| x * y).sum()
 }

@@ -7,12 +7,14 @@
 //! the union), gives one model whose output equals the weighted sum of the local outputs (9)
 //! when the weights are frozen over the prediction: this is (11).
 //!
-//! Regressors are evaluated from a short history of the signals (`History`), in which times
-//! after `k` hold the model's own predictions of the output (a Smith-predictor arrangement for an
-//! input delay `nk > 1`).
+//! The controller evaluates the regressors with the core's `mmnarx_core::model::Union` (the view
+//! [`UnionModel::core`] gives), from a short history of the signals in which times after `k` hold
+//! the model's own predictions of the output (a Smith-predictor arrangement for an input delay
+//! `nk > 1`).
 
 use crate::identify::model::LocalModel;
 use crate::identify::regressors::{Monomial, Regressor, Signal};
+use mmnarx_core::model as core;
 
 use super::ControlError;
 
@@ -31,6 +33,12 @@ pub struct UnionModel {
     pub nk: usize,
     /// Largest lag of any regressor.
     pub max_lag: usize,
+    /// The same model in the core's form: regressors, the dictionary's factors and each term's
+    /// range of them, and `thetas` row after row.
+    core_regressors: Vec<core::Regressor>,
+    factors: Vec<(usize, u32)>,
+    terms: Vec<(usize, usize)>,
+    flat_thetas: Vec<f64>,
 }
 
 impl UnionModel {
@@ -105,7 +113,7 @@ impl UnionModel {
                 }
             }
         }
-        let thetas = models
+        let thetas: Vec<Vec<f64>> = models
             .iter()
             .map(|model| {
                 let mut t = vec![0.0; regressors.len()];
@@ -118,6 +126,22 @@ impl UnionModel {
             })
             .collect();
         let max_lag = regressors.iter().map(Regressor::lag).max().unwrap_or(0);
+        let core_regressors = regressors
+            .iter()
+            .map(|r| match *r {
+                Regressor::Autoregressive { lag } => core::Regressor::Autoregressive { lag },
+                Regressor::Term { term, lag } => core::Regressor::Term { term, lag },
+                Regressor::Intercept => core::Regressor::Intercept,
+            })
+            .collect();
+        let mut factors = Vec::new();
+        let mut terms = Vec::with_capacity(dictionary.len());
+        for m in &dictionary {
+            let start = factors.len();
+            factors.extend_from_slice(&m.factors);
+            terms.push((start, factors.len()));
+        }
+        let flat_thetas = thetas.iter().flatten().copied().collect();
         Ok(Self {
             signals: first.signals.clone(),
             dictionary,
@@ -125,125 +149,26 @@ impl UnionModel {
             thetas,
             nk,
             max_lag,
+            core_regressors,
+            factors,
+            terms,
+            flat_thetas,
         })
+    }
+
+    /// The model as the controller core reads it.
+    pub fn core(&self) -> core::Union<'_> {
+        core::Union {
+            regressors: &self.core_regressors,
+            factors: &self.factors,
+            terms: &self.terms,
+            thetas: &self.flat_thetas,
+            nk: self.nk,
+        }
     }
 
     /// Parameter mixing (11): `theta = Σ_m weights[m]·θ_m` on the union structure.
     pub fn mix(&self, weights: &[f64], theta: &mut [f64]) {
-        theta.iter_mut().for_each(|t| *t = 0.0);
-        for (w, th) in weights.iter().zip(&self.thetas) {
-            if *w != 0.0 {
-                for (t, v) in theta.iter_mut().zip(th) {
-                    *t += w * v;
-                }
-            }
-        }
-    }
-
-    /// The union regressors evaluated at time `k + h` from `history`: `values[j]` is the part of
-    /// regressor j that does not hold `u(k)`, `gains[j]` its coefficient of `u(k)` (non-zero only
-    /// for terms that hold the control at instant `k`, which happens at `h = nk`). So a model
-    /// output is `θ·values + (θ·gains)·u(k)`: (10).
-    pub fn evaluate(&self, history: &History, h: usize, values: &mut [f64], gains: &mut [f64]) {
-        let h = h as isize;
-        for ((r, v), g) in self
-            .regressors
-            .iter()
-            .zip(values.iter_mut())
-            .zip(gains.iter_mut())
-        {
-            *g = 0.0;
-            *v = match *r {
-                Regressor::Autoregressive { lag } => history.at(0, h - lag as isize),
-                Regressor::Intercept => 1.0,
-                Regressor::Term { term, lag } => {
-                    let off = h - lag as isize;
-                    let m = &self.dictionary[term];
-                    if off == 0 && m.power_of(1) > 0 {
-                        *g = m.eval(|s| if s == 1 { 1.0 } else { history.at(s, 0) });
-                        0.0
-                    } else {
-                        m.eval(|s| history.at(s, off))
-                    }
-                }
-            };
-        }
-    }
-}
-
-impl UnionModel {
-    /// The union regressors at time `k + h` from `history` with the control held at `v` from
-    /// `k` on (`u(k + j) = v` for `j ≥ 0`), the other inputs held at their value at `k` beyond
-    /// it, and the outputs after `k` read from the history's predictions: `θ·values` is then the
-    /// model output at `k + h` under that held control. Used for the inversion over a horizon
-    /// beyond the input delay.
-    pub fn evaluate_held(&self, history: &History, h: usize, v: f64, values: &mut [f64]) {
-        let h = h as isize;
-        for (r, out) in self.regressors.iter().zip(values.iter_mut()) {
-            *out = match *r {
-                Regressor::Autoregressive { lag } => history.at(0, h - lag as isize),
-                Regressor::Intercept => 1.0,
-                Regressor::Term { term, lag } => {
-                    let off = h - lag as isize;
-                    self.dictionary[term].eval(|s| match s {
-                        0 => history.at(0, off),
-                        1 if off >= 0 => v,
-                        _ => history.at(s, off.min(0)),
-                    })
-                }
-            };
-        }
-    }
-}
-
-/// A short window of signal values around the current instant `k`: `at(s, off)` is signal `s` at
-/// `k + off`. For `off ≤ 0` it is measured (or, for the control, sent); for `off > 0` only the
-/// output exists, as the model's own prediction.
-#[derive(Debug, Clone)]
-pub struct History {
-    past: Vec<Vec<f64>>,
-    future: Vec<f64>,
-}
-
-impl History {
-    /// Room for `depth` past samples (`k, k−1, …, k−depth+1`) of `signals` signals and `ahead`
-    /// predicted outputs (`k+1 … k+ahead`).
-    pub fn new(signals: usize, depth: usize, ahead: usize) -> Self {
-        Self {
-            past: vec![vec![0.0; depth.max(1)]; signals],
-            future: vec![0.0; ahead],
-        }
-    }
-
-    /// Signal `s` at `k + off`.
-    #[inline]
-    pub fn at(&self, s: usize, off: isize) -> f64 {
-        if off > 0 {
-            self.future[off as usize - 1]
-        } else {
-            self.past[s][(-off) as usize]
-        }
-    }
-
-    /// Shifts every signal one sample into the past (the current slot keeps its old value until
-    /// written).
-    pub fn shift(&mut self) {
-        for row in &mut self.past {
-            row.rotate_right(1);
-        }
-    }
-
-    /// Writes signal `s` at `k + off` (`off ≤ 0`: history; `off > 0`: a predicted output).
-    pub fn set(&mut self, s: usize, off: isize, value: f64) {
-        if off > 0 {
-            self.future[off as usize - 1] = value;
-        } else {
-            self.past[s][(-off) as usize] = value;
-        }
-    }
-
-    /// Fills the whole past of signal `s` with `value` (a steady start).
-    pub fn fill(&mut self, s: usize, value: f64) {
-        self.past[s].iter_mut().for_each(|v| *v = value);
+        self.core().mix(weights, theta);
     }
 }

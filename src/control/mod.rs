@@ -95,3 +95,23 @@ pub enum ControlError {
         present: String,
     },
 }
+
+/// The core's setting errors are the controller's.
+impl From<mmnarx_core::Error> for ControlError {
+    fn from(e: mmnarx_core::Error) -> Self {
+        match e {
+            mmnarx_core::Error::InvalidBounds { u_min, u_max } => {
+                ControlError::InvalidBounds { u_min, u_max }
+            }
+            mmnarx_core::Error::InvalidParameter {
+                name,
+                value,
+                requirement,
+            } => ControlError::InvalidParameter {
+                name,
+                value,
+                requirement,
+            },
+        }
+    }
+}

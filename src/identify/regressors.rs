@@ -40,18 +40,7 @@ pub struct Signal {
     pub role: Role,
 }
 
-/// `x^pw` as `powi` computes it (square and multiply), powers up to 4 multiplied out inline:
-/// `x·x²` and `(x²)²` are `powi`'s bits, without its call.
-#[inline]
-pub(crate) fn power(x: f64, pw: u32) -> f64 {
-    match pw {
-        1 => x,
-        2 => x * x,
-        3 => x * (x * x),
-        4 => (x * x) * (x * x),
-        _ => x.powi(pw as i32),
-    }
-}
+pub(crate) use mmnarx_core::math::power;
 
 /// One monomial of `d_f`: a product of signal powers at one instant, e.g. `u·x²`.
 ///

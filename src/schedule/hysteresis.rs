@@ -3,6 +3,7 @@
 //! choice does not chatter when the schedule dithers on a boundary.
 
 use super::partition::{Partition, PartitionError};
+use mmnarx_core::schedule as core;
 
 /// The current cell of a hard switch and its hysteresis bands.
 ///
@@ -155,28 +156,19 @@ impl HierarchicalSwitch {
                 found: out.len(),
             });
         }
-        for (((axis, &x), &band), zone) in partition
-            .axes()
-            .iter()
-            .zip(xs)
-            .zip(&self.bands)
-            .zip(self.current.iter_mut())
-        {
-            let keep = self.started
-                && axis
-                    .zone_range(*zone)
-                    .is_ok_and(|(lo, hi)| lo - band <= x && x <= hi + band);
-            if !keep {
-                *zone = axis.zone_of(x)?;
-            }
-        }
-        self.started = true;
-        let mode = partition.mode_index(&self.current)?;
-        out.fill(0.0);
-        if let Some(w) = out.get_mut(mode) {
-            *w = 1.0;
-        }
-        Ok(mode)
+        core::switch(
+            partition.axes(),
+            &self.bands,
+            &mut self.current,
+            &mut self.started,
+            xs,
+            out,
+        )
+        .ok_or(PartitionError::WrongLength {
+            what: "zones (one per axis)",
+            expected: partition.axes().len(),
+            found: self.current.len(),
+        })
     }
 }
 

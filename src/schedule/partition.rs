@@ -8,6 +8,7 @@
 use serde::{Deserialize, Serialize};
 
 use crate::text::Short;
+use mmnarx_core::schedule::{self as core, ZoneAxis, zone_bounds};
 use thiserror::Error;
 
 /// Everything that can be wrong with a partition or with the values passed to it.
@@ -191,18 +192,6 @@ pub enum PartitionError {
     },
 }
 
-/// The open-ended range `[lo, hi]` of zone `zone` (trusted to exist): `lo = −∞` for the first
-/// zone, `hi = +∞` for the last.
-fn zone_bounds(boundaries: &[f64], zone: usize) -> (f64, f64) {
-    let lo = zone
-        .checked_sub(1)
-        .and_then(|i| boundaries.get(i))
-        .copied()
-        .unwrap_or(f64::NEG_INFINITY);
-    let hi = boundaries.get(zone).copied().unwrap_or(f64::INFINITY);
-    (lo, hi)
-}
-
 /// Checks that boundaries are present, finite and strictly increasing.
 fn check_boundaries(column: &str, boundaries: &[f64]) -> Result<(), PartitionError> {
     if boundaries.is_empty() {
@@ -320,6 +309,16 @@ impl TryFrom<AxisFile> for Axis {
     type Error = PartitionError;
     fn try_from(file: AxisFile) -> Result<Self, Self::Error> {
         Axis::new(file.column, file.boundaries, file.buffer)
+    }
+}
+
+/// The axis as the controller core reads it.
+impl ZoneAxis for Axis {
+    fn boundaries(&self) -> &[f64] {
+        &self.boundaries
+    }
+    fn buffer(&self) -> f64 {
+        self.buffer
     }
 }
 
@@ -494,14 +493,7 @@ impl Axis {
 
     /// The trapezoid (6) of a zone known to exist, at a value known not to be NaN.
     fn ramp(&self, zone: usize, x: f64) -> f64 {
-        let (lo, hi) = zone_bounds(&self.boundaries, zone);
-        if x < lo {
-            (1.0 - (lo - x) / self.buffer).max(0.0)
-        } else if x > hi {
-            (1.0 - (x - hi) / self.buffer).max(0.0)
-        } else {
-            1.0
-        }
+        core::ramp(self, zone, x)
     }
 
     /// The slope `∂(6)/∂x` of the trapezoid of a zone known to exist, at a value known not to be
@@ -521,7 +513,7 @@ impl Axis {
 
     /// [`Axis::zone_of`] for a value known not to be NaN.
     fn zone_unchecked(&self, x: f64) -> usize {
-        self.boundaries.partition_point(|&z| z <= x)
+        core::zone_of(self, x)
     }
 
     fn check_zone(&self, zone: usize) -> Result<(), PartitionError> {
@@ -688,15 +680,7 @@ impl Partition {
     pub fn raw_salience(&self, xs: &[f64], out: &mut [f64]) -> Result<(), PartitionError> {
         self.check_values(xs)?;
         check_len("saliences (one per mode)", self.modes(), out.len())?;
-        out.fill(1.0);
-        let mut inner = out.len();
-        for (axis, &x) in self.axes.iter().zip(xs) {
-            let zones = axis.modes();
-            inner /= zones;
-            for (mode, o) in out.iter_mut().enumerate() {
-                *o *= axis.ramp(mode / inner % zones, x);
-            }
-        }
+        core::raw_salience_unchecked(&self.axes, xs, out);
         Ok(())
     }
 
@@ -718,11 +702,9 @@ impl Partition {
     /// # Ok::<(), mmnarx::schedule::partition::PartitionError>(())
     /// ```
     pub fn salience(&self, xs: &[f64], out: &mut [f64]) -> Result<(), PartitionError> {
-        self.raw_salience(xs, out)?;
-        let sum: f64 = out.iter().sum();
-        for o in out.iter_mut() {
-            *o /= sum;
-        }
+        self.check_values(xs)?;
+        check_len("saliences (one per mode)", self.modes(), out.len())?;
+        core::normalise_unchecked(&self.axes, xs, out);
         Ok(())
     }
 

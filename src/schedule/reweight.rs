@@ -1,6 +1,7 @@
 //! Online re-weighting (8) of the normalised saliences by each local model's recent one-step
 //! prediction error, renormalised to sum 1.
 
+use mmnarx_core::schedule as core;
 use thiserror::Error;
 
 /// What can be wrong with a re-weighting or the values passed to it.
@@ -83,14 +84,8 @@ pub enum ReweightError {
 /// ```
 #[derive(Debug, Clone, PartialEq)]
 pub struct Reweighting {
-    modes: usize,
-    alpha: f64,
-    window: usize,
-    /// Ring buffer of `window` rows of `modes` squared errors; row `next` is overwritten next.
-    squares: Vec<f64>,
-    next: usize,
-    /// Rows holding pushed errors (`≤ window`); they are rows `0..filled`.
-    filled: usize,
+    /// The core's window and weights, on a vector allocated here.
+    core: core::Reweighting<Vec<f64>>,
 }
 
 impl Reweighting {
@@ -115,16 +110,17 @@ impl Reweighting {
         let too_large = ReweightError::WindowTooLarge { window, modes };
         let len = window.checked_mul(modes).ok_or(too_large.clone())?;
         let mut squares = Vec::new();
-        squares.try_reserve_exact(len).map_err(|_| too_large)?;
+        squares
+            .try_reserve_exact(len)
+            .map_err(|_| too_large.clone())?;
         squares.resize(len, 0.0);
-        Ok(Self {
-            modes,
-            alpha,
-            window,
-            squares,
-            next: 0,
-            filled: 0,
-        })
+        let core = core::Reweighting::new(modes, alpha, window, squares).ok_or(too_large)?;
+        Ok(Self { core })
+    }
+
+    /// The core's re-weighting, which the controller's step drives.
+    pub(crate) fn core_mut(&mut self) -> &mut core::Reweighting<Vec<f64>> {
+        &mut self.core
     }
 
     /// The number of modes.
@@ -135,7 +131,7 @@ impl Reweighting {
     /// # Ok::<(), mmnarx::schedule::reweight::ReweightError>(())
     /// ```
     pub fn modes(&self) -> usize {
-        self.modes
+        self.core.modes()
     }
 
     /// The rate `α` of (8).
@@ -146,7 +142,7 @@ impl Reweighting {
     /// # Ok::<(), mmnarx::schedule::reweight::ReweightError>(())
     /// ```
     pub fn alpha(&self) -> f64 {
-        self.alpha
+        self.core.alpha()
     }
 
     /// The window width `M` of (8).
@@ -157,7 +153,7 @@ impl Reweighting {
     /// # Ok::<(), mmnarx::schedule::reweight::ReweightError>(())
     /// ```
     pub fn window(&self) -> usize {
-        self.window
+        self.core.window()
     }
 
     /// Pushes the one-step prediction errors `y*(k) − θ_mᵀ φ_m(k)` of every mode at one instant
@@ -172,18 +168,7 @@ impl Reweighting {
     /// ```
     pub fn push(&mut self, errors: &[f64]) -> Result<(), ReweightError> {
         self.check_len("prediction errors (one per mode)", errors.len())?;
-        if let Some(row) = self.squares.chunks_exact_mut(self.modes).nth(self.next) {
-            for (sq, &e) in row.iter_mut().zip(errors) {
-                let square = e * e;
-                *sq = if square.is_finite() {
-                    square
-                } else {
-                    f64::INFINITY
-                };
-            }
-        }
-        self.next = (self.next + 1) % self.window;
-        self.filled = (self.filled + 1).min(self.window);
+        self.core.push(errors);
         Ok(())
     }
 
@@ -200,8 +185,7 @@ impl Reweighting {
     /// # Ok::<(), mmnarx::schedule::reweight::ReweightError>(())
     /// ```
     pub fn reset(&mut self) {
-        self.next = 0;
-        self.filled = 0;
+        self.core.reset();
     }
 
     /// Writes the re-weighted saliences (8), renormalised to sum 1, of the
@@ -228,41 +212,16 @@ impl Reweighting {
         {
             return Err(ReweightError::InvalidSalience { mode, value });
         }
-        if self.filled == 0 {
-            out.copy_from_slice(sbar);
-            return Ok(false);
-        }
-        let rows = self.squares.chunks_exact(self.modes).take(self.filled);
-        for (m, (o, &s)) in out.iter_mut().zip(sbar).enumerate() {
-            let sum: f64 = rows.clone().filter_map(|row| row.get(m)).sum();
-            let rms = (sum / self.filled as f64).sqrt();
-            // ln(0) = −∞ and α·∞ = ∞ both give −∞: weight 0.
-            *o = s.ln() - self.alpha * rms;
-        }
-        let top = out.iter().copied().fold(f64::NEG_INFINITY, f64::max);
-        if top == f64::NEG_INFINITY {
-            out.copy_from_slice(sbar);
-            return Ok(true);
-        }
-        let mut total = 0.0;
-        for o in out.iter_mut() {
-            *o = (*o - top).exp();
-            total += *o;
-        }
-        // total ≥ 1: the largest term is exp(0).
-        for o in out.iter_mut() {
-            *o /= total;
-        }
-        Ok(false)
+        Ok(self.core.apply(sbar, out))
     }
 
     fn check_len(&self, what: &'static str, found: usize) -> Result<(), ReweightError> {
-        if found == self.modes {
+        if found == self.modes() {
             Ok(())
         } else {
             Err(ReweightError::WrongLength {
                 what,
-                expected: self.modes,
+                expected: self.modes(),
                 found,
             })
         }

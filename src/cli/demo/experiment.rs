@@ -313,7 +313,7 @@ pub fn run(opts: &DemoOptions, progress: &mut dyn FnMut(&str)) -> Result<DemoRes
     // tuning on the model and the validation part of the training record, never on the plant
     progress("tuning the controllers on the model and the validation record");
     let config = EngineConfig::default();
-    let bounds = Bounds::new(config.u_min_ms, config.u_max_ms)?;
+    let bounds = Bounds::new(config.u_min_ms, config.u_max_ms).map_err(ControlError::from)?;
     let validation = train.rows(validation_rows(train.len()));
     validation.write_csv(&out.join("data/validation.csv"))?;
     let test_cycle = DriveCycle::test_cycle(TS)?;

@@ -1,0 +1,240 @@
+//! The mixed model the controller inverts: the union of the local models' regressors (10),
+//! parameter mixing (11), and the short signal history the regressors are evaluated from.
+//!
+//! A model output at `k + h` is `θ·values + (θ·gains)·u(k)`: `values[j]` the part of regressor
+//! `j` that does not hold the current control, `gains[j]` its coefficient of `u(k)`.
+
+use crate::math::power;
+
+/// One entry of the regressor vector `φ(k)`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Regressor {
+    /// `y(k − lag)`, lag ≥ 1.
+    Autoregressive {
+        /// Lag ≥ 1.
+        lag: usize,
+    },
+    /// Dictionary term number `term` evaluated at `k − lag`.
+    Term {
+        /// Index into [`Union::terms`].
+        term: usize,
+        /// Lag ≥ 0 (≥ 1 when the term holds the output).
+        lag: usize,
+    },
+    /// The constant 1.
+    Intercept,
+}
+
+impl Regressor {
+    /// Largest lag this regressor reaches back.
+    pub fn lag(&self) -> usize {
+        match *self {
+            Regressor::Autoregressive { lag } | Regressor::Term { lag, .. } => lag,
+            Regressor::Intercept => 0,
+        }
+    }
+}
+
+/// A window of signal values around the current instant `k`: signal `s` at `k + off` for
+/// `off ≤ 0` (measured, or for the control, sent) in `past`, row `s` of `depth` values
+/// (`k, k−1, …`); for `off > 0` only the output exists, as the model's own prediction, in
+/// `future` (`k+1, k+2, …`). Reads outside the window give NaN and writes there are dropped.
+#[derive(Debug)]
+pub struct History<'a> {
+    /// `signals · depth` values, row-major.
+    pub past: &'a mut [f64],
+    /// Samples kept per signal (≥ 1).
+    pub depth: usize,
+    /// Predicted outputs `k+1 … k+future.len()`.
+    pub future: &'a mut [f64],
+}
+
+impl History<'_> {
+    /// The position of signal `s` at `k + off` (`off ≤ 0`) in `past`, if within the window.
+    #[inline]
+    fn past_index(&self, s: usize, off: isize) -> Option<usize> {
+        let back = off.unsigned_abs();
+        (back < self.depth).then(|| s * self.depth + back)
+    }
+
+    /// Signal `s` at `k + off`.
+    #[inline]
+    pub fn at(&self, s: usize, off: isize) -> f64 {
+        let slot = if off > 0 {
+            self.future.get(off as usize - 1)
+        } else {
+            self.past_index(s, off).and_then(|i| self.past.get(i))
+        };
+        slot.copied().unwrap_or(f64::NAN)
+    }
+
+    /// Writes signal `s` at `k + off` (`off ≤ 0`: history; `off > 0`: a predicted output).
+    #[inline]
+    pub fn set(&mut self, s: usize, off: isize, value: f64) {
+        let slot = if off > 0 {
+            self.future.get_mut(off as usize - 1)
+        } else {
+            self.past_index(s, off).and_then(|i| self.past.get_mut(i))
+        };
+        if let Some(v) = slot {
+            *v = value;
+        }
+    }
+
+    /// Shifts every signal one sample into the past (the current slot keeps its old value until
+    /// written).
+    pub fn shift(&mut self) {
+        if self.depth > 0 {
+            for row in self.past.chunks_exact_mut(self.depth) {
+                row.rotate_right(1);
+            }
+        }
+    }
+
+    /// Fills the whole past of signal `s` with `value` (a steady start).
+    pub fn fill(&mut self, s: usize, value: f64) {
+        if let Some(row) = self.past.get_mut(s * self.depth..(s + 1) * self.depth) {
+            row.fill(value);
+        }
+    }
+}
+
+/// The union of the local models' regressors, each model's parameters placed onto it, and the
+/// term dictionary: term `t` is the monomial `Π_(s, p) signal_s^p` over
+/// `factors[terms[t].0..terms[t].1]` (signal 0 the output, 1 the control, 2.. measured inputs).
+#[derive(Debug, Clone, Copy)]
+pub struct Union<'a> {
+    /// The union regressors.
+    pub regressors: &'a [Regressor],
+    /// `(signal, power ≥ 1)` factors of every term, term after term.
+    pub factors: &'a [(usize, u32)],
+    /// Each term's `start..end` range in `factors`.
+    pub terms: &'a [(usize, usize)],
+    /// `thetas[m · d + j]`: model m's parameter of regressor j (`d` regressors), 0 where it has
+    /// none.
+    pub thetas: &'a [f64],
+    /// The common input delay `nk ≥ 1`.
+    pub nk: usize,
+}
+
+/// `a·b` summed in order.
+#[inline]
+pub fn dot(a: &[f64], b: &[f64]) -> f64 {
+    a.iter().zip(b).map(|(x, y)| x * y).sum()
+}
+
+impl Union<'_> {
+    /// The factors of term `t` (none when `t` is out of range).
+    fn factors_of(&self, t: usize) -> &[(usize, u32)] {
+        self.terms
+            .get(t)
+            .and_then(|&(start, end)| self.factors.get(start..end))
+            .unwrap_or(&[])
+    }
+
+    /// The value of term `t` given each factor signal's value.
+    #[inline]
+    fn term(&self, t: usize, value: impl Fn(usize) -> f64) -> f64 {
+        self.factors_of(t)
+            .iter()
+            .fold(1.0, |acc, &(s, pw)| acc * power(value(s), pw))
+    }
+
+    /// The power of signal `s` in term `t`.
+    fn power_of(&self, t: usize, s: usize) -> u32 {
+        self.factors_of(t)
+            .iter()
+            .find(|f| f.0 == s)
+            .map_or(0, |f| f.1)
+    }
+
+    /// The number of local models.
+    pub fn modes(&self) -> usize {
+        self.thetas
+            .len()
+            .checked_div(self.regressors.len())
+            .unwrap_or(0)
+    }
+
+    /// Model `m`'s parameters (empty when out of range).
+    pub fn theta(&self, m: usize) -> &[f64] {
+        let d = self.regressors.len();
+        self.thetas.get(m * d..(m + 1) * d).unwrap_or(&[])
+    }
+
+    /// Parameter mixing (11): `theta = Σ_m weights[m]·θ_m`.
+    ///
+    /// ```
+    /// use mmnarx_core::model::{Regressor, Union};
+    /// let regressors = [Regressor::Autoregressive { lag: 1 }, Regressor::Intercept];
+    /// let union = Union { regressors: &regressors, factors: &[], terms: &[],
+    ///                     thetas: &[0.5, 1.0, 0.2, 3.0], nk: 1 };
+    /// let mut theta = [0.0; 2];
+    /// union.mix(&[0.5, 0.5], &mut theta);
+    /// assert_eq!(theta, [0.35, 2.0]);
+    /// ```
+    pub fn mix(&self, weights: &[f64], theta: &mut [f64]) {
+        theta.iter_mut().for_each(|t| *t = 0.0);
+        let d = self.regressors.len();
+        if d == 0 {
+            return;
+        }
+        for (w, th) in weights.iter().zip(self.thetas.chunks_exact(d)) {
+            if *w != 0.0 {
+                for (t, v) in theta.iter_mut().zip(th) {
+                    *t += w * v;
+                }
+            }
+        }
+    }
+
+    /// The regressors at time `k + h` from `history` (10): `values[j]` the part of regressor `j`
+    /// without `u(k)`, `gains[j]` its coefficient of `u(k)` (non-zero only for terms that hold
+    /// the control at instant `k`, which happens at `h = nk`).
+    pub fn evaluate(&self, history: &History, h: usize, values: &mut [f64], gains: &mut [f64]) {
+        let h = h as isize;
+        for ((r, v), g) in self
+            .regressors
+            .iter()
+            .zip(values.iter_mut())
+            .zip(gains.iter_mut())
+        {
+            *g = 0.0;
+            *v = match *r {
+                Regressor::Autoregressive { lag } => history.at(0, h - lag as isize),
+                Regressor::Intercept => 1.0,
+                Regressor::Term { term, lag } => {
+                    let off = h - lag as isize;
+                    if off == 0 && self.power_of(term, 1) > 0 {
+                        *g = self.term(term, |s| if s == 1 { 1.0 } else { history.at(s, 0) });
+                        0.0
+                    } else {
+                        self.term(term, |s| history.at(s, off))
+                    }
+                }
+            };
+        }
+    }
+
+    /// The regressors at time `k + h` with the control held at `v` from `k` on
+    /// (`u(k + j) = v`, `j ≥ 0`), the other inputs held at their value at `k` beyond it and the
+    /// outputs after `k` read from the history's predictions: `θ·values` is the model output at
+    /// `k + h` under that held control.
+    pub fn evaluate_held(&self, history: &History, h: usize, v: f64, values: &mut [f64]) {
+        let h = h as isize;
+        for (r, out) in self.regressors.iter().zip(values.iter_mut()) {
+            *out = match *r {
+                Regressor::Autoregressive { lag } => history.at(0, h - lag as isize),
+                Regressor::Intercept => 1.0,
+                Regressor::Term { term, lag } => {
+                    let off = h - lag as isize;
+                    self.term(term, |s| match s {
+                        0 => history.at(0, off),
+                        1 if off >= 0 => v,
+                        _ => history.at(s, off.min(0)),
+                    })
+                }
+            };
+        }
+    }
+}
