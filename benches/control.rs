@@ -1,6 +1,7 @@
-//! `Controller::step` for 5 local models over y, u, x1, x2 (n 2, p 2, s_max 2, 17–20 regressors
-//! each, 20 in the union) blended by a partition of x1, with re-weighting (α 2500, M 5) and K = 10
-//! anti-windup iterations, Newton and projected gradient, mixing and hierarchical, nk 1 and 3.
+//! `Controller::step`, that is the controller core's `State::step` (bench/CORE_STEP.md), for 5
+//! local models over y, u, x1, x2 (n 2, p 2, s_max 2, 17–20 regressors each, 20 in the union)
+//! blended by a partition of x1, with re-weighting (α 2500, M 5) and K = 10 anti-windup
+//! iterations, Newton and projected gradient, mixing and hierarchical, nk 1 and 3.
 //!
 //! The measurements replay a recorded closed loop (x1 sweeping all five zones), so every step
 //! sees realistic, changing weights.

@@ -17,7 +17,7 @@
 
 use super::pid::Saturation;
 use crate::Error;
-use crate::math::exp;
+use crate::math::{clamp, exp};
 
 /// Control bounds `u_min < u_max`, both finite.
 ///
@@ -90,7 +90,7 @@ impl Bounds {
         if u.is_nan() {
             self.midpoint()
         } else {
-            u.clamp(self.u_min, self.u_max)
+            clamp(u, self.u_min, self.u_max)
         }
     }
 
@@ -188,7 +188,7 @@ impl Residual {
 
 /// Saturates at ±`f64::MAX` so that finite arguments give finite values (NaN stays NaN).
 fn saturate(x: f64) -> f64 {
-    x.clamp(-f64::MAX, f64::MAX)
+    clamp(x, -f64::MAX, f64::MAX)
 }
 
 /// The two barrier terms `(e^{−β(Θ−u_min)}, e^{−β(u_max−Θ)})`.
@@ -223,7 +223,11 @@ pub fn penalty(theta: f64, bounds: Bounds, beta: f64) -> f64 {
 /// assert!(penalty_derivative(0.01, b, 10.0) < 0.0); // pushes away from u_min
 /// ```
 pub fn penalty_derivative(theta: f64, bounds: Bounds, beta: f64) -> f64 {
-    let (a, b) = barrier_terms(theta, bounds, beta);
+    derivative_of(barrier_terms(theta, bounds, beta), beta)
+}
+
+/// `φ'` from the barrier terms `(a, b)` of [`barrier_terms`]: `β (b − a)`, saturated.
+fn derivative_of((a, b): (f64, f64), beta: f64) -> f64 {
     saturate(beta * (b - a))
 }
 
@@ -235,7 +239,11 @@ pub fn penalty_derivative(theta: f64, bounds: Bounds, beta: f64) -> f64 {
 /// assert!((penalty_second_derivative(0.5, b, 2.0) - 8.0 * (-1.0f64).exp()).abs() < 1e-15);
 /// ```
 pub fn penalty_second_derivative(theta: f64, bounds: Bounds, beta: f64) -> f64 {
-    let (a, b) = barrier_terms(theta, bounds, beta);
+    second_derivative_of(barrier_terms(theta, bounds, beta), beta)
+}
+
+/// `φ''` from the barrier terms `(a, b)` of [`barrier_terms`]: `β² (a + b)`, saturated.
+fn second_derivative_of((a, b): (f64, f64), beta: f64) -> f64 {
     saturate(beta * beta * (a + b))
 }
 
@@ -375,7 +383,9 @@ pub fn newton(theta0: f64, residual: Residual, bounds: Bounds, beta: f64, k_step
     let mut last_step = hi - lo;
     let tolerance = 4.0 * f64::EPSILON * (bounds.u_min.abs().max(bounds.u_max.abs()) + (hi - lo));
     for _ in 0..k_steps {
-        let slope = gradient(theta);
+        // the barrier's two exponentials once for both Q' and Q''
+        let terms = barrier_terms(theta, bounds, beta);
+        let slope = saturate(residual.g_delta(theta) + derivative_of(terms, beta));
         if slope.is_nan() || slope == 0.0 {
             break;
         }
@@ -384,7 +394,7 @@ pub fn newton(theta0: f64, residual: Residual, bounds: Bounds, beta: f64, k_step
         } else {
             hi = theta;
         }
-        let curvature = residual.g * residual.g + penalty_second_derivative(theta, bounds, beta);
+        let curvature = residual.g * residual.g + second_derivative_of(terms, beta);
         let newton_step = slope / curvature;
         let candidate = theta - newton_step;
         if newton_step.abs() <= tolerance {

@@ -25,12 +25,56 @@
 //! output is outside its range and the inversion does not move the control the way that brings
 //! it back (nor sits at the bound in that direction), and where the gain is too small to invert.
 //! A non-finite measurement holds the last control and is counted.
+//!
+//! On storage of fixed size, for the single model `y(k) = 0.5 y(k−1) + 2 u(k−1)` and the error
+//! pole 0.5 (`A_0 = 0.5`), from `y = 1` towards `r = 2`: the control history starts at the steady
+//! control `(1 − 0.5)/2 = 0.25`, every step inverts `(r + 0.5 (y − r) − 0.5 y)/2 = 0.5`, and the
+//! error halves at every sample.
+//!
+//! ```
+//! use mmnarx_core::anti_windup::{AntiWindup, Bounds, Solver};
+//! use mmnarx_core::controller::{Model, Scalars, State, Weighting};
+//! use mmnarx_core::model::{History, Regressor, Union};
+//! use mmnarx_core::pid::{NonlinearPid, PidGains};
+//! use mmnarx_core::schedule::AxisRef;
+//! let regressors = [Regressor::Autoregressive { lag: 1 }, Regressor::Term { term: 0, lag: 1 }];
+//! let union = Union { regressors: &regressors, factors: &[(1, 1)], terms: &[(0, 1)],
+//!                     thetas: &[0.5, 2.0], nk: 1 };
+//! let bounds = Bounds::new(-10.0, 10.0)?;
+//! let model: Model<'_, AxisRef> = Model {
+//!     union, axes: &[], bands: &[], weighting: Weighting::Mixing, a: &[0.5], horizon: 0,
+//!     anti_windup: AntiWindup::new(bounds, 100.0, Solver::Newton, 50)?, min_gain: 1e-12,
+//!     rho: 0.0, fallback: None, signal: &[0, 0], schedule: &[],
+//!     range: &[(f64::NEG_INFINITY, f64::INFINITY); 2],
+//! };
+//! let zero = PidGains { k1: 0.0, k2: 0.0, k3: 0.0, k4: 0.0, k5: 0.0 };
+//! let (mut past, mut future, mut r_past, mut eps) = ([0.0; 4], [0.0; 1], [0.0; 2], [0.0; 2]);
+//! let (mut sbar, mut weights, mut errors) = ([0.0; 1], [1.0; 1], [0.0; 1]);
+//! let (mut theta, mut values, mut gains) = ([0.0; 2], [0.0; 2], [0.0; 2]);
+//! let (mut pid, mut scalars) = (NonlinearPid::new(zero)?, Scalars::new(bounds.midpoint()));
+//! let mut state: State<'_, [f64; 0]> = State {
+//!     history: History { past: &mut past, depth: 2, future: &mut future },
+//!     r_past: &mut r_past, eps: &mut eps, sched: &mut [], zones: &mut [],
+//!     sbar: &mut sbar, weights: &mut weights, errors: &mut errors,
+//!     theta: &mut theta, values: &mut values, gains: &mut gains,
+//!     reweight: None, pid: &mut pid, scalars: &mut scalars,
+//! };
+//! let mut y = 1.0;
+//! for k in 0..4 {
+//!     let u = state.step(&model, &[y], &[2.0, 2.0]).u;
+//!     assert!((u - 0.5).abs() < 1e-9, "step {k}: {u}");
+//!     y = 0.5 * y + 2.0 * u; // the plant is the model
+//!     assert!((2.0 - y - 0.5f64.powi(k + 1)).abs() < 1e-9);
+//! }
+//! # Ok::<(), mmnarx_core::Error>(())
+//! ```
 
 use crate::Error;
 use crate::anti_windup::AntiWindup;
+use crate::math::clamp;
 use crate::model::{History, Union, dot};
 use crate::pid::{NonlinearPid, Saturation};
-use crate::schedule::{Reweighting, ZoneAxis, normalised_salience, switch};
+use crate::schedule::{Reweighting, ZoneAxis, copy, normalised_salience, switch};
 
 /// How the local models' weights are formed in the loop.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
@@ -216,18 +260,6 @@ pub struct State<'a, S> {
     pub scalars: &'a mut Scalars,
 }
 
-/// `v` held to `[lo, hi]` (NaN stays NaN).
-#[inline]
-fn clamp(v: f64, lo: f64, hi: f64) -> f64 {
-    if v < lo {
-        lo
-    } else if v > hi {
-        hi
-    } else {
-        v
-    }
-}
-
 impl<S: AsRef<[f64]> + AsMut<[f64]>> State<'_, S> {
     fn range<A: ZoneAxis>(model: &Model<'_, A>, s: usize) -> (f64, f64) {
         model
@@ -294,7 +326,7 @@ impl<S: AsRef<[f64]> + AsMut<[f64]>> State<'_, S> {
             Some(rw) => {
                 rw.apply(self.sbar, self.weights);
             }
-            None => self.weights.copy_from_slice(self.sbar),
+            None => copy(self.sbar, self.weights),
         }
     }
 

@@ -4,10 +4,18 @@
 #[cfg(not(any(feature = "std", feature = "libm")))]
 compile_error!("mmnarx-core needs the `std` or the `libm` feature for exp, ln and sqrt");
 
+/// Below this `e^x` is less than half the smallest subnormal and rounds to `+0` (`e^−746 ≈
+/// 1.0·10⁻³²⁴ < 2.5·10⁻³²⁴`): [`exp`] returns 0 without the library call, whose underflow path
+/// (a barrier term far from its bound) is slow.
+const UNDERFLOW: f64 = -746.0;
+
 /// `e^x`.
 #[cfg(feature = "std")]
 #[inline]
 pub fn exp(x: f64) -> f64 {
+    if x < UNDERFLOW {
+        return 0.0;
+    }
     f64::exp(x)
 }
 
@@ -15,6 +23,9 @@ pub fn exp(x: f64) -> f64 {
 #[cfg(not(feature = "std"))]
 #[inline]
 pub fn exp(x: f64) -> f64 {
+    if x < UNDERFLOW {
+        return 0.0;
+    }
     libm::exp(x)
 }
 
@@ -91,6 +102,25 @@ pub fn power(x: f64, pw: u32) -> f64 {
     }
 }
 
+/// `v` held to `[lo, hi]`, NaN staying NaN: `f64::clamp`'s result for `lo ≤ hi`, without its
+/// panic on other bounds (and the float formatting that panic pulls into a bare-metal binary).
+///
+/// ```
+/// use mmnarx_core::math::clamp;
+/// assert_eq!((clamp(-3.0, 0.0, 1.0), clamp(0.25, 0.0, 1.0), clamp(7.0, 0.0, 1.0)), (0.0, 0.25, 1.0));
+/// assert!(clamp(f64::NAN, 0.0, 1.0).is_nan());
+/// ```
+#[inline]
+pub fn clamp(v: f64, lo: f64, hi: f64) -> f64 {
+    if v < lo {
+        lo
+    } else if v > hi {
+        hi
+    } else {
+        v
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -105,5 +135,10 @@ mod tests {
         assert_eq!(sqrt(2.25), 1.5);
         assert!((exp(1.0) - core::f64::consts::E).abs() < 1e-15);
         assert!((ln(core::f64::consts::E) - 1.0).abs() < 1e-15);
+        // either side of the shortcut: the library's value, then 0
+        assert!(exp(-745.0) > 0.0);
+        assert_eq!(exp(-746.0).to_bits(), 0.0f64.to_bits());
+        assert_eq!(exp(-746.5), 0.0);
+        assert_eq!(exp(f64::NEG_INFINITY), 0.0);
     }
 }

@@ -303,7 +303,7 @@ impl<S: AsRef<[f64]> + AsMut<[f64]>> Reweighting<S> {
 }
 
 /// `out = from`, over the shorter of the two.
-fn copy(from: &[f64], out: &mut [f64]) {
+pub(crate) fn copy(from: &[f64], out: &mut [f64]) {
     for (o, &v) in out.iter_mut().zip(from) {
         *o = v;
     }
