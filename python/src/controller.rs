@@ -57,7 +57,7 @@ impl Controller {
         reference: Option<Vec<f64>>,
     ) -> PyResult<Self> {
         let multi = model.multi();
-        let bounds = Bounds::new(u_min, u_max).map_err(errors::control)?;
+        let bounds = Bounds::new(u_min, u_max).map_err(|e| errors::control(e.into()))?;
         let weighting = match options::switching(switching)? {
             Switching::Mixing => Weighting::Mixing,
             Switching::Hierarchical => Weighting::Hierarchical,
