@@ -10,7 +10,7 @@ work=$(mktemp -d)
 trap 'rm -rf "$work"' EXIT
 mkdir -p "$out"
 tanks=tests/data/cascaded_tanks
-fit=(fit --data "$tanks/train.csv" --y y --u u --n 1..2 --p 0..1 --intercept)
+fit=(fit --data "$tanks/train.csv" --y y --u u --n 1..2 --p 0..1 --intercept --least-squares)
 
 # NAME ARGS…: the last stdout line of `mmnarx ARGS…`, the scratch directory's path and the
 # measured seconds made neutral

@@ -184,12 +184,16 @@ pub fn spec_options(spec: &SearchSpec) -> String {
     for (on, flag) in [
         (!spec.order_rule, " --no-order-rule"),
         (spec.invertible, " --invertible"),
-        (spec.intercept, " --intercept"),
     ] {
         if on {
             o.push_str(flag);
         }
     }
+    o.push_str(if spec.intercept {
+        " --intercept"
+    } else {
+        " --no-intercept"
+    });
     o.push_str(&format!(" --kappa {},{},{}", k.k1, k.k2, k.k3));
     o
 }
@@ -312,7 +316,7 @@ pub fn run(opts: &DemoOptions, progress: &mut dyn FnMut(&str)) -> Result<DemoRes
     // tuning on the model and the validation part of the training record, never on the plant
     progress("tuning the controllers on the model and the validation record");
     let config = EngineConfig::default();
-    let bounds = Bounds::new(config.u_min_ms, config.u_max_ms)?;
+    let bounds = Bounds::new(config.u_min_ms, config.u_max_ms).map_err(ControlError::from)?;
     let validation = train.rows(validation_rows(train.len()));
     validation.write_csv(&out.join("data/validation.csv"))?;
     let test_cycle = DriveCycle::test_cycle(TS)?;
@@ -740,7 +744,7 @@ fn rederive_blocks(opts: &DemoOptions, chosen_row: &IdentRow) -> Vec<Block> {
         if chosen_row.output_error {
             " --output-error --output-error-from modes --shrink 0"
         } else {
-            ""
+            " --least-squares"
         },
         opts.seed.wrapping_add(7),
         model = chosen_row
