@@ -48,6 +48,7 @@ pub mod closed_loop;
 pub mod compare;
 pub mod control;
 pub mod demo;
+pub mod export;
 pub mod identify;
 pub mod json_float;
 pub mod model_file;

@@ -45,15 +45,36 @@ pub enum LawArg {
     Pi,
 }
 
+/// Where the model controller's settings come from: the tuning file or the self-tuning, then
+/// the options on top (shared by `mmnarx control` and `mmnarx export`).
+#[derive(Debug, Args)]
+pub struct LawArgs {
+    /// Tuning file written by `mmnarx tune` for this model and these bounds; without it the
+    /// controller tunes itself on the model file alone (and says so).
+    #[arg(long)]
+    pub tuning: Option<PathBuf>,
+    /// Mixing or hierarchical switching of the local models.
+    #[arg(long, value_enum, default_value = "mixing")]
+    pub switching: SwitchingArg,
+    /// Online re-weighting (8): ALPHA,M, instead of the tuned re-weighting (`off`: none).
+    #[arg(long)]
+    pub adapt: Option<String>,
+    /// Desired discrete-time error poles P1,… (|p| < 1), instead of the tuned pole.
+    #[arg(long, allow_hyphen_values = true)]
+    pub poles: Option<String>,
+    /// Inversion horizon H beyond the input delay, instead of the tuned one.
+    #[arg(long)]
+    pub horizon: Option<usize>,
+    /// Nonlinear PID gains K1,K2,K3,K4,K5 (output units), instead of the tuned gains.
+    #[arg(long, allow_hyphen_values = true)]
+    pub pid: Option<String>,
+}
+
 #[derive(Debug, Args)]
 pub struct ControlArgs {
     /// Model file written by `mmnarx fit` (not needed with --controller pi --pi KP,KI).
     #[arg(long)]
     model: Option<PathBuf>,
-    /// Tuning file written by `mmnarx tune` for this model and these bounds; without it the
-    /// controller tunes itself on the model file alone (and says so).
-    #[arg(long)]
-    tuning: Option<PathBuf>,
     /// Plant command, run with `sh -c`.
     #[arg(long)]
     plant_cmd: String,
@@ -82,27 +103,67 @@ pub struct ControlArgs {
     /// Name of the measured output for --controller pi (default: the plant's first signal).
     #[arg(long)]
     y: Option<String>,
-    /// Mixing or hierarchical switching of the local models.
-    #[arg(long, value_enum, default_value = "mixing")]
-    switching: SwitchingArg,
-    /// Online re-weighting (8): ALPHA,M, instead of the tuned re-weighting (`off`: none).
-    #[arg(long)]
-    adapt: Option<String>,
-    /// Desired discrete-time error poles P1,… (|p| < 1), instead of the tuned pole.
-    #[arg(long, allow_hyphen_values = true)]
-    poles: Option<String>,
-    /// Inversion horizon H beyond the input delay, instead of the tuned one.
-    #[arg(long)]
-    horizon: Option<usize>,
-    /// Nonlinear PID gains K1,K2,K3,K4,K5 (output units), instead of the tuned gains.
-    #[arg(long, allow_hyphen_values = true)]
-    pid: Option<String>,
+    /// The model controller's settings.
+    #[command(flatten)]
+    law: LawArgs,
     /// Write the closed-loop log (k, r, y, u, u_ff, u_fb, w_*), row by row.
     #[arg(long)]
     out: Option<PathBuf>,
     /// Print one JSON object as the last stdout line.
     #[arg(long)]
     json: bool,
+}
+
+impl LawArgs {
+    /// Refuses options that contradict each other.
+    pub fn check(&self) -> anyhow::Result<()> {
+        anyhow::ensure!(
+            self.adapt.is_none() || matches!(self.switching, SwitchingArg::Mixing),
+            "--adapt re-weights mixed models; hierarchical switching uses one model at a time"
+        );
+        Ok(())
+    }
+}
+
+/// Refuses a model the controller cannot use (with the options of `law`), then warns about what
+/// would make the loop on `reference` fail (see [`mmnarx::tune::preflight`]).
+pub fn check_model(
+    law: &LawArgs,
+    m: &MultiModel,
+    path: &std::path::Path,
+    bounds: Bounds,
+    reference: Option<&[f64]>,
+) -> anyhow::Result<()> {
+    // weights belong to a partition: on a single model these options would do nothing
+    for (given, option) in [
+        (
+            law.adapt.as_deref().is_some_and(|a| a.trim() != "off"),
+            "--adapt",
+        ),
+        (
+            matches!(law.switching, SwitchingArg::Hierarchical),
+            "--switching hierarchical",
+        ),
+    ] {
+        anyhow::ensure!(
+            !given || m.partition().is_some(),
+            "{option} applies to a multiple model, but {} holds a single model",
+            path.display()
+        );
+    }
+    // a model the controller cannot use is an error before any warning
+    mmnarx::control::feedforward::UnionModel::new(m.modes()).map_err(|e| match e {
+        mmnarx::control::ControlError::DelaysDiffer { .. } => {
+            anyhow::anyhow!("{e} (mmnarx fit --joint-nk)")
+        }
+        e => e.into(),
+    })?;
+    if let Some(r) = reference {
+        for w in mmnarx::tune::preflight::warnings(m, bounds, r) {
+            tell!("warning: {w}");
+        }
+    }
+    Ok(())
 }
 
 /// The model-based controller for a model and the plant's signal names.
@@ -120,7 +181,7 @@ pub fn model_controller(
 }
 
 /// Settings from the tuned ones, with the command-line options on top.
-pub fn settings(args: &ControlArgs, bounds: Bounds, tuning: &Tuning) -> anyhow::Result<Settings> {
+pub fn settings(args: &LawArgs, bounds: Bounds, tuning: &Tuning) -> anyhow::Result<Settings> {
     let weighting = match args.switching {
         SwitchingArg::Mixing => Weighting::Mixing,
         SwitchingArg::Hierarchical => Weighting::Hierarchical,
@@ -207,10 +268,7 @@ fn check_options(args: &ControlArgs) -> anyhow::Result<()> {
                 args.model.is_some(),
                 "--controller model (the default) needs --model; --controller pi --pi KP,KI runs without one"
             );
-            anyhow::ensure!(
-                args.adapt.is_none() || matches!(args.switching, SwitchingArg::Mixing),
-                "--adapt re-weights mixed models; hierarchical switching uses one model at a time"
-            );
+            args.law.check()?;
             anyhow::ensure!(
                 args.pi.is_none(),
                 "--pi sets the gains of --controller pi; the model controller takes --poles, --pid, --adapt"
@@ -226,7 +284,7 @@ fn check_options(args: &ControlArgs) -> anyhow::Result<()> {
                 "--controller pi needs --pi KP,KI, or --model to tune it"
             );
             anyhow::ensure!(
-                args.pi.is_none() || args.tuning.is_none(),
+                args.pi.is_none() || args.law.tuning.is_none(),
                 "--pi KP,KI fixes the PI's gains; --tuning would give them: pass one of the two"
             );
             anyhow::ensure!(
@@ -234,12 +292,12 @@ fn check_options(args: &ControlArgs) -> anyhow::Result<()> {
                 "--y names the output of a PI without a model (--pi KP,KI); with --model the PI tracks the model's output"
             );
             for (given, flag) in [
-                (args.poles.is_some(), "--poles"),
-                (args.pid.is_some(), "--pid"),
-                (args.adapt.is_some(), "--adapt"),
-                (args.horizon.is_some(), "--horizon"),
+                (args.law.poles.is_some(), "--poles"),
+                (args.law.pid.is_some(), "--pid"),
+                (args.law.adapt.is_some(), "--adapt"),
+                (args.law.horizon.is_some(), "--horizon"),
                 (
-                    matches!(args.switching, SwitchingArg::Hierarchical),
+                    matches!(args.law.switching, SwitchingArg::Hierarchical),
                     "--switching",
                 ),
             ] {
@@ -297,7 +355,7 @@ pub fn run_cmd(args: ControlArgs) -> anyhow::Result<()> {
             &[
                 ("--reference", Some(&args.reference)),
                 ("--model", args.model.as_deref()),
-                ("--tuning", args.tuning.as_deref()),
+                ("--tuning", args.law.tuning.as_deref()),
             ],
         )?;
     }
@@ -309,40 +367,12 @@ pub fn run_cmd(args: ControlArgs) -> anyhow::Result<()> {
         None => None,
     };
     if let (Some(m), Some(p)) = (&model, &args.model) {
-        // weights belong to a partition: on a single model these options would do nothing
-        for (given, option) in [
-            (
-                args.adapt.as_deref().is_some_and(|a| a.trim() != "off"),
-                "--adapt",
-            ),
-            (
-                matches!(args.switching, SwitchingArg::Hierarchical),
-                "--switching hierarchical",
-            ),
-        ] {
-            anyhow::ensure!(
-                !given || m.partition().is_some(),
-                "{option} applies to a multiple model, but {} holds a single model",
-                p.display()
-            );
-        }
-    }
-    if let Some(m) = &model {
-        // a model the controller cannot use is an error before any warning
-        mmnarx::control::feedforward::UnionModel::new(m.modes()).map_err(|e| match e {
-            mmnarx::control::ControlError::DelaysDiffer { .. } => {
-                anyhow::anyhow!("{e} (mmnarx fit --joint-nk)")
-            }
-            e => e.into(),
-        })?;
-        for w in mmnarx::tune::preflight::warnings(m, bounds, &r) {
-            tell!("warning: {w}");
-        }
+        check_model(&args.law, m, p, bounds, Some(&r))?;
     }
     // tune before the plant starts: nothing of the plant is used
     let tuning = match (&model, args.controller, &args.pi) {
         (Some(m), LawArg::Model, _) | (Some(m), LawArg::Pi, None) => Some(tuning_for(
-            args.tuning.as_deref(),
+            args.law.tuning.as_deref(),
             m,
             bounds,
             &r,
@@ -356,7 +386,7 @@ pub fn run_cmd(args: ControlArgs) -> anyhow::Result<()> {
     let names: Vec<String> = plant.signal_names().to_vec();
     let (mut law, output): (Box<dyn ControlLaw>, usize) = match (args.controller, &model, &tuning) {
         (LawArg::Model, Some(m), Some(t)) => {
-            let ctl = model_controller(m, settings(&args, bounds, t)?, &names)?;
+            let ctl = model_controller(m, settings(&args.law, bounds, t)?, &names)?;
             let y_name = ctl.output_name().to_owned();
             let out = plant.require(&[y_name.as_str()])?[0];
             (Box::new(ctl), out)
@@ -417,7 +447,7 @@ pub fn run_cmd(args: ControlArgs) -> anyhow::Result<()> {
     if let (Some(log), Some(p)) = (csv, &args.out) {
         log.finish().map_err(|e| cannot_write(p, e))?;
     }
-    let source = match (&tuning, &args.tuning) {
+    let source = match (&tuning, &args.law.tuning) {
         (None, _) => "none",
         (Some(_), Some(_)) => "file",
         (Some(_), None) => "self-tuned on the model file",

@@ -3,6 +3,7 @@
 mod compare;
 mod control;
 mod demo;
+mod export;
 mod fit;
 mod generate;
 mod output;
@@ -41,6 +42,9 @@ enum Command {
     Tune(tune::TuneArgs),
     /// Close the loop: a model-based (or PI) controller against a plant process.
     Control(control::ControlArgs),
+    /// The model controller as C source or as an FMI 2.0 co-simulation FMU.
+    #[command(subcommand)]
+    Export(export::ExportCommand),
 }
 
 /// Parses the command line and runs the command.
@@ -78,5 +82,6 @@ pub fn run() -> anyhow::Result<()> {
         Command::Plant(a) => plant::run(a),
         Command::Tune(a) => tune::run(a),
         Command::Control(a) => control::run_cmd(a),
+        Command::Export(a) => export::run(a),
     }
 }
