@@ -502,6 +502,26 @@ fn an_export_needs_a_tuning_or_the_reference_to_tune_on() {
     );
 }
 
+/// y(k) = 0.5 y(k−1) + Σ θ_i d_i(k−1) over the dictionary of u, x1 up to degree 6 (powers 5 and 6
+/// of x1 among them), on the signals of the five-mode models.
+fn quintic() -> mmnarx::identify::model::LocalModel {
+    let (models, _) = common::five_modes(1);
+    let dictionary = mmnarx::identify::regressors::dictionary(&[1, 2], 6);
+    assert_eq!(dictionary.len(), 12);
+    let mut theta = vec![
+        0.5, 1.0, 0.1, 0.05, 0.02, 0.01, 0.01, 0.005, 0.003, 0.002, 0.001,
+    ];
+    theta.extend([0.001, 0.0005]);
+    let structure = mmnarx::identify::regressors::Structure {
+        n: 1,
+        p: 0,
+        nk: 1,
+        l: 12,
+        intercept: false,
+    };
+    common::local_model(models[0].signals.clone(), dictionary, structure, theta)
+}
+
 /// The library's export against `Controller::step` on the five-mode models of the benches, for
 /// settings the engine's tuning does not reach: re-weighting, a horizon, the fallback, the
 /// projected gradient, two-sided saturation, a single model; with the reference preview and
@@ -552,10 +572,13 @@ fn every_setting_exports_to_the_same_controls() {
             },
         ),
         ("single", 2, false, base.clone()),
+        ("single-quintic", 1, false, base.clone()),
     ];
     for (name, nk, multiple, settings) in cases {
         let (models, partition) = common::five_modes(nk);
-        let (mut models, partition) = if multiple {
+        let (mut models, partition) = if name == "single-quintic" {
+            (vec![quintic()], None)
+        } else if multiple {
             (models, Some(partition))
         } else {
             (vec![models[1].clone()], None)
@@ -628,4 +651,27 @@ fn every_setting_exports_to_the_same_controls() {
             "{name}"
         );
     }
+}
+
+#[test]
+fn an_fmu_without_a_c_compiler_is_refused_in_one_line() {
+    let (m, t) = model(3);
+    let out = tmp("no-compiler.fmu");
+    let args = case_args(&["export", "fmu"], &m, Some(&t), "mixing", &out);
+    let refused = Command::new(bin())
+        .args(&args)
+        .env("PATH", "/nonexistent")
+        .env_remove("CC")
+        .output()
+        .unwrap();
+    // the model's preflight warnings come first; the error is the last line
+    assert!(!refused.status.success());
+    let err = stderr(&refused);
+    let last = err.lines().last().unwrap();
+    assert!(
+        last.starts_with("error: no C compiler to build the FMU's binary with"),
+        "{err}"
+    );
+    assert!(!err.contains("panicked"), "{err}");
+    assert!(!out.exists());
 }

@@ -2,10 +2,11 @@
 //! the measurement order) and `mmnarx_controller.c` (the models and settings as `static const`
 //! tables, then the step).
 //!
-//! The step itself is one fixed C text (`step.c` beside this module) that reads the tables: the
-//! controller of [`Controller::step`](crate::control::controller::Controller), operation for
-//! operation, with the same sums in the same order, so that for the same measurements it returns
-//! the same controls to rounding. Only `<math.h>` is included; nothing is allocated; every array
+//! The step itself is one fixed C text (`step.c` beside this module) that reads the tables, and
+//! the regressors are straight-line C written from the model:
+//! the controller of [`Controller::step`](crate::control::controller::Controller), operation for
+//! operation, with the same sums and products in the same order, so that for the same
+//! measurements it returns the same controls to rounding. Only `<math.h>` is included; nothing is allocated; every array
 //! is sized by the model.
 //!
 //! The reference: `mmnarx_step(s, m, r)` holds `r` for the samples ahead, as the Rust controller
@@ -21,9 +22,8 @@ use crate::control::anti_windup::{Bounds, Solver};
 use crate::control::controller::Weighting;
 use crate::control::feedforward::UnionModel;
 use crate::control::poles::error_dynamics;
-use crate::identify::regressors::Regressor;
 
-use super::{ControllerSpec, ExportError};
+use super::{ControllerSpec, ExportError, regressors};
 
 /// The file names of the export.
 pub const HEADER: &str = "mmnarx_controller.h";
@@ -273,44 +273,11 @@ pub fn generate(spec: &ControllerSpec<'_>) -> Result<CSource, ExportError> {
     for (name, value) in constants {
         let _ = writeln!(c, "#define {name} ({value})");
     }
-    c.push_str("\nenum { MM_AUTOREGRESSIVE = 0, MM_TERM = 1, MM_INTERCEPT = 2 };\n\n");
+    c.push('\n');
     let (lo, hi) = trained_ranges(spec, union.signals.len());
     table(&mut c, "int", "mm_signal_position", &signal_position);
     table(&mut c, "double", "mm_range_min", &doubles(&lo));
     table(&mut c, "double", "mm_range_max", &doubles(&hi));
-    // the dictionary: the factors (signal, power) of term t at mm_term_start[t] .. [t + 1]
-    let mut start = vec![0usize];
-    let (mut factor_signal, mut factor_power) = (Vec::new(), Vec::new());
-    for m in &union.dictionary {
-        for &(sig, pw) in &m.factors {
-            factor_signal.push(sig);
-            factor_power.push(pw);
-        }
-        start.push(factor_signal.len());
-    }
-    let has_control: Vec<u32> = union
-        .dictionary
-        .iter()
-        .map(|m| u32::from(m.power_of(1) > 0))
-        .collect();
-    table(&mut c, "int", "mm_term_start", &start);
-    table(&mut c, "int", "mm_factor_signal", &factor_signal);
-    table(&mut c, "int", "mm_factor_power", &factor_power);
-    table(&mut c, "int", "mm_term_has_control", &has_control);
-    let (mut kind, mut term, mut lag) = (Vec::new(), Vec::new(), Vec::new());
-    for r in &union.regressors {
-        let (k, t) = match *r {
-            Regressor::Autoregressive { .. } => (0, 0),
-            Regressor::Term { term, .. } => (1, term),
-            Regressor::Intercept => (2, 0),
-        };
-        kind.push(k);
-        term.push(t);
-        lag.push(r.lag());
-    }
-    table(&mut c, "int", "mm_regressor_kind", &kind);
-    table(&mut c, "int", "mm_regressor_term", &term);
-    table(&mut c, "int", "mm_regressor_lag", &lag);
     let _ = writeln!(
         c,
         "static const double mm_theta[{modes}][{}] = {{",
@@ -336,7 +303,10 @@ pub fn generate(spec: &ControllerSpec<'_>) -> Result<CSource, ExportError> {
     table(&mut c, "int", "mm_schedule_position", &schedule);
     table(&mut c, "double", "mm_a", &doubles(&a));
     c.push('\n');
+    c.push_str(regressors::DECLARATIONS);
+    c.push('\n');
     c.push_str(STEP);
+    c.push_str(&regressors::functions(&union));
     Ok(CSource {
         header: h,
         source: c,

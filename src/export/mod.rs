@@ -9,6 +9,7 @@
 pub mod c;
 mod compiler;
 pub mod fmu;
+mod regressors;
 mod zip;
 
 use std::path::PathBuf;

@@ -1,4 +1,4 @@
-/* ---- the controller step: the tables above, the algorithm below ---------------------------
+/* ---- the controller step: the tables and the regressors above, the algorithm below ---------
  * mmnarx::control::controller::Controller::step, operation for operation: the same sums in the
  * same order, so the controls agree with the Rust controller's to rounding.
  */
@@ -38,108 +38,6 @@ static void mm_shift(mmnarx_state *s)
             s->past[sig][i] = s->past[sig][i - 1];
         }
         s->past[sig][0] = oldest;
-    }
-}
-
-/* x^b by square and multiply, b >= 1 */
-static double mm_powi(double x, int b)
-{
-    double r = 1.0;
-    for (;;) {
-        if (b & 1) {
-            r *= x;
-        }
-        b /= 2;
-        if (b == 0) {
-            break;
-        }
-        x *= x;
-    }
-    return r;
-}
-
-static double mm_power(double x, int pw)
-{
-    switch (pw) {
-    case 1:
-        return x;
-    case 2:
-        return x * x;
-    case 3:
-        return x * (x * x);
-    case 4:
-        return (x * x) * (x * x);
-    default:
-        return mm_powi(x, pw);
-    }
-}
-
-enum { MM_AT = 0, MM_GAIN = 1, MM_HELD = 2 };
-
-/* dictionary term t at k + off; MM_GAIN: its coefficient of u(k); MM_HELD: the control held at
- * v from k on and the other inputs at their value at k beyond it */
-static double mm_monomial(const mmnarx_state *s, int t, int off, int how, double v)
-{
-    double acc = 1.0;
-    int f;
-    for (f = mm_term_start[t]; f < mm_term_start[t + 1]; f++) {
-        int sig = mm_factor_signal[f];
-        double x;
-        if (how == MM_GAIN) {
-            x = sig == 1 ? 1.0 : mm_at(s, sig, 0);
-        } else if (how == MM_HELD) {
-            if (sig == 0) {
-                x = mm_at(s, 0, off);
-            } else if (sig == 1 && off >= 0) {
-                x = v;
-            } else {
-                x = mm_at(s, sig, off < 0 ? off : 0);
-            }
-        } else {
-            x = mm_at(s, sig, off);
-        }
-        acc = acc * mm_power(x, mm_factor_power[f]);
-    }
-    return acc;
-}
-
-/* the regressors at k + h: values without u(k), gains their coefficient of u(k) (10) */
-static void mm_evaluate(mmnarx_state *s, int h)
-{
-    int j;
-    for (j = 0; j < MMNARX_N_REGRESSORS; j++) {
-        int lag = mm_regressor_lag[j];
-        s->gains[j] = 0.0;
-        if (mm_regressor_kind[j] == MM_AUTOREGRESSIVE) {
-            s->values[j] = mm_at(s, 0, h - lag);
-        } else if (mm_regressor_kind[j] == MM_INTERCEPT) {
-            s->values[j] = 1.0;
-        } else {
-            int t = mm_regressor_term[j];
-            int off = h - lag;
-            if (off == 0 && mm_term_has_control[t]) {
-                s->gains[j] = mm_monomial(s, t, 0, MM_GAIN, 0.0);
-                s->values[j] = 0.0;
-            } else {
-                s->values[j] = mm_monomial(s, t, off, MM_AT, 0.0);
-            }
-        }
-    }
-}
-
-/* the regressors at k + h with the control held at v from k on */
-static void mm_evaluate_held(mmnarx_state *s, int h, double v)
-{
-    int j;
-    for (j = 0; j < MMNARX_N_REGRESSORS; j++) {
-        int lag = mm_regressor_lag[j];
-        if (mm_regressor_kind[j] == MM_AUTOREGRESSIVE) {
-            s->values[j] = mm_at(s, 0, h - lag);
-        } else if (mm_regressor_kind[j] == MM_INTERCEPT) {
-            s->values[j] = 1.0;
-        } else {
-            s->values[j] = mm_monomial(s, mm_regressor_term[j], h - lag, MM_HELD, v);
-        }
     }
 }
 
