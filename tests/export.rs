@@ -1,11 +1,12 @@
 //! `mmnarx export c` and `mmnarx export fmu` against the Rust controller: the C export, compiled
 //! with `gcc -std=c99 -Wall -Wextra -Werror -O2` and driven by the measurements of a
 //! `mmnarx control --out` loop of the built-in engine, gives every control of the log to 1e-9
-//! (relative), for mixing and hierarchical switching, nk 1 and 3; the FMU passes
-//! `fmpy.validation.validate_fmu` and an FMPy co-simulation over the same measurements gives them
-//! too; the library's export of every setting (re-weighting, horizon, fallback, projected
-//! gradient, a single model) agrees with `Controller::step`; bad models are refused with the
-//! message of `mmnarx control`.
+//! (relative), for mixing and hierarchical switching, nk 1 and 3; so does the C export closing
+//! the loop with the served engine itself (a small C harness runs the plant process), and the FMU
+//! in FMPy, replaying the measurements and in closed loop with the plant, after
+//! `fmpy.validation.validate_fmu` found no problem; the library's export of every setting
+//! (re-weighting, horizon, fallback, projected gradient, a single model, powers above 4) agrees
+//! with `Controller::step`; bad models are refused with the message of `mmnarx control`.
 
 mod common;
 
@@ -236,14 +237,20 @@ fn export(
 /// The harness of `tests/export/harness.c` compiled with the export in `dir`, as CI compiles
 /// it: gcc, C99, every warning an error.
 fn compile_harness(dir: &Path) -> PathBuf {
-    let exe = dir.join("harness");
-    let harness = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/export/harness.c");
+    compile(dir, "harness")
+}
+
+/// `tests/export/NAME.c` compiled with the export in `dir`, as CI compiles it: gcc, C99, every
+/// warning an error.
+fn compile(dir: &Path, name: &str) -> PathBuf {
+    let exe = dir.join(name);
+    let source = Path::new(env!("CARGO_MANIFEST_DIR")).join(format!("tests/export/{name}.c"));
     let out = Command::new("gcc")
         .args(["-std=c99", "-Wall", "-Wextra", "-Werror", "-O2", "-I"])
         .arg(dir)
         .arg("-o")
         .arg(&exe)
-        .arg(&harness)
+        .arg(&source)
         .arg(dir.join(c::SOURCE))
         .arg("-lm")
         .output()
@@ -258,6 +265,10 @@ fn compile_harness(dir: &Path) -> PathBuf {
     exe
 }
 
+fn parse_controls(text: &str) -> Vec<f64> {
+    text.lines().map(|l| l.parse().unwrap()).collect()
+}
+
 fn run_harness(exe: &Path, measurements: &Path, reference: &Path, preview: bool) -> Vec<f64> {
     let out = Command::new(exe)
         .arg(measurements)
@@ -270,10 +281,7 @@ fn run_harness(exe: &Path, measurements: &Path, reference: &Path, preview: bool)
         "{}",
         String::from_utf8_lossy(&out.stderr)
     );
-    String::from_utf8_lossy(&out.stdout)
-        .lines()
-        .map(|l| l.parse().unwrap())
-        .collect()
+    parse_controls(&String::from_utf8_lossy(&out.stdout))
 }
 
 /// Every control equal to the Rust controller's to 1e-9, relative.
@@ -333,6 +341,43 @@ fn c_export_equals_the_loop_hierarchical_nk3() {
     c_parity(3, "hierarchical");
 }
 
+/// The C export as the controller of the served engine (`tests/export/plant_loop.c`, the
+/// plant run by the harness): the controls of the `mmnarx control` loop, sample by sample.
+fn c_closed_loop(nk: usize, switching: &str) {
+    let (m, t) = model(nk);
+    let name = format!("loop-{switching}-nk{nk}");
+    let (_, _, u_rust) = control_loop(&name, &m, Some(&t), switching);
+    let dir = tmp(&name);
+    export("c", &m, Some(&t), switching, &dir);
+    let exe = compile(&dir, "plant_loop");
+    let plant = format!("{} plant engine --seed 7", bin());
+    let out = Command::new(exe)
+        .arg(&plant)
+        .arg(&engine().1)
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert_same(
+        &u_rust,
+        &parse_controls(&String::from_utf8_lossy(&out.stdout)),
+        &name,
+    );
+}
+
+#[test]
+fn c_export_closes_the_engine_loop_as_control_does_mixing_nk3() {
+    c_closed_loop(3, "mixing");
+}
+
+#[test]
+fn c_export_closes_the_engine_loop_as_control_does_hierarchical_nk1() {
+    c_closed_loop(1, "hierarchical");
+}
+
 #[test]
 fn self_tuned_export_has_the_settings_control_tunes() {
     let (m, _) = model(1);
@@ -376,15 +421,14 @@ fn fmu_parity(nk: usize, switching: &str) {
     let meas = reordered(&format!("{name}-meas.csv"), &header, &rows, &names);
     let cosim = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/export/cosim.py");
     let reference = &engine().1;
-    let run_fmu = |preview: &str| {
-        let out_file = tmp(&format!("{name}-u-{preview}.txt"));
+    let run_fmu = |how: &[&str], label: &str| {
+        let out_file = tmp(&format!("{name}-u-{label}.txt"));
         let out = Command::new(fmpy_python())
             .arg(&cosim)
             .arg(&fmu)
-            .arg(&meas)
             .arg(reference)
-            .arg(preview)
             .arg(&out_file)
+            .args(how)
             .output()
             .unwrap();
         let text = String::from_utf8_lossy(&out.stdout);
@@ -394,18 +438,23 @@ fn fmu_parity(nk: usize, switching: &str) {
             String::from_utf8_lossy(&out.stderr)
         );
         assert!(text.contains("fmpy.validate_fmu: 0 problems"), "{text}");
-        let u: Vec<f64> = std::fs::read_to_string(out_file)
-            .unwrap()
-            .lines()
-            .map(|l| l.parse().unwrap())
-            .collect();
-        u
+        parse_controls(&std::fs::read_to_string(out_file).unwrap())
     };
-    assert_same(&u_rust, &run_fmu("1"), &format!("{name} preview"));
+    let meas = path(&meas);
+    let replayed = run_fmu(&["--measurements", meas, "--preview"], "replay");
+    assert_same(&u_rust, &replayed, &format!("{name} replayed"));
+    // in closed loop with the plant process, as `mmnarx control` ran it
+    let plant = format!("{} plant engine --seed 7", bin());
+    let closed = run_fmu(&["--plant", &plant], "loop");
+    assert_same(&u_rust, &closed, &format!("{name} closed loop"));
     let dir = tmp(&format!("{name}-c"));
     export("c", &m, Some(&t), switching, &dir);
-    let held = run_harness(&compile_harness(&dir), &meas, reference, false);
-    assert_same(&held, &run_fmu("0"), &format!("{name} held reference"));
+    let held = run_harness(&compile_harness(&dir), Path::new(meas), reference, false);
+    assert_same(
+        &held,
+        &run_fmu(&["--measurements", meas], "held"),
+        &format!("{name} held reference"),
+    );
 }
 
 #[test]

@@ -103,6 +103,30 @@ fn comment_text(name: &str) -> String {
     printable.replace("*/", "* /")
 }
 
+/// A C string literal of `text`: `"` and `\` escaped, bytes outside printable ASCII in octal.
+///
+/// ```
+/// use mmnarx::export::c::c_string;
+/// assert_eq!(c_string("map"), "\"map\"");
+/// assert_eq!(c_string("a\"b\\c"), r#""a\"b\\c""#);
+/// assert_eq!(c_string("λ"), "\"\\316\\273\"");
+/// ```
+pub fn c_string(text: &str) -> String {
+    let mut out = String::from('"');
+    for b in text.bytes() {
+        match b {
+            b'"' => out.push_str("\\\""),
+            b'\\' => out.push_str("\\\\"),
+            b' '..=b'~' => out.push(char::from(b)),
+            _ => {
+                let _ = write!(out, "\\{b:03o}");
+            }
+        }
+    }
+    out.push('"');
+    out
+}
+
 /// `static const TYPE NAME[LEN] = { … };`, an empty table holding one 0 (C has no empty arrays).
 fn table<T: ToString>(out: &mut String, ty: &str, name: &str, items: &[T]) {
     let body: Vec<String> = if items.is_empty() {
@@ -166,7 +190,10 @@ pub fn generate(spec: &ControllerSpec<'_>) -> Result<CSource, ExportError> {
         .unwrap_or_else(|| s.poles.iter().fold(0.0, |m: f64, p| m.max(p.abs())));
     let (u_min, u_max) = (s.bounds.min(), s.bounds.max());
     let tolerance = 4.0 * f64::EPSILON * (u_min.abs().max(u_max.abs()) + (u_max - u_min));
-    let control = union.signals[1].name.clone();
+    let control = union
+        .signals
+        .get(1)
+        .map_or_else(|| "u".to_owned(), |sig| sig.name.clone());
     let preview = union.nk + s.horizon;
 
     let mut h = String::new();
@@ -218,6 +245,12 @@ pub fn generate(spec: &ControllerSpec<'_>) -> Result<CSource, ExportError> {
     for (name, value) in sizes {
         let _ = writeln!(h, "#define {name} {value}");
     }
+    let quoted: Vec<String> = measurements.iter().map(|n| c_string(n)).collect();
+    let _ = writeln!(
+        h,
+        "/* the measurement names, in order: `static const char *names[MMNARX_N_MEASUREMENTS] = MMNARX_MEASUREMENT_NAMES;` */\n#define MMNARX_MEASUREMENT_NAMES {{ {} }}",
+        quoted.join(", ")
+    );
     h.push_str(STATE);
     h.push_str("\n#endif\n");
 

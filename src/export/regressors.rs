@@ -54,6 +54,22 @@ fn needs_powi(union: &UnionModel) -> bool {
         .any(|m| m.factors.iter().any(|&(_, pw)| pw > 4))
 }
 
+/// Writes regressor `j` when it is autoregressive or the intercept (the same in both
+/// functions); a term's `(term, lag)` is left to the caller.
+fn output_or_constant(c: &mut String, j: usize, r: &Regressor) -> Option<(usize, usize)> {
+    match *r {
+        Regressor::Autoregressive { lag } => {
+            let _ = writeln!(c, "    s->values[{j}] = mm_at(s, 0, h - {lag});");
+            None
+        }
+        Regressor::Intercept => {
+            let _ = writeln!(c, "    s->values[{j}] = 1.0;");
+            None
+        }
+        Regressor::Term { term, lag } => Some((term, lag)),
+    }
+}
+
 /// Declarations of the two functions, for the step above their definitions.
 pub const DECLARATIONS: &str = "static void mm_evaluate(mmnarx_state *s, int h);\n\
 static void mm_evaluate_held(mmnarx_state *s, int h, double v);\n";
@@ -71,34 +87,26 @@ pub fn functions(union: &UnionModel) -> String {
          for (j = 0; j < MMNARX_N_REGRESSORS; j++) {\n        s->gains[j] = 0.0;\n    }\n",
     );
     for (j, r) in union.regressors.iter().enumerate() {
-        match *r {
-            Regressor::Autoregressive { lag } => {
-                let _ = writeln!(c, "    s->values[{j}] = mm_at(s, 0, h - {lag});");
+        if let Some((term, lag)) = output_or_constant(&mut c, j, r) {
+            let m = &union.dictionary[term];
+            if m.power_of(1) > 0 {
+                let _ = writeln!(c, "    if (h - {lag} == 0) {{");
+                let gain = product(
+                    &mut c,
+                    m,
+                    |sig| format!("mm_at(s, {sig}, 0)"),
+                    |sig| sig == 1,
+                );
+                let _ = writeln!(
+                    c,
+                    "        s->gains[{j}] = {gain};\n        s->values[{j}] = 0.0;\n    }} else {{"
+                );
+            } else {
+                c.push_str("    {\n");
             }
-            Regressor::Intercept => {
-                let _ = writeln!(c, "    s->values[{j}] = 1.0;");
-            }
-            Regressor::Term { term, lag } => {
-                let m = &union.dictionary[term];
-                if m.power_of(1) > 0 {
-                    let _ = writeln!(c, "    if (h - {lag} == 0) {{");
-                    let gain = product(
-                        &mut c,
-                        m,
-                        |sig| format!("mm_at(s, {sig}, 0)"),
-                        |sig| sig == 1,
-                    );
-                    let _ = writeln!(
-                        c,
-                        "        s->gains[{j}] = {gain};\n        s->values[{j}] = 0.0;\n    }} else {{"
-                    );
-                } else {
-                    c.push_str("    {\n");
-                }
-                let _ = writeln!(c, "        int off = h - {lag};");
-                let value = product(&mut c, m, |sig| format!("mm_at(s, {sig}, off)"), |_| false);
-                let _ = writeln!(c, "        s->values[{j}] = {value};\n    }}");
-            }
+            let _ = writeln!(c, "        int off = h - {lag};");
+            let value = product(&mut c, m, |sig| format!("mm_at(s, {sig}, off)"), |_| false);
+            let _ = writeln!(c, "        s->values[{j}] = {value};\n    }}");
         }
     }
     c.push_str(
@@ -113,23 +121,15 @@ pub fn functions(union: &UnionModel) -> String {
         c.push_str("    (void)v;\n");
     }
     for (j, r) in union.regressors.iter().enumerate() {
-        match *r {
-            Regressor::Autoregressive { lag } => {
-                let _ = writeln!(c, "    s->values[{j}] = mm_at(s, 0, h - {lag});");
-            }
-            Regressor::Intercept => {
-                let _ = writeln!(c, "    s->values[{j}] = 1.0;");
-            }
-            Regressor::Term { term, lag } => {
-                let _ = writeln!(c, "    {{\n        int off = h - {lag};");
-                let held = |sig: usize| match sig {
-                    0 => "mm_at(s, 0, off)".to_owned(),
-                    1 => "off >= 0 ? v : mm_at(s, 1, off)".to_owned(),
-                    _ => format!("mm_at(s, {sig}, off < 0 ? off : 0)"),
-                };
-                let value = product(&mut c, &union.dictionary[term], held, |_| false);
-                let _ = writeln!(c, "        s->values[{j}] = {value};\n    }}");
-            }
+        if let Some((term, lag)) = output_or_constant(&mut c, j, r) {
+            let _ = writeln!(c, "    {{\n        int off = h - {lag};");
+            let held = |sig: usize| match sig {
+                0 => "mm_at(s, 0, off)".to_owned(),
+                1 => "off >= 0 ? v : mm_at(s, 1, off)".to_owned(),
+                _ => format!("mm_at(s, {sig}, off < 0 ? off : 0)"),
+            };
+            let value = product(&mut c, &union.dictionary[term], held, |_| false);
+            let _ = writeln!(c, "        s->values[{j}] = {value};\n    }}");
         }
     }
     c.push_str("}\n");
