@@ -1,5 +1,10 @@
 #!/usr/bin/env python3
-"""Writes bench/RESULTS.md from the JSON in target/bench-results/ (standard library only)."""
+"""Writes bench/RESULTS.md from the JSON that bench/run.sh leaves in target/bench-results/.
+
+Standard library only. Every figure printed is read from a result file of the same run; a stage
+that did not run prints "—", a free run that left the finite range "diverged". The protocol the
+figures follow is bench/README.md ("The contest protocol").
+"""
 
 from __future__ import annotations
 
@@ -7,28 +12,36 @@ import argparse
 import json
 import math
 import os
-import re
 
+# name, title, unit, test sets, main test set, closed loop
 REAL = [
-    ("cascaded_tanks", "Cascaded Tanks", "V", ["test_w50", "test_w5"], "test_w50"),
-    ("silverbox", "Silverbox", "mV", ["multisine", "arrow_full", "arrow_no_extrapolation"], "multisine"),
-    ("wiener_hammerstein", "Wiener–Hammerstein", "mV", ["test"], "test"),
-    ("emps", "EMPS", "mm", ["test"], "test"),
+    ("cascaded_tanks", "Cascaded Tanks", "V", ["test_w50", "test_w5"], "test_w50", False),
+    ("emps", "EMPS", "mm", ["test"], "test", True),
+    ("silverbox", "Silverbox", "mV", ["multisine", "arrow_full", "arrow_no_extrapolation"], "multisine", False),
+    ("wiener_hammerstein", "Wiener–Hammerstein", "mV", ["test"], "test", False),
 ]
 SCALE = {"V": 1.0, "mV": 1000.0, "mm": 1000.0}
-SPEED_TARGET = 20.0
+VARIANTS = [("nouk", "without u(k)"), ("uk", "with u(k)")]
+TAILS = ["0.2", "0.25", "0.3", "0.35"]
+MAIN_TAIL = "0.3"
 
 
 def load(path):
+    """A result file: a whole JSON document, or the last line of a log whose last line is JSON."""
     try:
-        with open(path) as f:
-            txt = f.read().strip()
-        return json.loads(txt.splitlines()[-1]) if not txt.startswith("{\n") else json.loads(txt)
-    except (OSError, ValueError, IndexError):
+        with open(path) as fh:
+            txt = fh.read().strip()
+    except OSError:
         return None
+    for cand in (txt, txt.splitlines()[-1] if txt else ""):
+        try:
+            return json.loads(cand)
+        except ValueError:
+            continue
+    return None
 
 
-def f(v, nd=4):
+def num(v, nd=4):
     if v is None:
         return "—"
     if isinstance(v, float) and not math.isfinite(v):
@@ -46,99 +59,60 @@ def secs(v):
     return f"{v:.3f} s" if v < 10 else f"{v:.1f} s"
 
 
-def mib(kib):
-    return "—" if kib is None else f"{kib / 1024:.0f} MiB"
+class Results:
+    def __init__(self, root: str):
+        self.root = root
+
+    def get(self, fname):
+        return load(os.path.join(self.root, fname))
+
+    def mm_rmse(self, stage, test, unit):
+        """Test RMSE (reporting unit) of an mmnarx stage, inf if its free run diverged, None if not run."""
+        d = self.get(f"mmnarx_{stage}.{test}.sim.json")
+        if d is None:
+            return None
+        if d.get("diverged") or d.get("rmse") is None:
+            return math.inf
+        return float(d["rmse"]) * SCALE[unit]
+
+    def peer_rmse(self, tool, nm, label, test):
+        d = self.get(f"{tool}_{nm}.json")
+        if d is None:
+            return None
+        picks = d["final"]["picks"] if tool == "sysidentpy" else d["picks"]
+        pk = picks.get(label)
+        if pk is None:
+            return math.inf  # every candidate of that tail diverged on validation
+        r = pk["tests"][test]["rmse_unit"]
+        return float(r) if r is not None else math.inf
+
+    def grid(self, stage):
+        return self.get(f"mmnarx_{stage}.grid.json")
 
 
-def mm_time(res, name):
-    try:
-        with open(os.path.join(res, f"mmnarx_{name}.fit.time")) as fh:
-            parts = fh.read().split()
-        wall = float(parts[0])
-        kib = None if parts[1] == "NA" else int(parts[1])
-        return wall, kib
-    except (OSError, IndexError, ValueError):
-        return None, None
-
-
-def grid_info(res, name):
-    """mmnarx settings grid of one set (run.sh's mmnarx_<name>.grid.json) or None."""
-    return load(os.path.join(res, f"mmnarx_{name}.grid.json"))
-
-
-def stage_rmse(res, stage, test, unit):
-    """(rmse in unit or None, diverged?) of the chosen model of one stage (run.sh's mmnarx_<stage>.*,
-    e.g. multi_emps, oe_emps) on one test set; None if not run."""
-    d = load(os.path.join(res, f"mmnarx_{stage}.{test}.sim.json"))
-    if d is None:
+def chosen(g):
+    if not g or g.get("chosen") is None:
         return None
-    if d.get("diverged"):
-        return (None, True)
-    return (d["rmse"] * SCALE[unit], False) if d.get("rmse") is not None else None
+    return next((r for r in g["settings"] if r["index"] == g["chosen"]), None)
 
 
-def stage_cell(res, stage, test, unit):
-    r = stage_rmse(res, stage, test, unit)
-    if r is None:
-        if not grid_info(res, stage):
-            return "pending"
-        return "fit failed" if stage.startswith("oe_") and not stage.startswith("oe_multi_") else "no setting fitted"
-    return "diverged" if r[1] else f"{f(r[0])} {unit}"
+def rel(a, b):
+    """a / b as 'x.xx' (b the reference), '—' when either is missing or not finite."""
+    if a is None or b is None or not (math.isfinite(a) and math.isfinite(b)) or b == 0:
+        return "—"
+    return f"{a / b:.2f}"
 
 
-def multi_rmse(res, name, test, unit):
-    """(rmse in unit or None, diverged?) of the chosen multiple model on one test set; None if not run."""
-    return stage_rmse(res, f"multi_{name}", test, unit)
+def best_of(cells):
+    """The label of the smallest finite value among (label, value) pairs, or None."""
+    fin = [(v, lab) for lab, v in cells if v is not None and math.isfinite(v)]
+    return min(fin)[1] if fin else None
 
 
-def multi_cell(res, name, test, unit):
-    return stage_cell(res, f"multi_{name}", test, unit)
-
-
-def chosen_row(g):
-    """The chosen setting of a grid (run.sh's grid.json) or None."""
-    return next((r for r in (g or {}).get("settings", []) if r["index"] == g.get("chosen")), None)
-
-
-def j_text(v, unit):
-    return f"{f(v * SCALE[unit])} {unit}" if v is not None else "—"
-
-
-def oe_base(res, name):
-    """The options every output-error fit of a set starts with: the single-model winner's (run.sh)."""
-    ch = chosen_row(grid_info(res, name))
-    return (ch["options"] + " --output-error") if ch else ""
-
-
-def oe_setting(res, name, options):
-    """An output-error multiple-model setting without the winner's options: schedule, zones, buffer, μ."""
-    base = oe_base(res, name)
-    return options[len(base):].strip() if base and options.startswith(base) else options
-
-
-def modes_text(modes, unit):
-    return "; ".join(f"{m.get('range')}: n={m.get('n')}, p={m.get('p')}, nk={m.get('nk')}, l={m.get('l')}"
-                     for m in modes or [])
-
-
-def common_prefix(g):
-    """The base options every setting of a grid starts with (shown once above the table)."""
-    opts = [r["options"] for r in g.get("settings", [])] + [r["options"] for r in g.get("failed", [])]
-    if not opts:
-        return ""
-    pre = os.path.commonprefix(opts)
-    return pre[: pre.rfind(" --") + 1].strip() if " --" in pre else ""
-
-
-def target_of(an):
-    """The published polynomial NARX figure of a set's anchors, or None."""
-    return (an.get("polynomial_narx") or {}).get("rmse")
-
-
-def machine_file(path):
+def machine(res):
     m = {}
     try:
-        for line in open(path):
+        for line in open(os.path.join(res, "machine.txt")):
             k, _, v = line.partition(":")
             m[k.strip()] = v.strip()
     except OSError:
@@ -152,486 +126,234 @@ def main():
     p.add_argument("--out", default="bench/RESULTS.md")
     p.add_argument("--anchors", default="bench/anchors.json")
     a = p.parse_args()
-    res = a.results
+    R = Results(a.results)
     anchors = load(a.anchors) or {}
-    machine = machine_file(os.path.join(res, "machine.txt"))
-    mpeer = machine_file(os.path.join(res, "machine_peer.txt"))
-    mm_avail = (open(os.path.join(res, "mmnarx_available.txt")).read().strip() == "1"
-                if os.path.exists(os.path.join(res, "mmnarx_available.txt")) else False)
+    m = machine(a.results)
+    args = (open(os.path.join(a.results, "args.txt")).read().strip()
+            if os.path.exists(os.path.join(a.results, "args.txt")) else "")
+    sets = [s for s in REAL if R.get(f"sysidentpy_{s[0]}.nouk.json") or R.grid(f"{s[0]}.nouk")]
+    lines = []
+    w = lines.append
 
-    L = []
-    w = L.append
-    w("# Benchmark results: mmnarx vs SysIdentPy (FROLS polynomial NARX)\n")
-    w(f"Generated by `bench/report.py` from `{res}/` — date {machine.get('date', '?')}, "
-      f"commit {machine.get('git', '?')}, {'quick' if machine.get('quick') == '1' else 'full'} run.\n")
-    w(f"Machine: {machine.get('nproc', '?')} cores ({machine.get('cpu', '?')}), {machine.get('mem', '?')} RAM, "
-      f"Linux {machine.get('kernel', '?')}; shared with other jobs while measured, so times are indicative "
-      f"(peer runs under `nice -n 10`, one at a time).\n")
-    if mpeer and mpeer.get("git") != machine.get("git"):
-        w(f"SysIdentPy results: measured on {mpeer.get('date', '?')} (commit {mpeer.get('git', '?')}, same "
-          f"machine class: {mpeer.get('nproc', '?')} cores, {mpeer.get('cpu', '?')}) and reused by "
-          f"`bench/run.sh --mmnarx-only`; the peer code and data files are unchanged since. The two tools' "
-          f"times were therefore taken under different background load on the shared machine: treat speed-ups "
-          f"as indicative to a factor of a few (a `bench/run.sh --quick` rerun of the peer measured it 2–5× "
-          f"faster than the stored figures on Cascaded Tanks, EMPS and N ≤ 1e5); RMSEs are unaffected.\n")
-    if not mm_avail:
-        w("> **mmnarx column: pending.** The `mmnarx` binary on this commit has no `fit`/`simulate` "
-          "command yet, so `bench/run.sh` skipped it; every mmnarx cell below reads \"pending\". The "
-          "SysIdentPy numbers are measured.\n")
-    have_multi = any(grid_info(res, f"multi_{n}") for n, *_ in REAL)
-    if have_multi:
-        w("> **Multiple-model mmnarx** (`mmnarx fit --schedule y --zones ... --local ...`, scheduled on the output y): "
-          "one grid per real set (table in `bench/run.sh`, `MULTI_*`), the setting chosen by validation only — "
-          "the rolling-origin `J_cv` (`--cv 3`) on the short Cascaded Tanks record (the grid and rule of "
-          "`tests/cascaded_tanks.rs`), the fit's mixed free-run validation `J` on the last 30 % of the long records "
-          "(EMPS, Silverbox, Wiener–Hammerstein). Where it misses is stated under \"Targets missed\".\n")
-    if have_multi and any(grid_info(res, f"oe_{n}") for n, *_ in REAL):
-        w("> **Output-error mmnarx** (`mmnarx fit ... --output-error`): the winning single-model setting refitted "
-          "with its parameters refined on the free-run error, alone and as a multiple model shrunk toward it; "
-          "table and choice rule under \"Output-error stage\".\n")
-    if not have_multi:
-        w("> **Multiple-model mmnarx: pending.** No multiple-model results in this results directory "
-          "(the binary has no `--schedule`, or the stage was not run); the multiple-model column reads \"pending\".\n")
-
-    # ------------------------------------------------------------------ main table
-    w("## Main table\n")
-    w("Main test set per data set, free-run RMSE in the set's unit; fit time = SysIdentPy settings search + "
-      "final fit vs mmnarx's whole settings grid (every `mmnarx fit` of the grid, wall time, each one search + refit); "
-      "in brackets the single `mmnarx fit` of the chosen setting.\n")
-    w("The multiple-model columns: free-run test RMSE of the multiple model chosen by validation (`diverged` = its "
-      "free run on the test set left the finite range), and the wall time of its whole grid (in brackets the chosen fit).\n")
-    w("| data set | test | SysIdentPy RMSE | mmnarx single-model RMSE | mmnarx / SysIdentPy | mmnarx multiple-model | "
-      "polynomial NARX (published) | SysIdentPy fit | mmnarx fit: grid (chosen) | speed-up | multiple-model fit: grid (chosen) |")
-    w("| --- | --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: |")
-    for name, title, unit, tests, main_test in REAL:
-        peer = load(os.path.join(res, f"sysidentpy_{name}.json"))
-        ms = load(os.path.join(res, f"mmnarx_{name}.{main_test}.sim.json"))
-        g = grid_info(res, name)
-        wall, _ = mm_time(res, name)
-        if peer is None and ms is None:
-            continue
-        pr = peer["final"]["tests"][main_test]["rmse_unit"] if peer and main_test in peer["final"]["tests"] else None
-        mr = ms["rmse"] * SCALE[unit] if ms and ms.get("rmse") is not None else None
-        ptot = (peer["search_seconds"] + peer["fit_seconds_final"]) if peer else None
-        gt = g.get("grid_wall_seconds") if g else None
-        sp = (ptot / gt) if (ptot and gt) else None
-        an = (anchors.get(name, {}).get("polynomial_narx") or {}).get("rmse")
-        mg = grid_info(res, f"multi_{name}")
-        mmc = multi_cell(res, name, main_test, unit)
-        mwall, _ = mm_time(res, f"multi_{name}")
-        mgt = (f"{secs(mg['grid_wall_seconds'])} ({secs(mwall)})" if mg and mg.get("chosen") is not None
-               else ("no setting fitted" if mg else "pending"))
-        w(f"| {title} | {main_test} | {f(pr)} {unit} | {f(mr) + ' ' + unit if mr is not None else 'pending'} | "
-          f"{f(mr / pr, 3) if (mr is not None and pr) else '—'} | {mmc} | {f(an) + ' ' + unit if an is not None else '—'} | "
-          f"{secs(ptot)} | {secs(gt) if gt is not None else 'pending'} ({secs(wall)}) | "
-          f"{(f(sp, 3) + '×') if sp else '—'} | {mgt} |")
+    w("# Benchmark results: mmnarx vs SysIdentPy (FROLS polynomial NARX) and N4SID")
     w("")
-    # ------------------------------------------------------------------ output-error stage
-    have_oe = any(grid_info(res, f"oe_{n}") or grid_info(res, f"oe_multi_{n}") for n, *_ in REAL)
-    if have_oe:
-        w("## Output-error stage\n")
-        w("The winning single-model setting above refitted with `--output-error` (its parameters refined by "
-          "Levenberg–Marquardt on the free-run error, from the least-squares estimate), alone and as a multiple "
-          "model (`--schedule y --zones Z --buffer B --shrink μ`: every mode starts as the refined global model and "
-          "is shrunk toward it by μ), the multiple model's setting chosen by the smallest validation `J` of the fit "
-          "(free run on the last 30 % of the training record; grids in `bench/run.sh`, `OE_*`). Main test set, "
-          "free-run RMSE; the least-squares columns repeat the main table. Validation J of the chosen fits, "
-          "least-squares single / output-error single / output-error multiple (each the free run of the model "
-          "fitted on the first 70 %, before the whole-record refit). Fit time: wall time of the one output-error "
-          "single fit; of the whole output-error multiple grid (in brackets its chosen fit). The bench does not "
-          "choose between least squares and output error (both are reported): the refined model's validation J "
-          "can exceed the least-squares J of the same structure while its test RMSE is lower, so validation "
-          "alone would not have picked output error there.\n")
-        w("| data set | test | mmnarx single (LS) | mmnarx multiple (LS) | single, output error | "
-          "multiple, output error | chosen multiple setting | polynomial NARX (published) | "
-          "validation J: LS / OE single / OE multiple | output-error single fit | output-error multiple fit: grid (chosen) |")
-        w("| --- | --- | ---: | ---: | ---: | ---: | --- | ---: | ---: | ---: | ---: |")
-        for name, title, unit, tests, main_test in REAL:
-            og, omg = grid_info(res, f"oe_{name}"), grid_info(res, f"oe_multi_{name}")
-            if og is None and omg is None:
-                continue
-            ms = load(os.path.join(res, f"mmnarx_{name}.{main_test}.sim.json"))
-            mr = ms["rmse"] * SCALE[unit] if ms and ms.get("rmse") is not None else None
-            an = (anchors.get(name, {}).get("polynomial_narx") or {}).get("rmse")
-            mmfit = load(os.path.join(res, f"mmnarx_{name}.fit.json")) or {}
-            och, omch = chosen_row(og), chosen_row(omg)
-            owall, _ = mm_time(res, f"oe_{name}")
-            omwall, _ = mm_time(res, f"oe_multi_{name}")
-            setting = oe_setting(res, name, omch["options"]) if omch else "—"
-            js = " / ".join(j_text(v, unit) for v in (mmfit.get("J"), (och or {}).get("J"), (omch or {}).get("J")))
-            w(f"| {title} | {main_test} | {f(mr) + ' ' + unit if mr is not None else 'pending'} | "
-              f"{multi_cell(res, name, main_test, unit)} | {stage_cell(res, f'oe_{name}', main_test, unit)} | "
-              f"{stage_cell(res, f'oe_multi_{name}', main_test, unit) if omg or og is None else 'not run'} | "
-              f"{'`' + setting + '`' if omg else '—'} | "
-              f"{f(an) + ' ' + unit if an is not None else '—'} | {js} | "
-              f"{secs(owall) if och else ('failed' if og else 'pending')} | "
-              f"{(secs(omg['grid_wall_seconds']) + ' (' + secs(omwall) + ')') if omch else ('no setting fitted' if omg else 'not run')} |")
+    w(f"Generated by `bench/report.py` from one run of `bench/run.sh {args}`: started {m.get('date', '?')}, "
+      f"{m.get('wall', '?')} wall time, commit {m.get('git', '?')}. Protocol: bench/README.md, "
+      "\"The contest protocol\" (declared before this run).")
+    w("")
+    w(f"Machine: {m.get('nproc', '?')} cores ({m.get('cpu', '?')}), {m.get('mem', '?')} RAM, shared with "
+      f"other sessions building and testing (load average at the start {m.get('load_start', '?')}, at the end "
+      f"{m.get('load_end', '?')}): times are under that load, the same for every tool because the tools ran one "
+      "after the other, per data set and variant, and the final fits alternately. RMSEs do not depend on it.")
+    if args.strip() == "--quick":
+        w("")
+        w("**Quick run** (`--quick`): Cascaded Tanks with every stage; EMPS with SysIdentPy's lags narrowed to "
+          "1, 2, 3, 4 (the declared grid's 7 × 7 lags × degree 3 cost about 6 minutes per validation tail on "
+          "this machine) and without the multiple-model, output-error multiple-model and `--auto` stages; no "
+          "Silverbox, Wiener–Hammerstein or synthetic records.")
+    w("")
+
+    # ---------------------------------------------------------------- main table
+    w("## Main table")
+    w("")
+    w("Free-run test RMSE on the main test set, in the set's unit; every tool's settings chosen on the last "
+      "30 % of the training record (mmnarx `--auto`: blocked cross-validation on the training record, its own "
+      "protocol, a separate column). Two rows per data set: the model may read u(k) or not (bench/README.md). "
+      "**Bold**: the smallest of the row. LS = least squares, OE = output error (`--output-error`: the "
+      "chosen least-squares setting refitted on the free-run error), multiple = `--schedule y`.")
+    w("")
+    cols = ["SysIdentPy", "SysIdentPy AIC", "N4SID", "mmnarx LS", "mmnarx multiple LS", "mmnarx OE",
+            "mmnarx multiple OE", "mmnarx --auto"]
+    w("| data set | u(k) | test | " + " | ".join(cols) + " | mmnarx LS / SysIdentPy | best mmnarx / best peer | published pNARX |")
+    w("| --- | --- | --- | " + " | ".join("---:" for _ in cols) + " | ---: | ---: | ---: |")
+    for name, title, unit, tests, main_t, closed in sets:
+        for v, vtitle in VARIANTS:
+            nm = f"{name}.{v}"
+            vals = [
+                R.peer_rmse("sysidentpy", nm, f"val@{MAIN_TAIL}", main_t),
+                R.peer_rmse("sysidentpy", nm, f"aic@{MAIN_TAIL}", main_t),
+                R.peer_rmse("n4sid", nm, f"val@{MAIN_TAIL}", main_t),
+                R.mm_rmse(nm, main_t, unit),
+                R.mm_rmse(f"multi_{nm}", main_t, unit),
+                R.mm_rmse(f"oe_{nm}", main_t, unit),
+                R.mm_rmse(f"oe_multi_{nm}", main_t, unit),
+                R.mm_rmse(f"auto_{nm}", main_t, unit),
+            ]
+            win = best_of(list(zip(cols, vals)))
+            cells = [f"**{num(x)}**" if c == win else num(x) for c, x in zip(cols, vals)]
+            peer_best = min((x for x in vals[:3] if x is not None and math.isfinite(x)), default=None)
+            mm_best = min((x for x in vals[3:] if x is not None and math.isfinite(x)), default=None)
+            flag = vtitle
+            if closed:
+                flag += " (closed loop: u(k) is computed from the output)" if v == "uk" else " (headline: closed loop)"
+            pub = (anchors.get(name) or {}).get("polynomial_narx", {}).get("rmse")
+            w(f"| {title} [{unit}] | {flag} | {main_t} | " + " | ".join(cells)
+              + f" | {rel(vals[3], vals[0])} | {rel(mm_best, peer_best)} | {num(pub)} |")
+    w("")
+    w("Published pNARX: `bench/anchors.json` (with its sources; conventions may differ). "
+      "\"best mmnarx / best peer\" compares the smallest of mmnarx's five columns with the smallest of the "
+      "three peer columns: a reading aid, not a choice (no column is chosen by a test figure).")
+    w("")
+
+    # ---------------------------------------------------------------- other test sets
+    multi_test = [s for s in sets if len(s[3]) > 1]
+    if multi_test:
+        w("### Every test set")
+        w("")
+        w("| data set | u(k) | test | SysIdentPy | SysIdentPy AIC | N4SID | mmnarx LS | mmnarx OE | mmnarx --auto |")
+        w("| --- | --- | --- | ---: | ---: | ---: | ---: | ---: | ---: |")
+        for name, title, unit, tests, main_t, closed in multi_test:
+            for v, vtitle in VARIANTS:
+                nm = f"{name}.{v}"
+                for t in tests:
+                    vals = [R.peer_rmse("sysidentpy", nm, f"val@{MAIN_TAIL}", t),
+                            R.peer_rmse("sysidentpy", nm, f"aic@{MAIN_TAIL}", t),
+                            R.peer_rmse("n4sid", nm, f"val@{MAIN_TAIL}", t),
+                            R.mm_rmse(nm, t, unit), R.mm_rmse(f"oe_{nm}", t, unit), R.mm_rmse(f"auto_{nm}", t, unit)]
+                    w(f"| {title} [{unit}] | {vtitle} | {t} | " + " | ".join(num(x) for x in vals) + " |")
         w("")
 
-    w("## Protocol (identical for both tools)\n")
-    w("* Same training file, same test files (`bench/data/`, gzipped copies of the official splits).")
-    w("* Settings chosen on the last 30 % of the training record only (free-run RMSE on that tail); "
-      "the winner is refitted on the whole training record. No test-set choices.")
-    w("* Free-run simulation from the test input only; the first max(W, largest lag) test rows take the "
-      "measured output as initial condition and are not scored (W = official initialisation window). "
-      "SysIdentPy: `predict(X, y, steps_ahead=None)` uses `y[:max_lag]` as initial condition, so it is "
-      "given the test rows from max(W, lag) − lag on; its simulation is checked against an independent "
-      "re-simulation from the fitted term list (max difference shown in the JSON, ~1e-14).")
-    w("* mmnarx (single model): per data set a small grid of settings (table in `bench/run.sh`: intercept off/on × "
-      "linear or `--inputs y` with smax 2, 3, 4, over a base range of n, p, nk, κ weights 1,1,0); each `mmnarx fit` "
-      "picks n, p, nk inside its range on the validation tail and refits; across the grid the smallest validation J "
-      "(printed by the fit) wins. Only the winner is simulated on the test sets.")
-    w("* mmnarx (multiple model): `mmnarx fit ... --schedule y --zones Z|auto:K [--buffer DZ] --local hard|weighted`, "
-      "scheduled on the output y. Cascaded Tanks: the grid of `tests/cascaded_tanks.rs` "
-      "(`multiple_model_chosen_by_rolling_origin_validation`: nk = 1, intercept, {linear, y in the dictionary with smax 2, 3} × "
-      "zones {auto:2, auto:3, 4|6, 3.5|5|6.5, 9 = overflow y ≥ 9 V} × buffer {default, 1.0} × {hard, weighted} × "
-      "per-mode criterion {simulation, prediction}, 120 fits), chosen by the smallest rolling-origin `J_cv` of `--cv 3` "
-      "(3 held-out windows after the first half of the training record, each simulated by a model fitted on the rows "
-      "before it: a steadier score than the single 30 % tail on a 1024-row record). EMPS, Silverbox, Wiener–Hammerstein: "
-      "the single-model dictionary grid × zones {auto:2, auto:3}, weighted, default buffers (16 fits), chosen by the "
-      "smallest mixed free-run validation `J` on the last 30 %. Settings the fit refuses (a mode with too few samples "
-      "or no stable candidate) drop out. Only the winner is simulated on the test sets.")
-    if have_oe:
-        w("* mmnarx (output error, `mmnarx fit ... --output-error`): no new structure choice. Single model: the chosen "
-          "single-model command line plus `--output-error` (its parameters refined by Levenberg–Marquardt on the free-run "
-          "error, from the least-squares estimate, on the first 70 % for the validation J, then on the whole record). "
-          "Multiple model: the same plus `--schedule y --zones Z [--buffer B] --shrink μ` (every mode a copy of the refined "
-          "global model, shrunk toward it by μ): Cascaded Tanks the grid of `tests/cascaded_tanks.rs` "
-          "(`output_error_grid`: zones {6, 8, 9, 5|8, 4|6|8} × buffer {0.5, 1} × "
-          "μ {0.001, 0.01, 0.1}, 30 fits); EMPS and Silverbox zones {auto:2, auto:3} × μ {0.001, 0.01, 0.1}, default "
-          "buffer; Wiener–Hammerstein auto:2 × the same μ (its fits take ~45 s each, `OE_MODES`); chosen by the smallest validation `J` of the fit "
-          "(free run, last 30 %), ties: the earlier setting. Only the winner is simulated on the test sets.")
-    w("* SysIdentPy grid: ylag × xlag × degree (2, 3) × n_terms; FROLS with `LeastSquares`, one FROLS run "
-      "per (ylag, xlag, degree) with the largest n_terms, every smaller n_terms evaluated as its prefix "
-      "(FROLS is greedy, so that is the model FROLS returns for that n_terms).")
-    w("* Fit time: wall clock. SysIdentPy: 'final fit' = the one FROLS fit on the whole record with the "
-      "chosen settings; 'search' = the whole settings search (process wall time). mmnarx: wall time of "
-      "each whole `mmnarx fit` process (CSV read, structure search, refit, model write; nanosecond clock around it), "
-      "summed over the set's settings grid for the comparison, peak RSS from GNU time `%M`. Peak memory: ru_maxrss / GNU time "
-      "%M of the process (includes interpreter, libraries and the data).\n")
-
-    # ------------------------------------------------------------------ real data sets
-    w("## Real data sets: free-run test RMSE\n")
-    misses = []
-    for name, title, unit, tests, main_test in REAL:
-        peer = load(os.path.join(res, f"sysidentpy_{name}.json"))
-        mmfit = load(os.path.join(res, f"mmnarx_{name}.fit.json"))
-        an = anchors.get(name, {})
-        w(f"### {title} [{unit}]\n")
-        if peer is None and mmfit is None:
-            w("Not run (quick mode or failure).\n")
-            continue
-        w("| test set | W | scored samples | SysIdentPy RMSE | mmnarx RMSE | mmnarx / SysIdentPy | mmnarx multiple-model RMSE |")
-        w("| --- | ---: | ---: | ---: | ---: | ---: | ---: |")
-        peer_main = None
-        mm_main = None
-        for t in tests:
-            pt = (peer or {}).get("final", {}).get("tests", {}).get(t)
-            ms = load(os.path.join(res, f"mmnarx_{name}.{t}.sim.json"))
-            pr = pt["rmse_unit"] if pt else None
-            mr = ms.get("rmse") * SCALE[unit] if ms and ms.get("rmse") is not None else None
-            ratio = (mr / pr) if (pr and mr is not None and math.isfinite(pr)) else None
-            if t == main_test:
-                peer_main, mm_main = pr, mr
-            samples = pt["samples"] if pt else (ms.get("samples") if ms else None)
-            W = pt["init_window"] if pt else "—"
-            w(f"| {t} | {W} | {samples if samples is not None else '—'} | {f(pr)} | "
-              f"{f(mr) if mr is not None else 'pending'} | {f(ratio, 3) if ratio else '—'} | "
-              f"{multi_cell(res, name, t, unit).removesuffix(' ' + unit)} |")
-        w("")
-        if peer:
-            c = peer["chosen"]
-            w(f"SysIdentPy {peer.get('tool_version')}: chosen ylag={c['ylag']}, xlag={c['xlag']}, degree={c['degree']}, "
-              f"n_terms={c['n_terms']} (validation RMSE {f(peer['validation_rmse'] * SCALE[unit])} {unit}, "
-              f"{len(peer['search']['candidates'])} candidates); final fit {secs(peer['fit_seconds_final'])}, "
-              f"search {secs(peer['search_seconds'])}; peak memory final {mib(peer['peak_rss_kib_final'])}, "
-              f"search {mib(peer['peak_rss_kib_search'])}.\n")
-        wall, kib = mm_time(res, name)
-        g = grid_info(res, name)
-        if mmfit:
-            J = mmfit.get("J")
-            w(f"mmnarx (single model): chosen n={mmfit.get('n')}, p={mmfit.get('p')}, nk={mmfit.get('nk')}, l={mmfit.get('l')}, "
-              f"{len(mmfit.get('terms') or [])} terms (validation J {f(J * SCALE[unit]) if J is not None else '—'} {unit}, "
-              f"{mmfit.get('candidates')} candidates); chosen fit wall {secs(wall)}, peak memory {mib(kib)}"
-              + (f"; whole grid {secs(g['grid_wall_seconds'])}, peak {mib(g['grid_peak_rss_kib'])}" if g else "") + ".\n")
-            if g:
-                w("mmnarx settings grid (choice: smallest validation J; the test set is read only for the chosen row):\n")
-                w("| # | options | validation J | n | p | nk | l | terms | candidates | fit wall | peak |")
-                w("| ---: | --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: |")
-                fitted = {r["index"] for r in g["settings"]}
-                for r in g["settings"]:
-                    mark = " **chosen**" if r["index"] == g.get("chosen") else ""
-                    Jr = r.get("J")
-                    w(f"| {r['index']}{mark} | `{r['options']}` | {f(Jr * SCALE[unit]) + ' ' + unit if Jr is not None else 'unstable'} | "
-                      f"{r['n']} | {r['p']} | {r['nk']} | {r['l']} | {r['terms']} | {r['candidates']} | "
-                      f"{secs(r['wall_seconds'])} | {mib(r['peak_rss_kib'])} |")
-                for fr in g.get("failed", []):
-                    w(f"| {fr['index']} | `{fr['options']}` | failed: {fr['reason']} | | | | | | | | |")
-                w("")
-        else:
-            w("mmnarx: pending.\n")
-        mg = grid_info(res, f"multi_{name}")
-        mm_multi = None
-        if mg:
-            key = mg.get("score_key", "J")
-            ch = next((r for r in mg["settings"] if r["index"] == mg.get("chosen")), None)
-            mwall, mkib = mm_time(res, f"multi_{name}")
-            w(f"mmnarx multiple-model: {len(mg['settings'])} of {len(mg['settings']) + len(mg.get('failed', []))} "
-              f"settings fitted (the others refused: a mode without a stable candidate or with too few samples); "
-              f"choice: {mg['rule']}.")
-            if ch:
-                mr_main = multi_rmse(res, name, main_test, unit)
-                mm_multi = mr_main
-                w(f"Chosen: `{ch['options']}` — zones {ch.get('zones')}, buffers {ch.get('buffers')}; modes: "
-                  f"{modes_text(ch.get('modes'), unit)}; validation J {f(ch['J'] * SCALE[unit]) if ch.get('J') is not None else '—'} {unit}"
-                  + (f", rolling-origin J_cv {f(ch['cv_J'] * SCALE[unit])} {unit}" if ch.get("cv_J") is not None else "")
-                  + f"; chosen fit wall {secs(mwall)}, peak {mib(mkib)}; whole grid {secs(mg['grid_wall_seconds'])}, "
-                  f"peak {mib(mg['grid_peak_rss_kib'])}.")
-                for t in tests:
-                    d = load(os.path.join(res, f"mmnarx_multi_{name}.{t}.sim.json"))
-                    if d and d.get("diverged"):
-                        w(f"On {t} the chosen multiple model diverged: `{d.get('reason')}`.")
-                        try:
-                            warn = [ln.strip() for ln in open(os.path.join(res, f"mmnarx_multi_{name}.{t}.sim.stderr"))
-                                    if ln.startswith("warning:")]
-                        except OSError:
-                            warn = []
-                        for ln in warn:
-                            w(f"  `{ln}`")
-                if name == "cascaded_tanks":
-                    w("(`tests/cascaded_tanks.rs` pins this choice at J_cv 0.5084 V and test RMSE 0.5905 V through the "
-                      "library; the CLI `simulate` path measures it as above. That test's own single-model grid, nk = 1, "
-                      "reaches 0.5771 V; the bench's single-model grid, nk 0..1, reaches the lower figure in the table.)")
-            w("")
-            rows = sorted(mg["settings"], key=lambda r: (r["score"] if r.get("score") is not None else math.inf, r["index"]))
-            top = rows[:12]
-            w(f"Multiple-model settings grid ({'best 12 of ' + str(len(rows)) + ' fitted, ' if len(rows) > 12 else ''}"
-              f"sorted by the selection score `{key}`; the test set is read only for the chosen row):\n")
-            w(f"| # | options (after `{common_prefix(mg)}`) | selection score {key} | validation J | modes (n, p, nk, l) | fit wall |")
-            w("| ---: | --- | ---: | ---: | --- | ---: |")
-            pre = common_prefix(mg)
-            for r in top:
-                mark = " **chosen**" if r["index"] == mg.get("chosen") else ""
-                sc = r.get("score")
-                w(f"| {r['index']}{mark} | `{r['options'][len(pre):].strip() or '-'}` | "
-                  f"{f(sc * SCALE[unit]) + ' ' + unit if sc is not None else 'unstable'} | "
-                  f"{f(r['J'] * SCALE[unit]) + ' ' + unit if r.get('J') is not None else 'unstable'} | "
-                  f"{' / '.join(f'({m.get(chr(110))}, {m.get(chr(112))}, {m.get(chr(110) + chr(107))}, {m.get(chr(108))})' for m in r.get('modes') or [])} | "
-                  f"{secs(r['wall_seconds'])} |")
-            w("")
-        og, omg = grid_info(res, f"oe_{name}"), grid_info(res, f"oe_multi_{name}")
-        oe_misses = []
-        if og or omg:
-            w("Output-error stage (the chosen single-model setting above refitted with `--output-error`; "
-              "table `OE_*` in `bench/run.sh`):\n")
-            w("| test set | single (LS) | single, output error | multiple (LS) | multiple, output error |")
-            w("| --- | ---: | ---: | ---: | ---: |")
-            for t in tests:
-                ms = load(os.path.join(res, f"mmnarx_{name}.{t}.sim.json"))
-                mr = ms.get("rmse") * SCALE[unit] if ms and ms.get("rmse") is not None else None
-                w(f"| {t} | {f(mr) if mr is not None else 'pending'} | "
-                  + " | ".join(stage_cell(res, st, t, unit).removesuffix(' ' + unit) if grid_info(res, st) else "not run"
-                               for st in (f"oe_{name}", f"multi_{name}", f"oe_multi_{name}")) + " |")
-            w("")
-            base = oe_base(res, name)
-            w(f"All output-error fits: `{base}`" + (" + the setting shown." if omg else "."))
-            och = chosen_row(og)
-            owall, okib = mm_time(res, f"oe_{name}")
-            if och:
-                w(f"Single model, output error: one fit (no choice); n={och['modes'][0].get('n')}, "
-                  f"p={och['modes'][0].get('p')}, nk={och['modes'][0].get('nk')}, l={och['modes'][0].get('l')} "
-                  f"(the structure of the least-squares search); validation J {j_text(och.get('J'), unit)} "
-                  f"(least squares, same structure: {j_text((mmfit or {}).get('J'), unit)}); fit wall {secs(owall)}, "
-                  f"peak {mib(okib)}.")
-            elif og:
-                why = "; ".join(fr["reason"] for fr in og.get("failed", [])) or "no finite validation J"
-                w(f"Single model, output error: the fit failed: `{why}`.")
-            omch = chosen_row(omg)
-            if og and not omg:
-                w("Multiple model, output error: not run (empty `OE_MODES` entry in `bench/run.sh`: one fit of it "
-                  "takes about 1.5× the single fit above, timed once, so even one setting would take the stage "
-                  "beyond its ~5 min budget).")
-            if omg:
-                nf = len(omg.get("failed", []))
-                w(f"Multiple model, output error: {len(omg['settings'])} of {len(omg['settings']) + nf} settings fitted; "
-                  f"choice: {omg['rule']}.")
-            if omch:
-                omwall, omkib = mm_time(res, f"oe_multi_{name}")
-                w(f"Chosen: `{oe_setting(res, name, omch['options'])}` — zones {omch.get('zones')}, buffers "
-                  f"{omch.get('buffers')}; validation J {j_text(omch.get('J'), unit)}; chosen fit wall {secs(omwall)}, "
-                  f"peak {mib(omkib)}; whole grid {secs(omg['grid_wall_seconds'])}, peak {mib(omg['grid_peak_rss_kib'])}.")
-            for st in (f"oe_{name}", f"oe_multi_{name}"):
-                for t in tests:
-                    d = load(os.path.join(res, f"mmnarx_{st}.{t}.sim.json"))
-                    if d and d.get("diverged"):
-                        w(f"On {t} the chosen {'multiple' if 'multi' in st else 'single'} output-error model "
-                          f"diverged: `{d.get('reason')}`.")
-            if name == "cascaded_tanks" and omg:
-                w("(`tests/cascaded_tanks.rs` pins 0.3952 V for the single output-error model and, on the same grid, "
-                  "0.3970 V for the multiple one chosen on the validation tail and 0.3524 V for the one chosen by 4-block "
-                  "cross-validation (zones 9, buffer 0.5, μ 0.001), through the library with its own structure search, "
-                  "nk fixed at its default 1 (it finds n=2, p=3); the bench reuses its single-model winner, searched over "
-                  "nk 0..1, hence another structure and other figures.)")
-            w("")
-            if omg:
-                w("Output-error multiple-model grid (sorted by validation J; the test set is read only for the chosen row):\n")
-                w("| # | setting | validation J | fit wall |")
-                w("| ---: | --- | ---: | ---: |")
-                for r in sorted(omg["settings"], key=lambda r: (r["score"] if r.get("score") is not None else math.inf,
-                                                                r["index"])):
-                    mark = " **chosen**" if r["index"] == omg.get("chosen") else ""
-                    w(f"| {r['index']}{mark} | `{oe_setting(res, name, r['options'])}` | "
-                      f"{j_text(r.get('J'), unit) if r.get('J') is not None else 'unstable'} | {secs(r['wall_seconds'])} |")
-                for fr in omg.get("failed", []):
-                    w(f"| {fr['index']} | `{oe_setting(res, name, fr['options'])}` | failed: {fr['reason']} | |")
-                w("")
-            # where output error does not help (main test set); listed after the least-squares misses
-            oe_main = stage_rmse(res, f"oe_{name}", main_test, unit)
-            oem_main = stage_rmse(res, f"oe_multi_{name}", main_test, unit)
-            for label, r, ref, ref_label in (("single", oe_main, mm_main, "the least-squares single model"),
-                                             ("multiple", oem_main, mm_multi[0] if mm_multi and not mm_multi[1] else None,
-                                              "the least-squares multiple model")):
-                g_ = og if label == "single" else omg
-                if g_ is None:
+    # ---------------------------------------------------------------- sensitivity
+    w("## Sensitivity to the validation tail")
+    w("")
+    w("Each tool's whole choice redone with the last 20, 25, 30 and 35 % of the training record as the "
+      "validation tail (mmnarx: its least-squares settings grid with `--validation-fraction`), the pick refitted "
+      "on the whole record; main test set, free-run test RMSE. `--auto` has no tail (its blocked "
+      "cross-validation covers the whole record): one figure, in the 30 % column.")
+    w("")
+    w("| data set | u(k) | tool | " + " | ".join(f"{float(t) * 100:g} %" for t in TAILS) + " | spread (max / min) |")
+    w("| --- | --- | --- | " + " | ".join("---:" for _ in TAILS) + " | ---: |")
+    for name, title, unit, tests, main_t, closed in sets:
+        for v, vtitle in VARIANTS:
+            nm = f"{name}.{v}"
+            rows = [
+                ("SysIdentPy", [R.peer_rmse("sysidentpy", nm, f"val@{t}", main_t) for t in TAILS]),
+                ("SysIdentPy AIC", [R.peer_rmse("sysidentpy", nm, f"aic@{t}", main_t) for t in TAILS]),
+                ("N4SID", [R.peer_rmse("n4sid", nm, f"val@{t}", main_t) for t in TAILS]),
+                ("mmnarx LS", [R.mm_rmse(nm if t == MAIN_TAIL else f"{nm}.vf{t}", main_t, unit) for t in TAILS]),
+                ("mmnarx --auto", [R.mm_rmse(f"auto_{nm}", main_t, unit) if t == MAIN_TAIL else None for t in TAILS]),
+            ]
+            for tool, vals in rows:
+                if all(x is None for x in vals):
                     continue
-                if r is None:
-                    oe_misses.append(f"{title}: output-error {label} model: " + ("the fit failed." if label == "single"
-                                     else "no setting of its grid could be fitted."))
-                elif r[1]:
-                    oe_misses.append(f"{title}: output-error {label} model DIVERGED on test set '{main_test}'.")
+                fin = [x for x in vals if x is not None and math.isfinite(x)]
+                if any(x is not None and not math.isfinite(x) for x in vals):
+                    spread = "diverges"
                 else:
-                    vs = []
-                    for what, v in ((ref_label, ref), ("the published polynomial NARX", target_of(an))):
-                        if v is not None:
-                            vs.append(f"{'below' if r[0] < v else 'NOT below'} {what} {f(v)} {unit}")
-                    if label == "multiple" and oe_main and not oe_main[1]:
-                        vs.append(f"{'below' if r[0] < oe_main[0] else 'NOT below'} the output-error single model "
-                                  f"{f(oe_main[0])} {unit}")
-                    if any(v.startswith("NOT") for v in vs):
-                        oe_misses.append(f"{title}: output-error {label} model {f(r[0])} {unit}: " + "; ".join(vs) + ".")
-        pn = (an.get("polynomial_narx") or {})
-        w("Published anchors (main test set):\n")
-        for key, label in (("lti_arx", "LTI ARX / linear baseline"), ("polynomial_narx", "polynomial NARX"),
-                           ("best_black_box", "best black-box known")):
-            e = an.get(key) or {}
-            w(f"* {label}: {f(e.get('rmse')) if e.get('rmse') is not None else 'no figure'} {unit if e.get('rmse') is not None else ''} — {e.get('source', 'citation not found')}")
-        if an.get("context"):
-            w(f"* context: {an['context']}")
+                    spread = f"{max(fin) / min(fin):.2f}" if len(fin) > 1 and min(fin) > 0 else "—"
+                w(f"| {title} [{unit}] | {vtitle} | {tool} | " + " | ".join(num(x) for x in vals) + f" | {spread} |")
+    w("")
+
+    # ---------------------------------------------------------------- chosen settings
+    w("## What each tool chose (30 % tail)")
+    w("")
+    w("| data set | u(k) | SysIdentPy (validation RMSE) | SysIdentPy AIC | N4SID block rows, order | mmnarx LS setting (validation J) | mmnarx --auto |")
+    w("| --- | --- | --- | --- | --- | --- | --- |")
+    for name, title, unit, tests, main_t, closed in sets:
+        sc = SCALE[unit]
+        for v, vtitle in VARIANTS:
+            nm = f"{name}.{v}"
+            sp = R.get(f"sysidentpy_{nm}.json")
+            n4 = R.get(f"n4sid_{nm}.json")
+            g = chosen(R.grid(nm))
+            au = R.get(f"mmnarx_auto_{nm}.fit.json")
+
+            def sset(s):
+                return f"ylag {s['ylag']}, xlag {s['xlag']}, degree {s['degree']}, {s['n_terms']} terms"
+
+            if sp:
+                t = sp["search"]["tails"][MAIN_TAIL]
+                c1 = f"{sset(t['best'])} ({num(t['best_val_rmse'] * sc)})"
+                c2 = f"{sset(t['aic_best'])} ({num(t['aic_val_rmse'] * sc)})"
+            else:
+                c1 = c2 = "—"
+            c3 = (f"{n4['chosen']['block_rows']}, {n4['chosen']['order']} ({num(n4['validation_rmse'] * sc)})"
+                  if n4 else "—")
+            c4 = (f"`{g['options']}` → n={g['n']}, p={g['p']}, nk={g['nk']}, {g['terms']} terms ({num(g['J'] * sc)})"
+                  if g else "—")
+            c5 = (f"`{(au.get('auto') or {}).get('flags', '')}` → n={au.get('n')}, p={au.get('p')}, nk={au.get('nk')}"
+                  if au else "—")
+            w(f"| {title} | {vtitle} | {c1} | {c2} | {c3} | {c4} | {c5} |")
+    w("")
+
+    # ---------------------------------------------------------------- times
+    w("## Times and failures")
+    w("")
+    w("Search: the whole settings search over the four validation tails (SysIdentPy at 1 BLAS thread: its FROLS "
+      "runs and its candidates' validation free runs, the latter by the bench's vectorised simulator; N4SID "
+      "likewise; mmnarx: the sum of the wall times of every `mmnarx fit` of its least-squares grid over the four "
+      "tails, each fit its own structure search and refit). Final fit: the chosen setting fitted once on the whole "
+      "record, repeated in alternation (mmnarx fit, SysIdentPy 1 thread, SysIdentPy 2 threads), median of the "
+      "repeats; mmnarx in-process time (the `seconds` of its JSON; in brackets the whole process: CSV read, model "
+      "write), SysIdentPy the in-process FROLS fit. Failed: mmnarx grid settings the fit refused; SysIdentPy FROLS "
+      "runs that raised / candidates whose validation free run diverged, of those scored (summed over the tails).")
+    w("")
+    w("| data set | u(k) | SysIdentPy search (FROLS + simulation) | N4SID search | mmnarx LS grid, all tails | "
+      "final fit: mmnarx | SysIdentPy 1 thread | SysIdentPy 2 threads | final fit ratio (1 thr / 2 thr) | "
+      "failed: mmnarx grid | SysIdentPy FROLS / diverged candidates |")
+    w("| --- | --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: |")
+    for name, title, unit, tests, main_t, closed in sets:
+        for v, vtitle in VARIANTS:
+            nm = f"{name}.{v}"
+            sp = R.get(f"sysidentpy_{nm}.json")
+            n4 = R.get(f"n4sid_{nm}.json")
+            tm = R.get(f"timing_{nm}.json")
+            if sp:
+                tl = sp["search"]["tails"].values()
+                fr = sum(t["frols_seconds"] for t in tl)
+                si = sum(t["simulate_seconds"] for t in tl)
+                ps = f"{secs(sp['search_seconds'])} ({secs(fr)} + {secs(si)})"
+                pf = (f"{sum(len(t['failed_frols']) for t in tl)} / {sum(t['candidates_diverged'] for t in tl)} of "
+                      f"{sum(t['candidates_scored'] for t in tl)}")
+            else:
+                ps = pf = "—"
+            grids = [R.grid(nm if t == MAIN_TAIL else f"{nm}.vf{t}") for t in TAILS]
+            grids = [g for g in grids if g]
+            mg = f"{secs(sum(g['grid_wall_seconds'] for g in grids))} ({len(grids)} tails)" if grids else "—"
+            mf = (" + ".join(str(len(g["failed"])) for g in grids) + f" of {len(grids[0]['settings']) + len(grids[0]['failed'])} each"
+                  if grids else "—")
+            med = (tm or {}).get("median", {})
+            mm_in, mm_w = med.get("mmnarx_in_process"), med.get("mmnarx_process_wall")
+            p1, p2 = med.get("sysidentpy_threads1"), med.get("sysidentpy_threads2")
+            ratio = (f"{p1 / mm_in:.2g}× / {p2 / mm_in:.2g}×" if mm_in and p1 and p2 else "—")
+            reps = f" ×{tm['repeats']}" if tm else ""
+            w(f"| {title} | {vtitle} | {ps} | {secs(n4['search_seconds']) if n4 else '—'} | {mg} | "
+              f"{secs(mm_in)} ({secs(mm_w)}){reps} | {secs(p1)} | {secs(p2)} | {ratio} | {mf} | {pf} |")
+    w("")
+    checks = []
+    for name, *_ in sets:
+        for v, _t in VARIANTS:
+            sp = R.get(f"sysidentpy_{name}.{v}.json")
+            if sp:
+                checks += [x for t in sp["search"]["tails"].values() for x in t["check_max_abs_diff"].values()]
+                checks += [t["independent_simulation_max_abs_diff"] for pk in sp["final"]["picks"].values()
+                           for t in pk["tests"].values() if math.isfinite(t["independent_simulation_max_abs_diff"])]
+    if checks:
+        w(f"Simulation checks: the bench's vectorised validation simulator against SysIdentPy's `predict` on every "
+          f"tail's picks, and SysIdentPy's `predict` on the test sets against an independent re-simulation from "
+          f"the term list: largest difference {max(checks):.2g} (data units).")
         w("")
-        # targets
-        target = pn.get("rmse")
-        if mm_main is None:
-            misses.append(f"{title}: mmnarx not measured yet (pending) — target RMSE below SysIdentPy's "
-                          f"{f(peer_main)} {unit} and below the polynomial NARX figure {f(target)} {unit}.")
-        else:
-            if peer_main is not None and not (mm_main < peer_main):
-                misses.append(f"{title}: mmnarx {f(mm_main)} {unit} is NOT below SysIdentPy's {f(peer_main)} {unit}.")
-            if target is not None and not (mm_main < target):
-                misses.append(f"{title}: mmnarx {f(mm_main)} {unit} is NOT below the polynomial NARX figure {f(target)} {unit}.")
-        if mm_multi is None and mg:
-            misses.append(f"{title}: multiple-model mmnarx: no setting of its grid could be fitted.")
-        elif mm_multi is not None and mm_multi[1]:
-            misses.append(f"{title}: multiple-model mmnarx (chosen by validation) DIVERGED on test set '{main_test}' "
-                          f"(single model {f(mm_main)} {unit}, SysIdentPy {f(peer_main)} {unit}, polynomial NARX {f(target)} {unit}).")
-        elif mm_multi is not None:
-            mv = mm_multi[0]
-            vs = []
-            if peer_main is not None:
-                vs.append(f"{'below' if mv < peer_main else 'NOT below'} SysIdentPy/FROLS {f(peer_main)} {unit}")
-            if target is not None:
-                vs.append(f"{'below' if mv < target else 'NOT below'} the published polynomial NARX {f(target)} {unit}")
-            if mm_main is not None:
-                vs.append(f"{'below' if mv < mm_main else 'NOT below'} mmnarx's single model {f(mm_main)} {unit}")
-            if any(v.startswith("NOT") for v in vs):
-                misses.append(f"{title}: multiple-model mmnarx {f(mv)} {unit}: " + "; ".join(vs) + ".")
-        if peer_main is not None and target is not None and peer_main > target:
-            w(f"Note: our SysIdentPy run ({f(peer_main)} {unit}) is above the published polynomial NARX "
-              f"figure ({f(target)} {unit}) with this modest grid.\n")
-        misses.extend(oe_misses)
 
-    # ------------------------------------------------------------------ synthetic
-    w("## Synthetic records: scaling with N\n")
-    w("System `y(k) = 0.6 y(k-1) − 0.1 y(k-2) + 0.5 u(k-1) + 0.2 u(k-1) x(k-1) + 0.1 x(k-1)^2 + e(k)`, "
-      "e ~ N(0, 0.01²), multi-level u and x (`bench/synthetic.py`, seeded). Test: 10 000 rows, W = 10. "
-      "The free-run RMSE floor of the true model is about 0.0120 (0.01 · the l2-norm of the impulse response of 1/(1 − 0.6q⁻¹ + 0.1q⁻²)).\n")
-    w("| N | SysIdentPy RMSE | SysIdentPy final fit | SysIdentPy search | SysIdentPy peak (final / search) | chosen | "
-      "mmnarx RMSE | mmnarx fit wall | mmnarx peak | speed-up (SysIdentPy search+final / mmnarx) | mmnarx chosen |")
-    w("| ---: | ---: | ---: | ---: | ---: | --- | ---: | ---: | ---: | ---: | --- |")
-    synth = []
-    for fn in os.listdir(res) if os.path.isdir(res) else []:
-        m = re.match(r"sysidentpy_synth_(\d+)\.json$", fn)
-        if m:
-            synth.append(int(m.group(1)))
-    for fn in os.listdir(res) if os.path.isdir(res) else []:
-        m = re.match(r"mmnarx_synth_(\d+)\.fit\.json$", fn)
-        if m and int(m.group(1)) not in synth:
-            synth.append(int(m.group(1)))
-    for n in sorted(synth):
-        peer = load(os.path.join(res, f"sysidentpy_synth_{n}.json"))
-        ms = load(os.path.join(res, f"mmnarx_synth_{n}.test.sim.json"))
-        wall, kib = mm_time(res, f"synth_{n}")
-        pr = peer["final"]["tests"]["test"]["rmse"] if peer else None
-        mr = ms.get("rmse") if ms else None
-        ptot = (peer["search_seconds"] + peer["fit_seconds_final"]) if peer else None
-        g = grid_info(res, f"synth_{n}")
-        gwall = g.get("grid_wall_seconds") if g else wall
-        if g:
-            kib = g.get("grid_peak_rss_kib") or kib
-        sp = (ptot / gwall) if (ptot and gwall) else None
-        ch = peer["chosen"] if peer else None
-        chs = f"ylag {ch['ylag']}, xlag {ch['xlag']}, deg {ch['degree']}, {ch['n_terms']} terms" if ch else "—"
-        mf = load(os.path.join(res, f"mmnarx_synth_{n}.fit.json"))
-        mmc = (f"n {mf.get('n')}, p {mf.get('p')}, nk {mf.get('nk')}, {len(mf.get('terms') or [])} terms" if mf else "—")
-        w(f"| {n:,} | {f(pr)} | {secs(peer['fit_seconds_final']) if peer else '—'} | "
-          f"{secs(peer['search_seconds']) if peer else '—'} | "
-          f"{mib(peer['peak_rss_kib_final']) if peer else '—'} / {mib(peer['peak_rss_kib_search']) if peer else '—'} | {chs} | "
-          f"{f(mr) if mr is not None else 'pending'} | {secs(gwall) if gwall is not None else 'pending'} | "
-          f"{mib(kib) if kib else 'pending'} | {(f(sp, 3) + '×') if sp else '—'} | {mmc} |")
-        if mr is None or gwall is None:
-            misses.append(f"synthetic N={n:,}: mmnarx not measured yet (pending) — target ≥ {SPEED_TARGET:.0f}× "
-                          f"faster than SysIdentPy ({secs(ptot)} search + final) at equal or better RMSE ({f(pr)}).")
-        else:
-            if sp is not None and sp < SPEED_TARGET:
-                misses.append(f"synthetic N={n:,}: mmnarx is only {sp:.1f}× faster than SysIdentPy (target {SPEED_TARGET:.0f}×).")
-            if pr is not None and mr > pr * 1.0 + 1e-12:
-                misses.append(f"synthetic N={n:,}: mmnarx RMSE {mr:.6g} is worse than SysIdentPy's {pr:.6g} "
-                              f"(by {100 * (mr / pr - 1):.2g} %; both at the noise floor ≈ 0.0120).")
-    w("")
+    # ---------------------------------------------------------------- synthetic
+    syn = sorted((int(f[len("sysidentpy_synth_"):-5]) for f in os.listdir(a.results)
+                  if f.startswith("sysidentpy_synth_") and f.endswith(".json")))
+    if syn:
+        w("## Synthetic records")
+        w("")
+        w("Seeded control-affine NARX records (`bench/synthetic.py`), two signals u, x; one tail (30 %).")
+        w("")
+        w("| N | SysIdentPy RMSE | mmnarx RMSE | SysIdentPy search | mmnarx fit |")
+        w("| ---: | ---: | ---: | ---: | ---: |")
+        for n in syn:
+            sp = R.get(f"sysidentpy_synth_{n}.json")
+            r_p = R.peer_rmse("sysidentpy", f"synth_{n}", f"val@{MAIN_TAIL}", "test")
+            g = R.grid(f"synth_{n}")
+            w(f"| {n} | {num(r_p)} | {num(R.mm_rmse(f'synth_{n}', 'test', 'V'))} | "
+              f"{secs(sp['search_seconds']) if sp else '—'} | {secs(g['grid_wall_seconds']) if g else '—'} |")
+        w("")
 
-    # ------------------------------------------------------------------ targets
-    w("## Targets missed\n")
-    if misses:
-        for m in misses:
-            w(f"* {m}")
-    else:
-        w("* None: every target is met.")
-    w("")
-    # ------------------------------------------------------------------ commands
-    w("## Commands\n")
-    w("```sh\nbench/run.sh            # full run\nbench/run.sh --quick    # Cascaded Tanks, EMPS, N <= 1e5\n```\n")
-    w("Per-tool command lines of this run:\n")
-    w("```")
-    for fn in sorted(os.listdir(res)) if os.path.isdir(res) else []:
-        if fn.startswith("sysidentpy_") and fn.endswith(".json"):
-            d = load(os.path.join(res, fn))
-            if d and d.get("command"):
-                w(d["command"].replace(" --out ", " --out "))
-    w("```")
-    w("mmnarx: for every setting of the set's grid (table at the top of `bench/run.sh`): "
-      "`mmnarx fit --data TRAIN --y y --u u <base range> <grid setting> --validation-fraction 0.3 --out MODEL.json --json` "
-      "under `/usr/bin/time -f '%e %M'`; the setting with the smallest validation `J` of its fit JSON is chosen, then "
-      "`mmnarx simulate --model MODEL.json --data TEST --skip W --json` per test set. Chosen command lines:\n")
-    w("```")
-    for name, *_ in (REAL + [(f"multi_{n}",) for n, *_ in REAL] + [(f"oe_{n}",) for n, *_ in REAL]
-                     + [(f"oe_multi_{n}",) for n, *_ in REAL] + [(f"synth_{n}",) for n in sorted(synth)]):
-        g = grid_info(res, name)
-        if g and g.get("chosen") is not None:
-            opts = next(r["options"] for r in g["settings"] if r["index"] == g["chosen"])
-            w(f"{name}: mmnarx fit --y y --u u {opts} --validation-fraction 0.3")
-    w("```")
     with open(a.out, "w") as fh:
-        fh.write("\n".join(L) + "\n")
-    print(f"report: wrote {a.out}")
+        fh.write("\n".join(lines).rstrip() + "\n")
 
 
 if __name__ == "__main__":

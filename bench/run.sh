@@ -1,23 +1,26 @@
 #!/usr/bin/env bash
-# Side-by-side benchmark: mmnarx vs SysIdentPy (FROLS polynomial NARX).
+# Side-by-side benchmark: mmnarx vs SysIdentPy (FROLS polynomial NARX) and N4SID (nfoursid).
 #
 #   bench/run.sh [--quick] [--peer-only] [--mmnarx-only]
 #
-# Builds mmnarx (cargo build --release), sets up the peer venv (bench/peers/setup.sh), runs both
-# tools on every data set of bench/data and on the synthetic records, collects JSON under
-# target/bench-results/, and writes bench/RESULTS.md (bench/report.py).
-# --quick: Cascaded Tanks, EMPS, synthetic N <= 1e5 (a few minutes).
-# Per real set: the single-model grid, then the multiple-model grid (MULTI_* below), then the
-#   output-error stage (OE_* below: the single-model winner refitted with --output-error, alone and
-#   as a multiple model).
-# --mmnarx-only: reruns only mmnarx and merges with the sysidentpy_*.json already in the results dir
-#   (the full peer run takes ~12 min); --peer-only the converse.
+# Builds mmnarx (cargo build --release), sets up the peer venv (bench/peers/setup.sh), runs every
+# tool on every data set of bench/data and on the synthetic records, collects JSON under
+# target/bench-results/, and writes bench/RESULTS.md (bench/report.py). The protocol is declared in
+# bench/README.md ("The contest protocol").
+# Per real set and variant (without u(k), then with u(k)): SysIdentPy (validation tails 20..35 %),
+#   mmnarx's single-model grid, N4SID (the same tails), mmnarx's multiple-model grid (MULTI_*), the
+#   output-error stage (OE_*), `mmnarx fit --auto`, mmnarx's grid again on the 20, 25, 35 % tails,
+#   then the final fits timed alternately (mmnarx, SysIdentPy at 1 and 2 BLAS threads; TIME_*).
+# --quick: Cascaded Tanks (everything) and EMPS with the peer's lags narrowed to 1..4 and without the
+#   multiple-model, output-error multiple-model and --auto stages; no synthetic records (< 10 min).
+# --mmnarx-only: reruns only mmnarx and merges with the peer results already in the results dir;
+#   --peer-only the converse.
 # The mmnarx binary is taken from cargo's target directory (honours CARGO_TARGET_DIR).
 # Env: BENCH_RESULTS, BENCH_WORK, BENCH_REPORT override target/bench-results, target/bench-work and
 #   bench/RESULTS.md (e.g. to check --quick without overwriting the full run).
-# Honest by construction: both tools get the same training file and the same test files, are scored
-# on the same rows (after max(W, largest lag)), and choose their settings on the last 30 % of the
-# training record only. Nothing here reads outside the repository.
+# Honest by construction: every tool gets the same training file and the same test files, is scored
+# on the same rows (after max(W, largest lag)), and chooses its settings on the training record only.
+# Nothing here reads outside the repository.
 set -euo pipefail
 
 root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
@@ -29,7 +32,7 @@ for a in "$@"; do
         --quick) quick=1 ;;
         --peer-only) run_mm=0 ;;
         --mmnarx-only) run_peer=0 ;;
-        -h|--help) sed -n '2,20p' "$0"; exit 0 ;;
+        -h|--help) sed -n '2,23p' "$0"; exit 0 ;;
         *) echo "run.sh: error: unknown option '$a' (use --quick, --peer-only, --mmnarx-only)" >&2; exit 2 ;;
     esac
 done
@@ -44,23 +47,30 @@ log() { echo "[bench $(date +%H:%M:%S)] $*" >&2; }
 # Configuration table (the only per-data-set choices; none of them looks at a test set).
 #   name | train | tests (NAME=FILE:W[:ROWS], ';'-separated) | unit | scale to unit | quick? |
 #   peer grid (ylags/xlags/degrees/term counts) | mmnarx fit options (search RANGES: mmnarx picks
-#   within them on its validation tail, --validation-fraction 0.3)
-# Peer grid: lags 1..4 (deeper for Wiener-Hammerstein, whose linear blocks are long), degree 2 and 3.
+#   within them on its validation tail)
+# quick?: 0 = not in --quick, 1 = in --quick with every stage, 2 = in --quick with QUICK_PEER_LAGS
+#   for SysIdentPy and the single-model and output-error single stages only.
+# Peer grid (bench/README.md): lags 1, 2, 3, 4, 6, 8, 10, degree 2 and 3, up to 40 terms.
 # mmnarx: the last field is the base search range (mmnarx picks n, p, nk inside it on its validation
-# tail); MM_GRID below adds a small grid of further settings per set. The choice rule (mm_choose):
-# every grid setting is fitted with `mmnarx fit --validation-fraction 0.3`, the setting with the
-# smallest validation J reported by the fit JSON wins (ties: the earlier, simpler setting); only the
-# winner is simulated on the test set(s). No test set is read before the choice.
-# Base ranges: n, p up to 4 (Cascaded Tanks, the peer's lags); EMPS p up to 6, Silverbox n, p up to 6
+# tail; the variant replaces --nk: 0..1 with u(k), 1 without); MM_GRID below adds a small grid of
+# further settings per set. The choice rule (mm_choose): every grid setting is fitted with
+# `mmnarx fit --validation-fraction F`, the setting with the smallest validation J reported by the
+# fit JSON wins (ties: the earlier, simpler setting); only the winner is simulated on the test
+# set(s). No test set is read before the choice.
+# Base ranges: n, p up to 4 (Cascaded Tanks); EMPS p up to 6, Silverbox n, p up to 6
 # (wider ranges lowered the validation J there: EMPS 2.10 -> 2.0 mm, Silverbox 0.49 -> 0.37 mV; tried
-# on validation only); Wiener-Hammerstein up to 6 like the peer (1..10 gained < 0.3 % validation J).
+# on validation only); Wiener-Hammerstein up to 6 (1..10 gained < 0.3 % validation J).
 D=bench/data
 SB_ARROW32="$work/silverbox_test_arrow_noextrap.csv.gz"   # first 32000 rows of test_arrow (made below)
+PEER_LAGS=1,2,3,4,6,8,10
+PEER_TERMS=2,3,4,5,6,8,10,12,15,20,25,30,35,40
+QUICK_PEER_LAGS=1,2,3,4
+TAILS=(0.2 0.25 0.3 0.35)   # validation tails of the sensitivity table; 0.3 is the headline
 DATASETS=(
-"cascaded_tanks|$D/cascaded_tanks/train.csv.gz|test_w50=$D/cascaded_tanks/test.csv.gz:50;test_w5=$D/cascaded_tanks/test.csv.gz:5|V|1|1|1,2,3,4|1,2,3,4|2,3|2,3,4,5,6,8,10,12,15,20|--n 1..4 --p 0..4 --nk 0..1 --kappa 1,1,0"
-"emps|$D/emps/train.csv.gz|test=$D/emps/test.csv.gz:20|mm|1000|1|1,2,3,4|1,2,3,4|2,3|2,3,4,5,6,8,10,12,15,20|--n 1..4 --p 0..6 --nk 0..1 --kappa 1,1,0"
-"silverbox|$D/silverbox/train.csv.gz|multisine=$D/silverbox/test_multisine.csv.gz:50;arrow_full=$D/silverbox/test_arrow.csv.gz:50;arrow_no_extrapolation=$SB_ARROW32:50|mV|1000|0|1,2,3,4|1,2,3,4|2,3|2,3,4,5,6,8,10,12,15,20|--n 1..6 --p 0..6 --nk 0..1 --kappa 1,1,0"
-"wiener_hammerstein|$D/wiener_hammerstein/train.csv.gz|test=$D/wiener_hammerstein/test.csv.gz:50|mV|1000|0|2,4,6|2,4,6|2,3|2,3,4,5,6,8,10,12,15,20|--n 1..6 --p 0..6 --nk 0..1 --kappa 1,1,0"
+"cascaded_tanks|$D/cascaded_tanks/train.csv.gz|test_w50=$D/cascaded_tanks/test.csv.gz:50;test_w5=$D/cascaded_tanks/test.csv.gz:5|V|1|1|$PEER_LAGS|$PEER_LAGS|2,3|$PEER_TERMS|--n 1..4 --p 0..4 --nk 0..1 --kappa 1,1,0"
+"emps|$D/emps/train.csv.gz|test=$D/emps/test.csv.gz:20|mm|1000|2|$PEER_LAGS|$PEER_LAGS|2,3|$PEER_TERMS|--n 1..4 --p 0..6 --nk 0..1 --kappa 1,1,0"
+"silverbox|$D/silverbox/train.csv.gz|multisine=$D/silverbox/test_multisine.csv.gz:50;arrow_full=$D/silverbox/test_arrow.csv.gz:50;arrow_no_extrapolation=$SB_ARROW32:50|mV|1000|0|$PEER_LAGS|$PEER_LAGS|2,3|$PEER_TERMS|--n 1..6 --p 0..6 --nk 0..1 --kappa 1,1,0"
+"wiener_hammerstein|$D/wiener_hammerstein/train.csv.gz|test=$D/wiener_hammerstein/test.csv.gz:50|mV|1000|0|$PEER_LAGS|$PEER_LAGS|2,3|$PEER_TERMS|--n 1..6 --p 0..6 --nk 0..1 --kappa 1,1,0"
 )
 # Grid of extra settings per set (';'-separated, appended to the base range; "-" = the base alone):
 # intercept off/on (validation decides whether a record is centred enough: Silverbox, nominally
@@ -158,6 +168,9 @@ declare -A OE_MODES=(
   [silverbox]="$(oe_grid "auto:2;auto:3" "-")"
   [wiener_hammerstein]="$(oe_grid "auto:2" "-")"
 )
+# Timing block: the final fit of each tool's chosen setting, alternated, TIME_REPEATS times on
+# records up to TIME_SHORT_ROWS rows, TIME_REPEATS_LONG times on longer ones (medians reported).
+TIME_REPEATS=5; TIME_REPEATS_LONG=3; TIME_SHORT_ROWS=5000
 SYNTH_N_ALL=(1000 10000 100000 1000000)
 SYNTH_W=10
 SYNTH_PEER_GRID=(--ylags 1,2,3 --xlags 1,2 --degrees 2 --term-counts 2,3,4,5,6,8,10)
@@ -175,7 +188,9 @@ echo "$*" > "$res/args.txt"
 { echo "date: $(date -u +%Y-%m-%dT%H:%M:%SZ)"; echo "nproc: $(nproc)";
   echo "cpu: $(grep -m1 'model name' /proc/cpuinfo | cut -d: -f2- | sed 's/^ *//')";
   echo "mem: $(free -h | awk '/Mem:/{print $2}')"; echo "kernel: $(uname -r)";
-  echo "git: $(git rev-parse --short HEAD 2>/dev/null || echo unknown)"; echo "quick: $quick"; } > "$res/machine.txt"
+  echo "git: $(git rev-parse --short HEAD 2>/dev/null || echo unknown)"; echo "quick: $quick";
+  echo "load_start: $(cut -d' ' -f1-3 /proc/loadavg)"; } > "$res/machine.txt"
+run_t0=$(date +%s)
 [[ $run_peer == 1 ]] && cp "$res/machine.txt" "$res/machine_peer.txt"
 
 # GNU time for mmnarx's wall time and peak RSS
@@ -218,7 +233,9 @@ if [[ $run_mm == 1 ]]; then
         fi
     fi
 fi
-if [[ $run_mm == 1 ]]; then rm -f "$res"/mmnarx_*; fi   # never report a stale mmnarx result
+# never report a stale result
+if [[ $run_mm == 1 ]]; then rm -f "$res"/mmnarx_* "$res"/timing_*; fi
+if [[ $run_peer == 1 ]]; then rm -f "$res"/sysidentpy_* "$res"/n4sid_* "$res"/timing_*; fi
 echo "$mm_ok" > "$res/mmnarx_available.txt"
 
 PY=""
@@ -241,17 +258,20 @@ fi
 # ---------------------------------------------------------------------------------------------
 mm_fit_one() {  # out train opts -> out.{fit.stdout,fit.stderr,fit.time,fit.json}, model out.model.json
     local out="$1" train="$2" opts="$3"
+    # the validation tail VF (default 0.3); --auto has its own protocol and refuses the option
+    local vf_opt="--validation-fraction ${VF:-0.3}"
+    [[ " $opts " == *" --auto "* ]] && vf_opt=""
     local t0; t0=$(date +%s.%N)
     # The timed process is the whole `mmnarx fit` (CSV read, search, refit, model write).
     # shellcheck disable=SC2086
     if [[ -n $gtime ]]; then
         # GNU time gives the peak RSS (%M); its %e has 10 ms resolution, too coarse for a 1 ms fit, so the
         # wall time written is date's nanosecond clock around the same process (adds ~1 ms for time's fork).
-        nice -n 10 $gtime -f '%e %M' -o "$out.fit.gtime" "$mm" fit --data "$train" --y y --u u $opts --validation-fraction 0.3 \
+        nice -n 10 $gtime -f '%e %M' -o "$out.fit.gtime" "$mm" fit --data "$train" --y y --u u $opts $vf_opt \
             --out "$out.model.json" --json > "$out.fit.stdout" 2> "$out.fit.stderr" || return 1
         awk -v a="$t0" -v b="$(date +%s.%N)" -v m="$(awk '{print $2}' "$out.fit.gtime")" 'BEGIN{printf "%.4f %s\n", b-a, m}' > "$out.fit.time"
     else
-        nice -n 10 "$mm" fit --data "$train" --y y --u u $opts --validation-fraction 0.3 --out "$out.model.json" --json \
+        nice -n 10 "$mm" fit --data "$train" --y y --u u $opts $vf_opt --out "$out.model.json" --json \
             > "$out.fit.stdout" 2> "$out.fit.stderr" || return 1
         awk -v a="$t0" -v b="$(date +%s.%N)" 'BEGIN{printf "%.2f NA\n", b-a}' > "$out.fit.time"
     fi
@@ -337,7 +357,7 @@ for line in open(os.path.join(gdir, "failed.tsv")):
 best = min(rows, key=lambda r: (r["score"], r["index"])) if rows else None
 if best is not None and not math.isfinite(best["score"]):
     best = None
-rule = {"J": "smallest validation J (free-run, last 30 % of the training record); ties: earlier setting",
+rule = {"J": "smallest validation J (free-run, the validation tail of the training record); ties: earlier setting",
         "cv_J": "smallest rolling-origin J_cv (free-run, 3 held-out windows after the first half of the "
                 "training record, each by a model fitted on the rows before it); ties: earlier setting"}[key]
 out = {"rule": rule, "score_key": key,
@@ -378,68 +398,148 @@ run_peer_set() {  # name train tests unit scale ylags xlags degrees terms [extra
     local targs=() IFS=';'
     for spec in $tests; do targs+=(--test "$spec"); done
     unset IFS
-    log "sysidentpy $name (grid ylags=$yl xlags=$xl degrees=$deg)"
+    log "sysidentpy $name (grid ylags=$yl xlags=$xl degrees=$deg; $*)"
     nice -n 10 "$PY" bench/peers/sysidentpy_peer.py run --name "$name" --train "$train" "${targs[@]}" \
-        --ylags "$yl" --xlags "$xl" --degrees "$deg" --term-counts "$tc" --max-terms 20 \
-        --validation-fraction 0.3 --unit "$unit" --unit-scale "$scale" "$@" \
+        --ylags "$yl" --xlags "$xl" --degrees "$deg" --term-counts "$tc" --max-terms "${tc##*,}" \
+        --threads 1 --unit "$unit" --unit-scale "$scale" "$@" \
         --out "$res/sysidentpy_$name.json" > /dev/null 2> "$work/sysidentpy_$name.log" \
         || { log "sysidentpy $name FAILED (see $work/sysidentpy_$name.log)"; tail -n 5 "$work/sysidentpy_$name.log" >&2; return 0; }
 }
 
+run_n4sid_set() {  # name train tests unit scale [extra args...]
+    local name="$1" train="$2" tests="$3" unit="$4" scale="$5"; shift 5
+    local targs=() IFS=';'
+    for spec in $tests; do targs+=(--test "$spec"); done
+    unset IFS
+    log "n4sid $name ($*)"
+    nice -n 10 "$PY" bench/peers/n4sid_peer.py --name "$name" --train "$train" "${targs[@]}" \
+        --unit "$unit" --unit-scale "$scale" "$@" --out "$res/n4sid_$name.json" 2> "$work/n4sid_$name.log" \
+        || { log "n4sid $name FAILED (see $work/n4sid_$name.log)"; tail -n 5 "$work/n4sid_$name.log" >&2; return 0; }
+}
+
+variant_opts() {  # options variant -> the options with --nk replaced: uk 0..1 (u(k) read), nouk 1
+    local o
+    o="$(sed -E 's/ ?--nk [^ ]+//g' <<< "$1")"
+    if [[ $2 == uk ]]; then echo "$o --nk 0..1"; else echo "$o --nk 1"; fi
+}
+
+time_block() {  # name train: the chosen final fits of mmnarx and SysIdentPy, alternated -> timing_<name>.json
+    local name="$1" train="$2" opts="" ps="" reps=$TIME_REPEATS r t
+    opts="$(chosen_options "$res/mmnarx_$name.grid.json" 2>/dev/null)" || opts=""
+    ps="$(python3 -c 'import json,sys; print(json.dumps(json.load(open(sys.argv[1]))["chosen"]))' \
+          "$res/sysidentpy_$name.json" 2>/dev/null)" || ps=""
+    [[ -n $opts && -n $ps ]] || { log "timing $name: a chosen setting is missing, skipped"; return 0; }
+    (( $(zcat -f "$train" | wc -l) > TIME_SHORT_ROWS )) && reps=$TIME_REPEATS_LONG
+    local tdir="$work/timing_$name"; rm -rf "$tdir"; mkdir -p "$tdir"
+    log "timing $name: $reps rounds of mmnarx / SysIdentPy 1 thread / SysIdentPy 2 threads"
+    local peer_extra=()
+    [[ $name == *.uk ]] && peer_extra=(--input-now)
+    for ((r = 0; r < reps; r++)); do
+        mm_fit_one "$tdir/mm$r" "$train" "$opts" || log "timing $name: mmnarx fit failed"
+        for t in 1 2; do
+            nice -n 10 "$PY" bench/peers/sysidentpy_peer.py time --train "$train" --settings "$ps" --threads "$t" \
+                "${peer_extra[@]}" > "$tdir/peer$t.$r.json" 2>> "$tdir/peer.log" || log "timing $name: peer fit failed"
+        done
+    done
+    python3 - "$tdir" "$reps" "$res/timing_$name.json" <<'PYEOF'
+import json, os, statistics, sys
+tdir, reps, dst = sys.argv[1], int(sys.argv[2]), sys.argv[3]
+def get(path, key):
+    try:
+        return float(json.loads(open(path).read().strip().splitlines()[-1])[key])
+    except (OSError, ValueError, KeyError, IndexError):
+        return None
+def wall(path):
+    try:
+        return float(open(path).read().split()[0])
+    except (OSError, ValueError, IndexError):
+        return None
+runs = {"mmnarx_in_process": [get(f"{tdir}/mm{r}.fit.json", "seconds") for r in range(reps)],
+        "mmnarx_process_wall": [wall(f"{tdir}/mm{r}.fit.time") for r in range(reps)],
+        "sysidentpy_threads1": [get(f"{tdir}/peer1.{r}.json", "fit_seconds") for r in range(reps)],
+        "sysidentpy_threads2": [get(f"{tdir}/peer2.{r}.json", "fit_seconds") for r in range(reps)]}
+med = {k: (statistics.median([x for x in v if x is not None]) if any(x is not None for x in v) else None)
+       for k, v in runs.items()}
+json.dump({"repeats": reps, "order": "per round: mmnarx fit, SysIdentPy 1 thread, SysIdentPy 2 threads",
+           "runs": runs, "median": med}, open(dst, "w"), indent=1)
+PYEOF
+}
+
 for row in "${DATASETS[@]}"; do
     IFS='|' read -r name train tests unit scale inquick yl xl deg tc mmopts <<< "$row"
-    [[ $quick == 1 && $inquick != 1 ]] && continue
-    [[ $run_peer == 1 ]] && run_peer_set "$name" "$train" "$tests" "$unit" "$scale" "$yl" "$xl" "$deg" "$tc"
-    [[ $mm_ok == 1 ]] && run_mmnarx "$name" "$train" "$tests" "$mmopts" "${MM_GRID[$name]:--}"
-    if [[ $mm_ok == 1 && -n ${MULTI_BASE[$name]:-} ]]; then
-        if grep -q -- "--schedule" <<< "$fit_help"; then
-            run_mmnarx "multi_$name" "$train" "$tests" "${MULTI_BASE[$name]}" \
-                "$(cross "${MULTI_DICT[$name]}" "${MULTI_MODES[$name]}")" "${MULTI_SCORE[$name]}"
-        else
-            log "mmnarx fit has no --schedule: skipping the multiple-model stage"
-        fi
-    fi
-    if [[ $mm_ok == 1 && -v OE_MODES[$name] ]]; then
-        if ! grep -q -- "--output-error" <<< "$fit_help"; then
-            log "mmnarx fit has no --output-error: skipping the output-error stage"
-        elif ! winner="$(chosen_options "$res/mmnarx_$name.grid.json")"; then
-            log "mmnarx $name: no single-model winner: skipping the output-error stage"
-        else
-            run_mmnarx "oe_$name" "$train" "$tests" "$winner --output-error" "-"
-            if [[ -n ${OE_MODES[$name]} ]]; then
-                run_mmnarx "oe_multi_$name" "$train" "$tests" "$winner --output-error --schedule y" "${OE_MODES[$name]}" J
+    [[ $quick == 1 && $inquick == 0 ]] && continue
+    light=0
+    if [[ $quick == 1 && $inquick == 2 ]]; then light=1; yl=$QUICK_PEER_LAGS; xl=$QUICK_PEER_LAGS; fi
+    for v in nouk uk; do
+        nm="$name.$v"
+        peer_u=(); n4_u=()
+        if [[ $v == uk ]]; then peer_u=(--input-now); else n4_u=(--delay-input); fi
+        tails_csv="$(IFS=,; echo "${TAILS[*]}")"
+        [[ $run_peer == 1 ]] && run_peer_set "$nm" "$train" "$tests" "$unit" "$scale" "$yl" "$xl" "$deg" "$tc" \
+            --validation-fractions "$tails_csv" "${peer_u[@]}"
+        [[ $mm_ok == 1 ]] && run_mmnarx "$nm" "$train" "$tests" "$(variant_opts "$mmopts" "$v")" "${MM_GRID[$name]:--}"
+        [[ $run_peer == 1 ]] && run_n4sid_set "$nm" "$train" "$tests" "$unit" "$scale" \
+            --validation-fractions "$tails_csv" "${n4_u[@]}"
+        if [[ $mm_ok == 1 && $light == 0 && -n ${MULTI_BASE[$name]:-} ]]; then
+            if grep -q -- "--schedule" <<< "$fit_help"; then
+                run_mmnarx "multi_$nm" "$train" "$tests" "$(variant_opts "${MULTI_BASE[$name]}" "$v")" \
+                    "$(cross "${MULTI_DICT[$name]}" "${MULTI_MODES[$name]}")" "${MULTI_SCORE[$name]}"
             else
-                log "mmnarx $name: no output-error multiple-model grid (OE_MODES): single model only"
+                log "mmnarx fit has no --schedule: skipping the multiple-model stage"
             fi
         fi
-    fi
+        if [[ $mm_ok == 1 && -v OE_MODES[$name] ]]; then
+            if ! grep -q -- "--output-error" <<< "$fit_help"; then
+                log "mmnarx fit has no --output-error: skipping the output-error stage"
+            elif ! winner="$(chosen_options "$res/mmnarx_$nm.grid.json")"; then
+                log "mmnarx $nm: no single-model winner: skipping the output-error stage"
+            else
+                run_mmnarx "oe_$nm" "$train" "$tests" "$winner --output-error" "-"
+                if [[ -n ${OE_MODES[$name]} && $light == 0 ]]; then
+                    run_mmnarx "oe_multi_$nm" "$train" "$tests" "$winner --output-error --schedule y" "${OE_MODES[$name]}" J
+                fi
+            fi
+        fi
+        if [[ $mm_ok == 1 && $light == 0 ]] && grep -q -- "--auto" <<< "$fit_help"; then
+            # --auto's own range (docs/auto.md: --nk 0..3); without u(k) its delays from 1
+            if [[ $v == uk ]]; then run_mmnarx "auto_$nm" "$train" "$tests" "--auto" "-"
+            else run_mmnarx "auto_$nm" "$train" "$tests" "--auto --nk 1..3" "-"; fi
+        fi
+        if [[ $mm_ok == 1 ]]; then
+            for f in "${TAILS[@]}"; do
+                [[ $f == 0.3 ]] && continue   # the headline grid above
+                VF=$f run_mmnarx "$nm.vf$f" "$train" "$tests" "$(variant_opts "$mmopts" "$v")" "${MM_GRID[$name]:--}"
+            done
+        fi
+        [[ $mm_ok == 1 && $run_peer == 1 ]] && time_block "$nm" "$train"
+    done
 done
 
 # synthetic records
 ns=()
-for n in "${SYNTH_N_ALL[@]}"; do
-    [[ $quick == 1 && $n -gt 100000 ]] && continue
-    ns+=("$n")
-done
-synth=target/bench-synth
-log "synthetic records N = ${ns[*]} in $synth"
-"$PYR" bench/synthetic.py --out-dir "$synth" --n "$(IFS=,; echo "${ns[*]}")"
-mm_synth_sig=""
-if [[ $mm_ok == 1 ]]; then
-    if grep -q -- "$SYNTH_MM_SIGNAL_OPT" <<< "$fit_help"; then
-        mm_synth_sig="$SYNTH_MM_SIGNAL_OPT x"
-    else
-        log "mmnarx fit has no '$SYNTH_MM_SIGNAL_OPT' option for the second signal x: skipping mmnarx on synthetic records"
+[[ $quick == 1 ]] || ns=("${SYNTH_N_ALL[@]}")
+if (( ${#ns[@]} )); then
+    synth=target/bench-synth
+    log "synthetic records N = ${ns[*]} in $synth"
+    "$PYR" bench/synthetic.py --out-dir "$synth" --n "$(IFS=,; echo "${ns[*]}")"
+    mm_synth_sig=""
+    if [[ $mm_ok == 1 ]]; then
+        if grep -q -- "$SYNTH_MM_SIGNAL_OPT" <<< "$fit_help"; then
+            mm_synth_sig="$SYNTH_MM_SIGNAL_OPT x"
+        else
+            log "mmnarx fit has no '$SYNTH_MM_SIGNAL_OPT' option for the second signal x: skipping mmnarx on synthetic records"
+        fi
     fi
+    for n in "${ns[@]}"; do
+        [[ $run_peer == 1 ]] && run_peer_set "synth_$n" "$synth/$n.csv" "test=$synth/test.csv:$SYNTH_W" "" 1 \
+            "$(echo "${SYNTH_PEER_GRID[1]}")" "${SYNTH_PEER_GRID[3]}" "${SYNTH_PEER_GRID[5]}" "${SYNTH_PEER_GRID[7]}" --u u --u x
+        if [[ $mm_ok == 1 && -n $mm_synth_sig ]]; then
+            run_mmnarx "synth_$n" "$synth/$n.csv" "test=$synth/test.csv:$SYNTH_W" "$SYNTH_MM_OPTS $mm_synth_sig" "$SYNTH_MM_GRID"
+        fi
+    done
 fi
-for n in "${ns[@]}"; do
-    [[ $run_peer == 1 ]] && run_peer_set "synth_$n" "$synth/$n.csv" "test=$synth/test.csv:$SYNTH_W" "" 1 \
-        "$(echo "${SYNTH_PEER_GRID[1]}")" "${SYNTH_PEER_GRID[3]}" "${SYNTH_PEER_GRID[5]}" "${SYNTH_PEER_GRID[7]}" --u u --u x
-    if [[ $mm_ok == 1 && -n $mm_synth_sig ]]; then
-        run_mmnarx "synth_$n" "$synth/$n.csv" "test=$synth/test.csv:$SYNTH_W" "$SYNTH_MM_OPTS $mm_synth_sig" "$SYNTH_MM_GRID"
-    fi
-done
 
+{ echo "load_end: $(cut -d' ' -f1-3 /proc/loadavg)"; echo "wall: $(( ($(date +%s) - run_t0) / 60 )) min $(( ($(date +%s) - run_t0) % 60 )) s"; } >> "$res/machine.txt"
 log "writing $report_out"
 python3 bench/report.py --results "$res" --out "$report_out" --anchors bench/anchors.json
 log "done: $report_out, raw JSON in $res/"
