@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# Creates (or reuses) the peer virtual environment target/bench-venv with the pinned SysIdentPy.
+# Creates (or reuses) the peer virtual environment target/bench-venv with the pinned SysIdentPy and nfoursid.
 # Idempotent: an existing venv whose packages already match requirements.txt is left alone.
 # Needs: python3 (3.11) with the venv module, and PyPI through pip. Prints the venv's python path.
 set -euo pipefail
@@ -20,13 +20,13 @@ if [[ ! -x "$venv/bin/python" ]]; then
 fi
 stamp="$venv/.requirements.sha256"
 want="$(sha256sum "$req" | cut -d' ' -f1)"
-if [[ -f "$stamp" && "$(cat "$stamp")" == "$want" ]] && "$venv/bin/python" -c "import sysidentpy, numpy" 2>/dev/null; then
+if [[ -f "$stamp" && "$(cat "$stamp")" == "$want" ]] && "$venv/bin/python" -c "import sysidentpy, nfoursid, numpy" 2>/dev/null; then
     echo "setup.sh: reusing $venv" >&2
 else
     echo "setup.sh: installing $req into $venv" >&2
     "$venv/bin/python" -m pip install --quiet --disable-pip-version-check -r "$req" \
         || { echo "setup.sh: error: pip install failed (PyPI reachable?)" >&2; exit 1; }
-    "$venv/bin/python" -c "import sysidentpy, numpy" \
+    "$venv/bin/python" -c "import sysidentpy, nfoursid, numpy" \
         || { echo "setup.sh: error: sysidentpy does not import after install" >&2; exit 1; }
     echo "$want" > "$stamp"
 fi
