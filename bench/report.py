@@ -149,8 +149,9 @@ def main():
         w("")
         w("**Quick run** (`--quick`): Cascaded Tanks with every stage; EMPS with SysIdentPy's lags narrowed to "
           "1, 2, 3, 4 (the declared grid's 7 × 7 lags × degree 3 cost about 6 minutes per validation tail on "
-          "this machine) and without the multiple-model, output-error multiple-model and `--auto` stages; no "
-          "Silverbox, Wiener–Hammerstein or synthetic records.")
+          "this machine), without the multiple-model, output-error multiple-model and `--auto` stages, and its "
+          "row with u(k) (the flagged closed-loop row) on the 30 % tail only; no Silverbox, Wiener–Hammerstein or "
+          "synthetic records.")
     w("")
 
     # ---------------------------------------------------------------- main table
@@ -289,7 +290,7 @@ def main():
       "runs that raised / candidates whose validation free run diverged, of those scored (summed over the tails).")
     w("")
     w("| data set | u(k) | SysIdentPy search (FROLS + simulation) | N4SID search | mmnarx LS grid, all tails | "
-      "final fit: mmnarx | SysIdentPy 1 thread | SysIdentPy 2 threads | final fit ratio (1 thr / 2 thr) | "
+      "final fit: mmnarx | SysIdentPy 1 thread | SysIdentPy 2 threads | final fit SysIdentPy / mmnarx (1 thr / 2 thr) | "
       "failed: mmnarx grid | SysIdentPy FROLS / diverged candidates |")
     w("| --- | --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: |")
     for name, title, unit, tests, main_t, closed in sets:
@@ -320,19 +321,20 @@ def main():
             w(f"| {title} | {vtitle} | {ps} | {secs(n4['search_seconds']) if n4 else '—'} | {mg} | "
               f"{secs(mm_in)} ({secs(mm_w)}){reps} | {secs(p1)} | {secs(p2)} | {ratio} | {mf} | {pf} |")
     w("")
-    checks = []
-    for name, *_ in sets:
+    for name, title, unit, *_ in sets:
+        val, test = [], []
         for v, _t in VARIANTS:
             sp = R.get(f"sysidentpy_{name}.{v}.json")
             if sp:
-                checks += [x for t in sp["search"]["tails"].values() for x in t["check_max_abs_diff"].values()]
-                checks += [t["independent_simulation_max_abs_diff"] for pk in sp["final"]["picks"].values()
-                           for t in pk["tests"].values() if math.isfinite(t["independent_simulation_max_abs_diff"])]
-    if checks:
-        w(f"Simulation checks: the bench's vectorised validation simulator against SysIdentPy's `predict` on every "
-          f"tail's picks, and SysIdentPy's `predict` on the test sets against an independent re-simulation from "
-          f"the term list: largest difference {max(checks):.2g} (data units).")
-        w("")
+                val += [x for t in sp["search"]["tails"].values() for x in t["check_max_abs_diff"].values()]
+                test += [t["independent_simulation_max_abs_diff"] for pk in sp["final"]["picks"].values()
+                         for t in pk["tests"].values() if math.isfinite(t["independent_simulation_max_abs_diff"])]
+        if val or test:
+            w(f"Simulation checks, {title}: the bench's vectorised validation simulator against SysIdentPy's "
+              f"`predict` on every tail's picks, largest difference {max(val, default=0) * SCALE[unit]:.2g} {unit}; "
+              f"SysIdentPy's `predict` on the test sets against an independent re-simulation from the term list "
+              f"(finite runs), {max(test, default=0) * SCALE[unit]:.2g} {unit}.")
+            w("")
 
     # ---------------------------------------------------------------- synthetic
     syn = sorted((int(f[len("sysidentpy_synth_"):-5]) for f in os.listdir(a.results)

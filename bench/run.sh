@@ -11,8 +11,9 @@
 #   mmnarx's single-model grid, N4SID (the same tails), mmnarx's multiple-model grid (MULTI_*), the
 #   output-error stage (OE_*), `mmnarx fit --auto`, mmnarx's grid again on the 20, 25, 35 % tails,
 #   then the final fits timed alternately (mmnarx, SysIdentPy at 1 and 2 BLAS threads; TIME_*).
-# --quick: Cascaded Tanks (everything) and EMPS with the peer's lags narrowed to 1..4 and without the
-#   multiple-model, output-error multiple-model and --auto stages; no synthetic records (< 10 min).
+# --quick: Cascaded Tanks (everything) and EMPS with the peer's lags narrowed to 1..4, without the
+#   multiple-model, output-error multiple-model and --auto stages, its row with u(k) on the 30 % tail
+#   only; no synthetic records (< 10 min).
 # --mmnarx-only: reruns only mmnarx and merges with the peer results already in the results dir;
 #   --peer-only the converse.
 # The mmnarx binary is taken from cargo's target directory (honours CARGO_TARGET_DIR).
@@ -474,7 +475,9 @@ for row in "${DATASETS[@]}"; do
         nm="$name.$v"
         peer_u=(); n4_u=()
         if [[ $v == uk ]]; then peer_u=(--input-now); else n4_u=(--delay-input); fi
-        tails_csv="$(IFS=,; echo "${TAILS[*]}")"
+        tails=("${TAILS[@]}")
+        [[ $light == 1 && $v == uk ]] && tails=(0.3)   # --quick: the flagged closed-loop row on the headline tail only
+        tails_csv="$(IFS=,; echo "${tails[*]}")"
         [[ $run_peer == 1 ]] && run_peer_set "$nm" "$train" "$tests" "$unit" "$scale" "$yl" "$xl" "$deg" "$tc" \
             --validation-fractions "$tails_csv" "${peer_u[@]}"
         [[ $mm_ok == 1 ]] && run_mmnarx "$nm" "$train" "$tests" "$(variant_opts "$mmopts" "$v")" "${MM_GRID[$name]:--}"
@@ -506,7 +509,7 @@ for row in "${DATASETS[@]}"; do
             else run_mmnarx "auto_$nm" "$train" "$tests" "--auto --nk 1..3" "-"; fi
         fi
         if [[ $mm_ok == 1 ]]; then
-            for f in "${TAILS[@]}"; do
+            for f in "${tails[@]}"; do
                 [[ $f == 0.3 ]] && continue   # the headline grid above
                 VF=$f run_mmnarx "$nm.vf$f" "$train" "$tests" "$(variant_opts "$mmopts" "$v")" "${MM_GRID[$name]:--}"
             done

@@ -93,7 +93,7 @@ def free_run(abcd, u: np.ndarray, y: np.ndarray, w: int) -> np.ndarray:
         for k in range(N):
             out[k] = c @ x + du[k]
             x = A @ x + Bu[k]
-            if not np.all(np.isfinite(x)):
+            if k % 256 == 0 and not np.all(np.isfinite(x)):
                 out[k:] = np.inf
                 break
     return out[w:]
@@ -150,6 +150,9 @@ def main() -> None:
     if not any(abs(f - a.main_fraction) < 1e-9 for f in a.validation_fractions):
         die("--main-fraction must be one of --validation-fractions")
     import nfoursid  # noqa: F401  (fail here, before the search, if the venv lacks it)
+    from threadpoolctl import threadpool_limits
+
+    threadpool_limits(limits=1)  # as the SysIdentPy search (bench/README.md: 2 threads are slower here)
 
     warnings.simplefilter("ignore")
     y, u = load_yu(a, a.train)
