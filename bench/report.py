@@ -80,6 +80,9 @@ class Results:
         if d is None:
             return None
         picks = d["final"]["picks"] if tool == "sysidentpy" else d["picks"]
+        tails = d["search"]["tails"] if tool == "sysidentpy" else d["tails"]
+        if label.split("@", 1)[1] not in tails:
+            return None  # that tail was not run
         pk = picks.get(label)
         if pk is None:
             return math.inf  # every candidate of that tail diverged on validation
@@ -310,7 +313,7 @@ def main():
                 ps = pf = "—"
             grids = [R.grid(nm if t == MAIN_TAIL else f"{nm}.vf{t}") for t in TAILS]
             grids = [g for g in grids if g]
-            mg = f"{secs(sum(g['grid_wall_seconds'] for g in grids))} ({len(grids)} tails)" if grids else "—"
+            mg = f"{secs(sum(g['grid_wall_seconds'] for g in grids))} ({len(grids)} tail{'s' if len(grids) > 1 else ''})" if grids else "—"
             mf = (" + ".join(str(len(g["failed"])) for g in grids) + f" of {len(grids[0]['settings']) + len(grids[0]['failed'])} each"
                   if grids else "—")
             med = (tm or {}).get("median", {})
