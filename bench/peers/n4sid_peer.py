@@ -29,7 +29,7 @@ import warnings
 
 import numpy as np
 
-from sysidentpy_peer import die, floats, ints, load_csv, maxrss_kib, parse_test, rmse
+from sysidentpy_peer import die, floats, ints, load_csv, load_tests, maxrss_kib, rmse
 
 
 def load_yu(a, path: str, max_rows: int | None = None):
@@ -156,11 +156,7 @@ def main() -> None:
 
     warnings.simplefilter("ignore")
     y, u = load_yu(a, a.train)
-    tests = []
-    for spec in a.test:
-        name, path, w, rows = parse_test(spec)
-        yt, ut = load_yu(a, path, max_rows=rows)
-        tests.append((name, path, w, yt, ut))
+    tests = load_tests(a.test, lambda path, rows: load_yu(a, path, max_rows=rows))
     t0 = time.perf_counter()
     tails = {f"{f:g}": search_tail(a, y, u, f) for f in a.validation_fractions}
     search_s = time.perf_counter() - t0

@@ -307,17 +307,32 @@ def cmd_search(a) -> dict:
     )
 
 
+def timed_fit(s: dict, X: np.ndarray, y: np.ndarray):
+    """sysidentpy's FROLS with the settings s fitted on the whole record; (model, wall seconds)."""
+    m = make_model(s["ylag"], s["xlag"], s["degree"], s["n_terms"], X.shape[1])
+    t0 = time.perf_counter()
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        m.fit(X=X, y=y.reshape(-1, 1))
+    return m, time.perf_counter() - t0
+
+
+def load_tests(specs: list[str], loader) -> list:
+    """(name, path, W, y, inputs) per NAME=PATH:W[:ROWS] spec, the columns read by loader(path, rows)."""
+    out = []
+    for spec in specs:
+        name, path, W, rows = parse_test(spec)
+        out.append((name, path, W) + tuple(loader(path, rows)))
+    return out
+
+
 def cmd_final(a) -> dict:
     from threadpoolctl import threadpool_limits
 
     threadpool_limits(limits=a.threads)
     picks = json.loads(a.settings)
     y, X = load_xy(a, a.train)
-    tests = []
-    for spec in a.test:
-        name, path, W, rows = parse_test(spec)
-        yt, Xt = load_xy(a, path, max_rows=rows)
-        tests.append((name, path, W, yt, Xt))
+    tests = load_tests(a.test, lambda path, rows: load_xy(a, path, max_rows=rows))
     baseline = maxrss_kib()
     fits = {}
     for label, s in picks.items():
@@ -325,12 +340,7 @@ def cmd_final(a) -> dict:
         if key in fits:
             fits[key]["labels"].append(label)
             continue
-        m = make_model(s["ylag"], s["xlag"], s["degree"], s["n_terms"], X.shape[1])
-        t0 = time.perf_counter()
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore")
-            m.fit(X=X, y=y.reshape(-1, 1))
-        fit_s = time.perf_counter() - t0
+        m, fit_s = timed_fit(s, X, y)
         out_tests = {}
         for name, path, W, yt, Xt in tests:
             start = max(W, m.max_lag)
@@ -365,12 +375,7 @@ def cmd_time(a) -> dict:
     s = json.loads(a.settings)
     y, X = load_xy(a, a.train)
     with threadpool_limits(limits=a.threads):
-        m = make_model(s["ylag"], s["xlag"], s["degree"], s["n_terms"], X.shape[1])
-        t0 = time.perf_counter()
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore")
-            m.fit(X=X, y=y.reshape(-1, 1))
-        sec = time.perf_counter() - t0
+        _, sec = timed_fit(s, X, y)
     return dict(settings=s, threads=a.threads, fit_seconds=sec, peak_rss_kib=maxrss_kib())
 
 
