@@ -261,18 +261,21 @@ mm_fit_one() {  # out train opts -> out.{fit.stdout,fit.stderr,fit.time,fit.json
     local out="$1" train="$2" opts="$3"
     # the validation tail VF (default 0.3); --auto has its own protocol and refuses the option
     local vf_opt="--validation-fraction ${VF:-0.3}"
-    [[ " $opts " == *" --auto "* ]] && vf_opt=""
+    # every grid row states its switches: the paper's fit (no constant term, least squares)
+    # unless the row says --intercept or --output-error, which override (the later flag wins)
+    local paper="--no-intercept --least-squares"
+    [[ " $opts " == *" --auto "* ]] && vf_opt="" && paper=""
     local t0; t0=$(date +%s.%N)
     # The timed process is the whole `mmnarx fit` (CSV read, search, refit, model write).
     # shellcheck disable=SC2086
     if [[ -n $gtime ]]; then
         # GNU time gives the peak RSS (%M); its %e has 10 ms resolution, too coarse for a 1 ms fit, so the
         # wall time written is date's nanosecond clock around the same process (adds ~1 ms for time's fork).
-        nice -n 10 $gtime -f '%e %M' -o "$out.fit.gtime" "$mm" fit --data "$train" --y y --u u $opts $vf_opt \
+        nice -n 10 $gtime -f '%e %M' -o "$out.fit.gtime" "$mm" fit --data "$train" --y y --u u $paper $opts $vf_opt \
             --out "$out.model.json" --json > "$out.fit.stdout" 2> "$out.fit.stderr" || return 1
         awk -v a="$t0" -v b="$(date +%s.%N)" -v m="$(awk '{print $2}' "$out.fit.gtime")" 'BEGIN{printf "%.4f %s\n", b-a, m}' > "$out.fit.time"
     else
-        nice -n 10 "$mm" fit --data "$train" --y y --u u $opts $vf_opt --out "$out.model.json" --json \
+        nice -n 10 "$mm" fit --data "$train" --y y --u u $paper $opts $vf_opt --out "$out.model.json" --json \
             > "$out.fit.stdout" 2> "$out.fit.stderr" || return 1
         awk -v a="$t0" -v b="$(date +%s.%N)" 'BEGIN{printf "%.2f NA\n", b-a}' > "$out.fit.time"
     fi
