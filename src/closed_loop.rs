@@ -295,7 +295,7 @@ pub enum ClosedLoopError {
 /// // no feedback, a constant feedforward 0.5: u = 0.5 at every sample
 /// let mut law = PiController::new(0.0, 0.0, Bounds::new(0.0, 1.0).unwrap(), 0)
 ///     .unwrap()
-///     .with_feedforward(Box::new(|_: &[f64]| 0.5));
+///     .with_feedforward(Box::new(|_: &[f64], _| 0.5));
 /// let mut plant = Dead { names: vec!["y".into()] };
 /// let s = run(&mut plant, &mut law, &[1.0, 3.0], 0, &mut MemoryLog::default()).unwrap();
 /// // errors 1 and 3: J = sqrt((1 + 9) / 2), e_m = 3; J_u = 0.5²
@@ -303,19 +303,24 @@ pub enum ClosedLoopError {
 ///                         u_max_seen: 0.5, nonfinite_measurements: 0 };
 /// assert_eq!(s, by_hand);
 /// ```
-#[derive(Clone, Copy, Debug, PartialEq)]
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize)]
 pub struct Summary {
     /// `J = sqrt(N⁻¹ Σ (r(k) − y(k))²)` of (5) over the samples with a finite `y(k)` (NaN if none).
+    #[serde(rename = "J", with = "crate::json_float")]
     pub j: f64,
     /// `e_m = max |r(k) − y(k)|` of (5) over the same samples.
+    #[serde(with = "crate::json_float")]
     pub e_max: f64,
     /// Control energy (19), `J_u = N⁻¹ Σ u(k)²` over all samples.
+    #[serde(rename = "J_u", with = "crate::json_float")]
     pub j_u: f64,
     /// Number of samples `N` run.
     pub steps: usize,
     /// Smallest control applied.
+    #[serde(with = "crate::json_float")]
     pub u_min_seen: f64,
     /// Largest control applied.
+    #[serde(with = "crate::json_float")]
     pub u_max_seen: f64,
     /// Number of non-finite values among all measurements received (every signal, every sample).
     pub nonfinite_measurements: usize,

@@ -4,20 +4,17 @@ use std::path::PathBuf;
 use std::time::Duration;
 
 use clap::{Args, ValueEnum};
-use serde_json::json;
 
 use mmnarx::closed_loop::{ClosedLoopError, CsvLog, LogSink, MemoryLog, Summary, run};
 use mmnarx::control::anti_windup::Bounds;
 use mmnarx::control::controller::{Controller, Settings, Weighting};
 use mmnarx::control::law::{ControlLaw, PiController};
 use mmnarx::control::pid::PidGains;
-use mmnarx::json_float::value as num;
 use mmnarx::model_file;
 use mmnarx::plants::Plant;
 use mmnarx::plants::protocol::{DEFAULT_TIMEOUT, ProcessPlant, end_plants_on_signals};
 use mmnarx::schedule::mixing::MultiModel;
 use mmnarx::text::Short;
-use mmnarx::tune::baseline::MapPi;
 use mmnarx::tune::{TuneOptions, Tuning, model_map, tune_from};
 
 use super::output::{self, json_line, parse_list};
@@ -321,13 +318,23 @@ pub fn report(
     fallback: usize,
 ) -> anyhow::Result<()> {
     if json {
-        json_line(&json!({
-            "tuning": tuning, "fallback_steps": fallback,
-            "J": num(summary.j), "e_max": num(summary.e_max), "J_u": num(summary.j_u),
-            "steps": summary.steps,
-            "u_min_seen": num(summary.u_min_seen), "u_max_seen": num(summary.u_max_seen),
-            "nonfinite_measurements": summary.nonfinite_measurements.max(nonfinite),
-        }))
+        /// The line: the summary, where the controller's tuning came from, the samples on its
+        /// fallback.
+        #[derive(serde::Serialize)]
+        struct Line<'a> {
+            #[serde(flatten)]
+            summary: Summary,
+            tuning: &'a str,
+            fallback_steps: usize,
+        }
+        json_line(&Line {
+            summary: Summary {
+                nonfinite_measurements: summary.nonfinite_measurements.max(nonfinite),
+                ..*summary
+            },
+            tuning,
+            fallback_steps: fallback,
+        })
     } else {
         say!(
             "{label}: {} steps, J = {:.6}, e_m = {:.6}, J_u = {:.6}, u in [{:.4}, {:.4}], {} non-finite measurements",
@@ -383,9 +390,36 @@ pub fn run_cmd(args: ControlArgs) -> anyhow::Result<()> {
     };
     let timeout = Duration::from_secs_f64(args.plant_timeout);
     end_plants_on_signals();
-    let mut plant = ProcessPlant::spawn_with_timeout(&args.plant_cmd, timeout)?;
+    let plant = ProcessPlant::spawn_with_timeout(&args.plant_cmd, timeout)?;
+    let (mut law, output) = control_law(&args, &plant, (model.as_ref(), tuning.as_ref()), bounds)?;
+    let summary = run_logged(&args, plant, law.as_mut(), &r, output)?;
+    let source = match (&tuning, &args.law.tuning) {
+        (None, _) => "none",
+        (Some(_), Some(_)) => "file",
+        (Some(_), None) => "self-tuned on the model file",
+    };
+    report(
+        &summary,
+        args.json,
+        0,
+        "closed loop",
+        source,
+        law.fallback_steps(),
+    )?;
+    Ok(())
+}
+
+/// The law `--controller` asks for against `plant`, and the index of the measured output it
+/// tracks: the model-based controller or the PI around the model's map (both tuned), or the
+/// PI of fixed gains `--pi`.
+fn control_law(
+    args: &ControlArgs,
+    plant: &ProcessPlant,
+    (model, tuning): (Option<&MultiModel>, Option<&Tuning>),
+    bounds: Bounds,
+) -> anyhow::Result<(Box<dyn ControlLaw>, usize)> {
     let names: Vec<String> = plant.signal_names().to_vec();
-    let (mut law, output): (Box<dyn ControlLaw>, usize) = match (args.controller, &model, &tuning) {
+    Ok(match (args.controller, model, tuning) {
         (LawArg::Model, Some(m), Some(t)) => {
             let ctl = model_controller(m, settings(&args.law, bounds, t)?, &names)?;
             let y_name = ctl.output_name().to_owned();
@@ -399,7 +433,9 @@ pub fn run_cmd(args: ControlArgs) -> anyhow::Result<()> {
             // the map reads the model's inputs by name in the plant's measurement order
             let map = model_map(m, bounds)(&names)?;
             (
-                Box::new(MapPi::new(t.pi.kp, t.pi.ki, t.pi.gain, bounds, out, map)?),
+                Box::new(PiController::around_map(
+                    t.pi.kp, t.pi.ki, t.pi.gain, bounds, out, map,
+                )?),
                 out,
             )
         }
@@ -417,7 +453,18 @@ pub fn run_cmd(args: ControlArgs) -> anyhow::Result<()> {
             };
             (Box::new(PiController::new(g[0], g[1], bounds, out)?), out)
         }
-    };
+    })
+}
+
+/// Runs `law` against `plant` through the reference `r`, logging to `--out` (or to memory), and
+/// ends the plant: a loop that stops says where the partial log is.
+fn run_logged(
+    args: &ControlArgs,
+    mut plant: ProcessPlant,
+    law: &mut dyn ControlLaw,
+    r: &[f64],
+    output: usize,
+) -> anyhow::Result<Summary> {
     let weight_names: Vec<String> = (1..=law.weights().len())
         .map(|i| format!("w_{i}"))
         .collect();
@@ -435,7 +482,7 @@ pub fn run_cmd(args: ControlArgs) -> anyhow::Result<()> {
     };
     // keep the error's chain (the plant's own reason), and say where the partial log is (a log
     // that could not be written leaves the file as it was)
-    let summary = run(&mut plant, law.as_mut(), &r, output, sink).map_err(|e| match &args.out {
+    let summary = run(&mut plant, law, r, output, sink).map_err(|e| match &args.out {
         Some(p) if !matches!(e, ClosedLoopError::Log { .. }) => {
             anyhow::Error::new(e).context(format!(
                 "the closed loop stopped (the log so far is in {})",
@@ -448,18 +495,5 @@ pub fn run_cmd(args: ControlArgs) -> anyhow::Result<()> {
     if let (Some(log), Some(p)) = (csv, &args.out) {
         log.finish().map_err(|e| cannot_write(p, e))?;
     }
-    let source = match (&tuning, &args.law.tuning) {
-        (None, _) => "none",
-        (Some(_), Some(_)) => "file",
-        (Some(_), None) => "self-tuned on the model file",
-    };
-    report(
-        &summary,
-        args.json,
-        0,
-        "closed loop",
-        source,
-        law.fallback_steps(),
-    )?;
-    Ok(())
+    Ok(summary)
 }
