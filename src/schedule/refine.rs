@@ -296,42 +296,12 @@ pub(crate) fn refine_records(
     let params = theta0.len();
     let y = columns.first().copied().unwrap_or(&[]);
     let start = start.max(model.max_lag()).min(y.len());
-    let rows = y.len() - start;
     if let Some(p) = prior {
         p.check(params)?;
     }
-    let w: Vec<f64> = match weights {
-        Some(w) if w.len() == y.len() && w.iter().all(|v| v.is_finite() && *v >= 0.0) => {
-            w[start..].to_vec()
-        }
-        Some(w) => {
-            return Err(RefineError::Weights {
-                rows: y.len(),
-                found: w.len(),
-            });
-        }
-        None => vec![1.0; rows],
-    };
-    // the rows of the records' initial windows are measured, not fitted
-    let lag = model.max_lag();
-    let w: Vec<f64> = (start..y.len())
-        .zip(w)
-        .map(|(k, w)| if records.initial(k, lag) { 0.0 } else { w })
-        .collect();
-    let fitted = w.iter().filter(|v| **v > 0.0).count();
-    if fitted <= params {
-        return Err(RefineError::TooFewRows {
-            rows: fitted,
-            params,
-        });
-    }
-    // operating points the invertibility of a step is judged at, as the search judges it: the
-    // operating rows by the mode's weight in the starting free run
+    let w = fitted_weights(weights, records, (start, y.len()), model.max_lag(), params)?;
     let checked: Vec<Vec<usize>> = if settings.invertible {
-        let first = model.simulate_records(columns, start, records, Switching::Mixing)?;
-        (0..model.modes().len())
-            .map(|m| operating_rows(start..y.len(), |k| first.weights_row(k).get(m).copied()))
-            .collect()
+        operating_points(model, (columns, records), start)?
     } else {
         Vec::new()
     };
@@ -410,27 +380,29 @@ pub(crate) fn refine_records(
                 *gj -= p.mu * p.scale[j] * (theta[j] - p.reference[j]);
             }
         }
-        let mut accepted = None;
-        while lambda <= LAMBDA_MAX {
-            if let Some(delta) = damped_step(&a, &g, lambda) {
-                let trial: Vec<f64> = theta.iter().zip(&delta).map(|(t, d)| t + d).collect();
-                if let Some(s) = run(&trial, true)? {
-                    let vt = cost(&s);
-                    let tt = vt + penalty(&trial);
-                    if tt < total {
-                        accepted = Some((trial, s, vt, tt));
-                        lambda = (lambda / 3.0).max(1e-12);
-                        break;
-                    }
+        let evaluate = |theta: Vec<f64>| -> Result<Option<Trial>, RefineError> {
+            Ok(run(&theta, true)?.map(|sim| {
+                let cost = cost(&sim);
+                let total = cost + penalty(&theta);
+                Trial {
+                    theta,
+                    sim,
+                    cost,
+                    total,
                 }
-            }
-            lambda *= 4.0;
-        }
-        let Some((trial, s, vt, tt)) = accepted else {
+            }))
+        };
+        let Some(Trial {
+            theta: next,
+            sim: s,
+            cost: vt,
+            total: tt,
+        }) = damped_search((&a, &g), &theta, total, &mut lambda, &evaluate)?
+        else {
             break;
         };
         let gain = (total - tt) / total;
-        (theta, sim, v, total) = (trial, s, vt, tt);
+        (theta, sim, v, total) = (next, s, vt, tt);
         slow = if gain < settings.tolerance {
             slow + 1
         } else {
@@ -903,6 +875,92 @@ fn normal_equations(jac: &[Vec<f64>], r: &[f64], w: &[f64]) -> (Mat<f64>, Vec<f6
         }
     }
     (a, g)
+}
+
+/// The row weights of rows `start..rows` the refinement fits: `weights` (one per row of the
+/// record, finite and ≥ 0; `None`: all 1), with the rows of every record's initial window (the
+/// largest lag `lag`) set to 0, since they are measured, not simulated. More rows of positive
+/// weight than `params` are needed.
+fn fitted_weights(
+    weights: Option<&[f64]>,
+    records: &Records,
+    (start, rows): (usize, usize),
+    lag: usize,
+    params: usize,
+) -> Result<Vec<f64>, RefineError> {
+    let w: Vec<f64> = match weights {
+        Some(w) if w.len() == rows && w.iter().all(|v| v.is_finite() && *v >= 0.0) => {
+            w[start..].to_vec()
+        }
+        Some(w) => {
+            return Err(RefineError::Weights {
+                rows,
+                found: w.len(),
+            });
+        }
+        None => vec![1.0; rows - start],
+    };
+    let w: Vec<f64> = (start..rows)
+        .zip(w)
+        .map(|(k, w)| if records.initial(k, lag) { 0.0 } else { w })
+        .collect();
+    let fitted = w.iter().filter(|v| **v > 0.0).count();
+    if fitted <= params {
+        return Err(RefineError::TooFewRows {
+            rows: fitted,
+            params,
+        });
+    }
+    Ok(w)
+}
+
+/// The operating points the invertibility of a step is judged at, as the search judges it: per
+/// mode, the operating rows by the mode's weight in the starting free run from `start`.
+fn operating_points(
+    model: &MultiModel,
+    (columns, records): (&[&[f64]], &Records),
+    start: usize,
+) -> Result<Vec<Vec<usize>>, RefineError> {
+    let rows = columns.first().map_or(0, |c| c.len());
+    let first = model.simulate_records(columns, start, records, Switching::Mixing)?;
+    Ok((0..model.modes().len())
+        .map(|m| operating_rows(start..rows, |k| first.weights_row(k).get(m).copied()))
+        .collect())
+}
+
+/// A trial point of the refinement: parameters, their free run, its weighted squared error and
+/// that plus the shrinkage penalty.
+struct Trial {
+    theta: Vec<f64>,
+    sim: Mixed,
+    cost: f64,
+    total: f64,
+}
+
+/// One Levenberg–Marquardt step from `theta` on the normal equations `(a, g)`: the damping `λ`
+/// multiplied by 4 until the damped step's trial (`trial`: `None` outside the admissible region)
+/// lowers the objective below `total`, then divided by 3 (floor 1e-12) for the next iteration.
+/// `None` when no `λ ≤ 1e10` gives a lower objective.
+fn damped_search(
+    (a, g): (&Mat<f64>, &[f64]),
+    theta: &[f64],
+    total: f64,
+    lambda: &mut f64,
+    trial: &dyn Fn(Vec<f64>) -> Result<Option<Trial>, RefineError>,
+) -> Result<Option<Trial>, RefineError> {
+    while *lambda <= LAMBDA_MAX {
+        if let Some(delta) = damped_step(a, g, *lambda) {
+            let point: Vec<f64> = theta.iter().zip(&delta).map(|(t, d)| t + d).collect();
+            if let Some(t) = trial(point)?
+                && t.total < total
+            {
+                *lambda = (*lambda / 3.0).max(1e-12);
+                return Ok(Some(t));
+            }
+        }
+        *lambda *= 4.0;
+    }
+    Ok(None)
 }
 
 /// The Marquardt step `(A + λ diag A) δ = g`, solved in Jacobi-scaled form; a parameter without
