@@ -216,7 +216,7 @@ fn bad_multiple_inputs_are_one_line_errors() {
     let d = data();
     let m = tmp("bad.json");
     let (d, m) = (d.to_str().unwrap(), m.to_str().unwrap());
-    let cases: [(&[&str], &str); 15] = [
+    let cases: [(&[&str], &str); 17] = [
         (&["--schedule", "u", "--zones", "0.4,-0.4"], "must increase"),
         (&["--schedule", "u", "--zones", "0.4,0.4"], "given twice"),
         (
@@ -234,6 +234,19 @@ fn bad_multiple_inputs_are_one_line_errors() {
             "auto:100000 on 'u': only",
         ),
         (&["--cv", "3"], "--cv needs --schedule"),
+        (&["--local", "hard"], "--local need --schedule"),
+        (
+            &[
+                "--schedule",
+                "u",
+                "--zones",
+                "0",
+                "--output-error",
+                "--local",
+                "hard",
+            ],
+            "add --least-squares or --output-error-from modes",
+        ),
         (&["--shrink", "0.1"], "not --least-squares"),
         (&["--output-error", "--shrink", "0.1"], "need --schedule"),
         (

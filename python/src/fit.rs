@@ -323,6 +323,18 @@ pub fn fit(
             "shrink and output_error_from need schedule (they concern the modes)",
         ));
     }
+    if local.is_some() && schedule.is_empty() {
+        return Err(value_error("local needs schedule (it concerns the modes)"));
+    }
+    if local.is_some()
+        && output_error
+            .as_ref()
+            .is_some_and(|oe| oe.start == Start::Global)
+    {
+        return Err(value_error(
+            "local sets the per-mode least-squares fits, which the output-error fit from the global model does not run: give output_error=False or output_error_from='modes'",
+        ));
+    }
     let local = choice(
         local,
         "local",

@@ -23,8 +23,8 @@ TANKS_FITS = [
         dict(intercept=False, output_error=False, n=2, p=1),
     ),
     (
-        ["--schedule", "y", "--zones", "5", "--buffer", "1", "--local", "hard"],
-        dict(schedule="y", zones=[5.0], buffer=1.0, local="hard"),
+        ["--schedule", "y", "--zones", "5", "--buffer", "1", "--local", "hard", "--least-squares"],
+        dict(schedule="y", zones=[5.0], buffer=1.0, local="hard", output_error=False),
     ),
 ]
 
@@ -142,3 +142,12 @@ def test_several_records_equal_the_cli(tmp_path, tanks):
         mmnarx.fit([parts[0], {"u": parts[1]["u"]}], y="y", u="u", n=2, p=1)
     with pytest.raises(ValueError, match="empty list of records"):
         mmnarx.fit([], y="y", u="u")
+
+
+def test_local_fits_that_would_not_run_are_refused(tanks):
+    """`local` sets the per-mode least-squares fits: refused where none runs, as by the CLI."""
+    train = read_csv(tanks / "train.csv")
+    with pytest.raises(ValueError, match="output_error=False"):
+        mmnarx.fit(train, y="y", u="u", schedule="y", zones=[5.0], local="hard")
+    with pytest.raises(ValueError, match="local needs schedule"):
+        mmnarx.fit(train, y="y", u="u", local="hard")

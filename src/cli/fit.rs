@@ -169,9 +169,11 @@ pub struct FitArgs {
     /// Buffers DZ[,DZ…], one per schedule column (default: a quarter of the narrowest zone).
     #[arg(long, allow_hyphen_values = true)]
     buffer: Option<String>,
-    /// Local fits: hard (rows inside the mode) or weighted by salience.
-    #[arg(long, value_enum, default_value = "weighted")]
-    local: LocalArg,
+    /// Local fits: hard (rows inside the mode) or weighted by salience [default: weighted]. They
+    /// are the per-mode least-squares fits: with --least-squares, or as the output-error fit's
+    /// start with --output-error-from modes.
+    #[arg(long, value_enum)]
+    local: Option<LocalArg>,
     /// One input delay nk for all modes, chosen by the summed kappa (for control).
     #[arg(long)]
     joint_nk: bool,
@@ -366,8 +368,11 @@ impl FitArgs {
         let output_error = self.output_error()?;
         if self.schedule.is_empty() {
             anyhow::ensure!(
-                self.zones.is_empty() && self.buffer.is_none() && !self.joint_nk,
-                "--zones, --buffer and --joint-nk need --schedule"
+                self.zones.is_empty()
+                    && self.buffer.is_none()
+                    && !self.joint_nk
+                    && self.local.is_none(),
+                "--zones, --buffer, --joint-nk and --local need --schedule"
             );
             anyhow::ensure!(
                 self.cv.is_none() || output_error.is_some(),
@@ -417,11 +422,18 @@ impl FitArgs {
                 })
             })
             .collect::<anyhow::Result<Vec<_>>>()?;
+        anyhow::ensure!(
+            self.local.is_none()
+                || output_error
+                    .as_ref()
+                    .is_none_or(|oe| oe.start == Start::Modes),
+            "--local sets the per-mode least-squares fits, which the output-error fit from the global model does not run: add --least-squares or --output-error-from modes"
+        );
         Ok(Some(MultiSpec {
             schedule,
             local: match self.local {
-                LocalArg::Hard => LocalFit::Hard,
-                LocalArg::Weighted => LocalFit::Weighted,
+                Some(LocalArg::Hard) => LocalFit::Hard,
+                Some(LocalArg::Weighted) | None => LocalFit::Weighted,
             },
             joint_nk: self.joint_nk,
             search: self.search(),
