@@ -307,8 +307,6 @@ impl FitArgs {
 
     /// The search settings these arguments ask for.
     pub fn spec(&self) -> anyhow::Result<SearchSpec> {
-        // clap's `requires` lets it through when a flag that conflicts with --auto is given
-        anyhow::ensure!(self.auto || self.budget.is_none(), "--budget needs --auto");
         let mut spec = self.ranges(SearchSpec {
             n: OrderRange::new(1, 3)?,
             p: OrderRange::new(0, 3)?,
@@ -492,6 +490,8 @@ fn fit(args: FitArgs) -> anyhow::Result<()> {
         let data = load_records(&args.data, &args.columns())?;
         return fit_auto(&args, &data, &auto);
     }
+    // clap's `requires = "auto"` does not hold when a flag that conflicts with --auto is given
+    anyhow::ensure!(args.budget.is_none(), "--budget needs --auto");
     let spec = args.spec()?;
     let columns = args.columns();
     let data = load_records(&args.data, &columns)?;

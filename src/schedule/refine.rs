@@ -30,6 +30,9 @@
 //! * the free run stays within the data's range widened by its own span on either side
 //!   (`[min − s, max + s]`, `s = max − min` of the measured output on the fitted rows).
 //!
+//! A start whose own free run is not finite on the refined rows (or that has an unstable mode)
+//! has no error to lower: it is returned as it is, rejected as [`Rejection::StartDiverged`].
+//!
 //! So the result is never worse than the start on the rows refined on.
 
 use faer::linalg::matmul::triangular::{self, BlockStructure};
@@ -222,7 +225,8 @@ pub struct Refined {
     pub iterations: usize,
     /// `Σ_k w_k (∂ŷ(k)/∂θ_j)²` per parameter (`w_k` the row weights, 1 without) at the last
     /// linearisation point, the exact sensitivities of the free run: how strongly it feels each
-    /// parameter (the scale `d_j` of a [`Prior`] built on this model).
+    /// parameter (the scale `d_j` of a [`Prior`] built on this model); all 0 when the start's
+    /// free run diverged ([`Rejection::StartDiverged`]: no linearisation point).
     pub information: Vec<f64>,
 }
 
