@@ -17,10 +17,20 @@ fn auto_writes_what_fit_writes_with_the_chosen_flags() {
     let board = &line["auto"];
     assert_eq!(board["blocks"], 5);
     let settings = board["settings"].as_array().unwrap();
-    // stage 1: 6 settings (no inputs), then greedy and output error
-    assert_eq!(settings.len(), 8);
-    assert_eq!(settings[6]["stage"], "greedy");
-    assert_eq!(settings[7]["stage"], "output error");
+    // stage 1: 6 settings (no inputs), then greedy, the control's powers, wider orders (the
+    // best ARX model's p = 4 is the top of the range) and output error
+    let stages: Vec<&str> = settings
+        .iter()
+        .map(|s| s["stage"].as_str().unwrap())
+        .collect();
+    assert_eq!(
+        stages[6..],
+        ["greedy", "control powers", "wider orders", "output error"]
+    );
+    assert_eq!(
+        settings[8]["flags"],
+        "--n 1..8 --p 0..8 --nk 3 --smax 1 --intercept --least-squares"
+    );
     let chosen = board["chosen"].as_u64().unwrap() as usize;
     let best = settings
         .iter()
@@ -112,12 +122,13 @@ fn a_record_too_short_names_the_rows_it_needs() {
     }
     let data = write("auto_short.csv", &text);
     let out = fit(&data, &tmp("auto_short.json"), &["--auto"]);
-    fails_with_all(&out, &["400 rows are too few", "needs 607 rows"]);
-    // a narrower range reads back fewer rows, but 400 rows never hold 3 blocks of 200
+    fails_with_all(&out, &["400 rows are too few", "needs 612 rows"]);
+    // a narrower range reads back fewer rows (the orders given: no wider stage; the copy u@1
+    // one row more), but 400 rows never hold 3 blocks of 200
     let out = fit(
         &data,
         &tmp("auto_short2.json"),
         &["--auto", "--n", "1", "--p", "0", "--nk", "1"],
     );
-    fails_with(&out, "needs 601 rows");
+    fails_with(&out, "needs 602 rows");
 }

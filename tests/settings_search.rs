@@ -9,7 +9,7 @@ use mmnarx::identify::search::{OrderRange, SearchKind, SearchSpec};
 use mmnarx::schedule::select::cross_validate;
 use mmnarx::schedule::spec::{LocalFit, MultiSpec};
 use mmnarx::settings_search::protocol::TooShort;
-use mmnarx::settings_search::{AutoError, AutoSpec, Outcome, Stage, run};
+use mmnarx::settings_search::{AutoError, AutoSpec, Outcome, Stage, Wider, run};
 
 /// A deterministic input in [-1, 1] that excites every frequency enough.
 fn input(n: usize) -> Vec<f64> {
@@ -121,10 +121,18 @@ fn the_search_picks_a_dictionary_that_holds_the_system() {
     auto.base.nk = OrderRange::new(1, 2).unwrap();
     let found = run(&data, &auto, &()).unwrap();
     assert_eq!(found.blocks, 5);
-    // stage 1 (8 settings: intercept off/on × ARX, y with s_max 2, 3; no inputs: 6), greedy, OE
-    assert_eq!(found.entries.len(), 8);
-    assert_eq!(found.entries[6].stage, Stage::Greedy);
-    assert_eq!(found.entries[7].stage, Stage::OutputError);
+    // stage 1 (8 settings: intercept off/on × ARX, y with s_max 2, 3; no inputs: 6), greedy,
+    // the control's powers, OE (the winner's n = 1 and p = 0 are not at the range's top: no
+    // wider orders)
+    let stages: Vec<Stage> = found.entries.iter().map(|e| e.stage).collect();
+    assert_eq!(
+        stages[6..],
+        [
+            Stage::Greedy,
+            Stage::ControlNonlinearity,
+            Stage::OutputError
+        ]
+    );
     let j = |i: usize| match &found.entries[i].outcome {
         Outcome::Scored(s) => s.j,
         _ => f64::INFINITY,
@@ -173,10 +181,11 @@ fn a_record_too_short_for_three_blocks_is_refused_with_the_rows_it_needs() {
     )
     .unwrap();
     let auto = AutoSpec::new("y", "u", false);
-    // the widest candidate reads back max(n, p + nk) = max(4, 4 + 3) = 7 rows
+    // the widest setting of the grid reads back max(n, p + nk) + 1 = max(8, 8 + 3) + 1 = 12 rows
+    // (stage 4's orders with the copy u@1 of stage 3)
     match run(&data, &auto, &()).unwrap_err() {
         AutoError::TooShort(TooShort { rows, lag, needed }) => {
-            assert_eq!((rows, lag, needed), (500, 7, 607));
+            assert_eq!((rows, lag, needed), (500, 12, 612));
         }
         other => panic!("{other}"),
     }
@@ -214,4 +223,122 @@ fn a_single_least_squares_setting_fits_as_the_search_does() {
     );
     assert_eq!(multi.modes[0].leaderboard.len(), found.leaderboard.len());
     assert!(multi.refitted && multi.boundaries.is_empty());
+}
+
+/// J_cv of entry `i`, ∞ if it was not scored.
+fn cv_j(found: &mmnarx::settings_search::AutoResult, i: usize) -> f64 {
+    match &found.entries[i].outcome {
+        Outcome::Scored(s) => s.j,
+        _ => f64::INFINITY,
+    }
+}
+
+/// A Hammerstein system y(k) = 0.6 y(k−1) + 0.5 u(k−1) + 0.4 u(k−2)²: no dictionary of stages
+/// 1–2 holds u² (the control enters at power ≤ 1), the control's copy u@1 does (u@1(k−1)² =
+/// u(k−2)²), so stage 3 wins, and it finds the system to the noise. The record holds only u and
+/// y: the search makes the copy.
+#[test]
+fn the_control_powers_stage_fits_a_static_input_nonlinearity() {
+    let n = 1500;
+    let u = input(n);
+    let w = noise(n, 1e-3);
+    let mut y = vec![0.0; n];
+    for k in 2..n {
+        y[k] = 0.6 * y[k - 1] + 0.5 * u[k - 1] + 0.4 * u[k - 2] * u[k - 2] + w[k];
+    }
+    let data = Dataset::new("hammerstein", vec!["u".into(), "y".into()], vec![u, y]).unwrap();
+    let mut auto = AutoSpec::new("y", "u", false);
+    auto.base.n = OrderRange::single(1);
+    auto.base.p = OrderRange::new(0, 1).unwrap();
+    auto.base.nk = OrderRange::single(1);
+    auto.wider = None;
+    let found = run(&data, &auto, &()).unwrap();
+    let powers = found
+        .entries
+        .iter()
+        .position(|e| e.stage == Stage::ControlNonlinearity)
+        .unwrap();
+    assert_eq!(
+        found.entries[powers].setting.spec.inputs,
+        ["y".to_string(), "u@1".to_string()]
+    );
+    let before = (0..powers)
+        .map(|i| cv_j(&found, i))
+        .fold(f64::INFINITY, f64::min);
+    // the noise is uniform on ±0.5e-3: RMS 2.9e-4
+    assert!(cv_j(&found, powers) < 1e-3, "{}", cv_j(&found, powers));
+    assert!(
+        before > 20.0 * cv_j(&found, powers),
+        "no earlier dictionary holds u²: J_cv {before}"
+    );
+    assert!(cv_j(&found, found.chosen) < 1e-3);
+    // an invertible model never reads the copy: no such stage
+    let invertible = AutoSpec {
+        base: SearchSpec {
+            invertible: true,
+            ..auto.base.clone()
+        },
+        ..auto.clone()
+    };
+    let found = run(&data, &invertible, &()).unwrap();
+    assert!(
+        found
+            .entries
+            .iter()
+            .all(|e| e.stage != Stage::ControlNonlinearity)
+    );
+}
+
+/// y(k) = 0.5 y(k−1) + u(k−1) + 0.5 u(k−7): with nk = 1 the input lags must reach p = 6, beyond
+/// the shared p ≤ 3. The best setting sits at p = 3, so stage 4 searches p ≤ 6 at its delay and
+/// finds the system; every setting is scored on the same rows (the blocks cut after the widest
+/// lag, 1 + 6 + 1 for the copy u@1).
+#[test]
+fn orders_are_searched_further_when_the_best_sits_at_the_top_of_the_range() {
+    let n = 1500;
+    let u = input(n);
+    let w = noise(n, 1e-3);
+    let mut y = vec![0.0; n];
+    for k in 7..n {
+        y[k] = 0.5 * y[k - 1] + u[k - 1] + 0.5 * u[k - 7] + w[k];
+    }
+    let data = Dataset::new("fir", vec!["u".into(), "y".into()], vec![u, y]).unwrap();
+    let mut auto = AutoSpec::new("y", "u", false);
+    auto.base.n = OrderRange::new(1, 2).unwrap();
+    auto.base.p = OrderRange::new(0, 3).unwrap();
+    auto.base.nk = OrderRange::single(1);
+    auto.wider = Some(Wider {
+        n: OrderRange::new(1, 2).unwrap(),
+        p: OrderRange::new(0, 6).unwrap(),
+    });
+    let found = run(&data, &auto, &()).unwrap();
+    let wider = found
+        .entries
+        .iter()
+        .position(|e| e.stage == Stage::WiderOrders)
+        .unwrap();
+    let spec = &found.entries[wider].setting.spec;
+    assert_eq!(
+        (spec.p, spec.nk),
+        (auto.wider.unwrap().p, OrderRange::single(1))
+    );
+    let before = (0..wider)
+        .map(|i| cv_j(&found, i))
+        .fold(f64::INFINITY, f64::min);
+    assert!(before > 0.05, "u(k−7) is out of reach: J_cv {before}");
+    assert!(cv_j(&found, wider) < 1e-3, "{}", cv_j(&found, wider));
+    assert!(cv_j(&found, found.chosen) < 1e-3);
+    let samples: Vec<usize> = found
+        .entries
+        .iter()
+        .filter_map(|e| match &e.outcome {
+            Outcome::Scored(s) => Some(s.samples),
+            _ => None,
+        })
+        .collect();
+    assert!(samples.iter().all(|&s| s == n - 8), "{samples:?}");
+    // with the orders given (no wider range) there is no such stage
+    auto.wider = None;
+    let found = run(&data, &auto, &()).unwrap();
+    assert!(found.entries.iter().all(|e| e.stage != Stage::WiderOrders));
 }

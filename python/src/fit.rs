@@ -260,6 +260,8 @@ pub fn fit(
     } else {
         SearchSpec::new(y, u)
     };
+    // the user's orders are the range of every setting of the settings search: no wider stage
+    let orders_given = n.is_some() || p.is_some();
     spec.inputs = inputs.map(Names::list).unwrap_or_default();
     if spec.inputs.iter().any(String::is_empty) {
         return Err(value_error("inputs: an empty column name"));
@@ -353,8 +355,19 @@ pub fn fit(
             output_error,
         )?
     };
+    let grid_columns = auto.then(|| {
+        let mut search = AutoSpec::new(y, u, invertible);
+        search.base = spec.clone();
+        search.schedule = schedule.clone();
+        search.columns()
+    });
     let mut names: Vec<&str> = vec![y, u];
-    for c in spec.inputs.iter().chain(&schedule) {
+    for c in spec
+        .inputs
+        .iter()
+        .chain(&schedule)
+        .chain(grid_columns.iter().flatten())
+    {
         if !names.contains(&c.as_str()) {
             names.push(c);
         }
@@ -373,6 +386,9 @@ pub fn fit(
     };
     if auto {
         let mut search = AutoSpec::new(y, u, invertible);
+        if orders_given {
+            search.wider = None;
+        }
         search.base = spec;
         search.schedule = schedule;
         search.joint_nk = joint_nk;

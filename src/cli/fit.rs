@@ -284,6 +284,10 @@ impl FitArgs {
     fn auto(&self) -> anyhow::Result<AutoSpec> {
         let mut auto = AutoSpec::new(&self.y, &self.u, self.invertible);
         auto.base = self.ranges(auto.base)?;
+        if self.n.is_some() || self.p.is_some() {
+            // the user's orders are the range of every setting
+            auto.wider = None;
+        }
         auto.schedule = self
             .schedule
             .iter()
@@ -487,7 +491,9 @@ fn fit(args: FitArgs) -> anyhow::Result<()> {
     output::ensure_not_an_input(&args.out, &inputs)?;
     if args.auto {
         let auto = args.auto()?;
-        let data = load_records(&args.data, &args.columns())?;
+        let columns = auto.columns();
+        let columns: Vec<&str> = columns.iter().map(String::as_str).collect();
+        let data = load_records(&args.data, &columns)?;
         return fit_auto(&args, &data, &auto);
     }
     // clap's `requires = "auto"` does not hold when a flag that conflicts with --auto is given
@@ -539,10 +545,9 @@ fn fit_auto(args: &FitArgs, data: &Dataset, auto: &AutoSpec) -> anyhow::Result<(
     let setting = found
         .setting()
         .context("the settings search chose no setting")?;
-    let range = range_flags(&setting.spec);
-    let board = AutoLine::new(&found, &range);
+    let board = AutoLine::new(&found, &auto.base);
     if !args.json {
-        print_leaderboard(&found, &range)?;
+        print_leaderboard(&found, &auto.base)?;
     }
     let multi = (!setting.multi.schedule.is_empty() || setting.multi.output_error.is_some())
         .then_some(&setting.multi);
@@ -557,7 +562,7 @@ fn fit_auto(args: &FitArgs, data: &Dataset, auto: &AutoSpec) -> anyhow::Result<(
 }
 
 /// The flags of the range every setting of `--auto` shares.
-fn range_flags(spec: &SearchSpec) -> String {
+pub(crate) fn range_flags(spec: &SearchSpec) -> String {
     let r = |o: OrderRange| format!("{}..{}", o.min, o.max);
     let k = spec.kappa;
     format!(
@@ -577,11 +582,24 @@ fn range_flags(spec: &SearchSpec) -> String {
     )
 }
 
-/// The flags that make `fit` fit `setting` within the shared range.
-fn setting_flags(setting: &Setting) -> String {
+/// The flags that make `fit` fit `setting` after the flags of the shared range `shared`
+/// ([`range_flags`]): its own orders where they differ (a later flag overrides an earlier one),
+/// then its dictionary, intercept, search and fit.
+fn setting_flags(setting: &Setting, shared: &SearchSpec) -> String {
     let spec = &setting.spec;
     let multi = &setting.multi;
     let mut f = Vec::new();
+    for (flag, own, base) in [
+        ("--n", spec.n, shared.n),
+        ("--p", spec.p, shared.p),
+        ("--nk", spec.nk, shared.nk),
+    ] {
+        match own {
+            _ if own == base => {}
+            OrderRange { min, max } if min == max => f.push(format!("{flag} {min}")),
+            OrderRange { min, max } => f.push(format!("{flag} {min}..{max}")),
+        }
+    }
     if !spec.inputs.is_empty() {
         f.push(format!("--inputs {}", spec.inputs.join(",")));
     }
@@ -634,13 +652,16 @@ fn stage_name(stage: Stage) -> &'static str {
     match stage {
         Stage::LeastSquares => "least squares",
         Stage::Greedy => "greedy",
+        Stage::ControlNonlinearity => "control powers",
+        Stage::WiderOrders => "wider orders",
         Stage::OutputError => "output error",
         Stage::Modes => "modes",
     }
 }
 
 /// The leaderboard of `--auto`, one row per setting in the order tried.
-fn print_leaderboard(found: &AutoResult, range: &str) -> anyhow::Result<()> {
+fn print_leaderboard(found: &AutoResult, shared: &SearchSpec) -> anyhow::Result<()> {
+    let range = range_flags(shared);
     let scored = found
         .entries
         .iter()
@@ -662,7 +683,7 @@ fn print_leaderboard(found: &AutoResult, range: &str) -> anyhow::Result<()> {
     )?;
     for (i, e) in found.entries.iter().enumerate() {
         let mark = if i == found.chosen { " ← chosen" } else { "" };
-        let flags = setting_flags(&e.setting);
+        let flags = setting_flags(&e.setting, shared);
         match &e.outcome {
             Outcome::Scored(c) => say!(
                 "  {:>3} {:<14} {:>12.6} {:>12.6} {:>7} {:>8.2}  {flags}{mark}",
@@ -696,8 +717,9 @@ fn print_leaderboard(found: &AutoResult, range: &str) -> anyhow::Result<()> {
     }
     if let Some(e) = found.entries.get(found.chosen) {
         say!(
-            "chosen: mmnarx fit {range} {}; fitted on the whole record:\n",
-            setting_flags(&e.setting)
+            "chosen: mmnarx fit {} {}; fitted on the whole record:\n",
+            range_flags(&e.setting.spec),
+            setting_flags(&e.setting, &e.setting.spec)
         )?;
     }
     Ok(())

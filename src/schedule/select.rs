@@ -30,6 +30,7 @@ use crate::identify::fit::Columns;
 use crate::identify::metrics;
 use crate::identify::model::LocalModel;
 use crate::identify::records::Records;
+use crate::identify::regressors::Structure;
 use crate::identify::search::{self, Problem, SearchSpec, Validation};
 
 /// How a setting is scored by [`rolling_origin`].
@@ -54,6 +55,9 @@ pub struct CvScore {
     pub samples: usize,
     /// Parameters of the model scored (all modes'; in the last fold if the folds differ).
     pub params: usize,
+    /// The structure every fold refitted, for a single model ([`cross_validate`]; `None` for a
+    /// model with per-mode structures and for [`rolling_origin`], whose folds choose their own).
+    pub structure: Option<Structure>,
 }
 
 /// Scores the multiple-model setting `spec` + `multi` on `data` by rolling-origin validation
@@ -139,6 +143,7 @@ pub fn rolling_origin(
         e_m: metrics::max_abs(&errors),
         samples: errors.len(),
         params,
+        structure: None,
     })
 }
 
@@ -185,6 +190,42 @@ pub fn cross_validate(
     multi: &MultiSpec,
     folds: usize,
 ) -> Result<CvScore, MultiFitError> {
+    cross_validate_from(data, spec, multi, folds, 0)
+}
+
+/// [`cross_validate`] with the blocks cut from the rows after `origin` (or after the setting's
+/// own largest lag, if that is larger), so that settings of different lags are scored on the
+/// same rows: the free run still starts from the model's own first rows, and the rows before
+/// the origin are simulated but not scored.
+///
+/// ```
+/// use mmnarx::identify::data::Dataset;
+/// use mmnarx::identify::search::{OrderRange, SearchSpec};
+/// use mmnarx::schedule::select::{cross_validate, cross_validate_from};
+/// use mmnarx::schedule::spec::{LocalFit, MultiSpec};
+/// let u: Vec<f64> = (0..400).map(|k| ((k * 7919 % 13) as f64 - 6.0) / 6.0).collect();
+/// let mut y = vec![0.0; 400];
+/// for k in 1..400 { y[k] = 0.5 * y[k - 1] + u[k - 1]; }
+/// let data = Dataset::new("doc", vec!["u".into(), "y".into()], vec![u, y])?;
+/// let spec = SearchSpec { n: OrderRange::single(1), p: OrderRange::single(0), ..SearchSpec::new("y", "u") };
+/// let multi = MultiSpec {
+///     schedule: vec![], local: LocalFit::Weighted, joint_nk: false,
+///     search: Default::default(), output_error: None,
+/// };
+/// // the model's lag is 1: from origin 12 on, 388 rows in four blocks of 97
+/// assert_eq!(cross_validate(&data, &spec, &multi, 4)?.samples, 399);
+/// let score = cross_validate_from(&data, &spec, &multi, 4, 12)?;
+/// assert_eq!(score.samples, 388);
+/// assert_eq!(score.structure.map(|s| (s.n, s.p, s.nk)), Some((1, 0, 1)));
+/// # Ok::<(), Box<dyn std::error::Error>>(())
+/// ```
+pub fn cross_validate_from(
+    data: &Dataset,
+    spec: &SearchSpec,
+    multi: &MultiSpec,
+    folds: usize,
+    origin: usize,
+) -> Result<CvScore, MultiFitError> {
     let spec = &with_schedule_signals(spec, multi);
     let oe = multi
         .output_error
@@ -197,11 +238,14 @@ pub fn cross_validate(
     let cols = problem.columns(data)?;
     let n = data.len();
     let lag = problem.lag;
-    let needed = folds.checked_mul(2).and_then(|rows| rows.checked_add(lag));
+    let origin = origin.max(lag);
+    let needed = folds
+        .checked_mul(2)
+        .and_then(|rows| rows.checked_add(origin));
     if folds < 2 || needed.is_none_or(|needed| n < needed) {
         return Err(MultiFitError::BlockedFolds {
             folds,
-            lag,
+            lag: origin,
             rows: n,
         });
     }
@@ -223,11 +267,11 @@ pub fn cross_validate(
         oe: oe.as_ref(),
         partition: scheduled.as_ref().map(|s| &s.partition),
     };
-    let block = (n - lag) / folds;
+    let block = (n - origin) / folds;
     let scored: Vec<(Vec<f64>, usize)> = (0..folds)
         .into_par_iter()
         .map(|i| {
-            let from = lag + i * block;
+            let from = origin + i * block;
             let to = if i + 1 == folds { n } else { from + block };
             let model = start.refitted(i, from..to, &frame)?;
             // several records: every free run restarted at each record, its initial rows not
@@ -247,6 +291,10 @@ pub fn cross_validate(
         e_m: metrics::max_abs(&errors),
         samples: errors.len(),
         params,
+        structure: match &start {
+            Structures::Global(model) => Some(model.structure),
+            Structures::Modes(..) => None,
+        },
     })
 }
 

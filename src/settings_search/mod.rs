@@ -1,22 +1,29 @@
 //! The settings search: a fixed grid of fit settings (dictionary, `s_max`,
-//! intercept, exhaustive or greedy selection, least squares or output error, zones and local
-//! fit), every one scored by blocked cross-validation of the free run on the training record
-//! alone ([`cross_validate`]), the winner chosen by [`protocol::choose`].
+//! intercept, exhaustive or greedy selection, wider orders, least squares or output error,
+//! zones and local fit), every one scored by blocked cross-validation of the free run on the
+//! training record alone ([`cross_validate_from`], the same blocks for every setting), the
+//! winner chosen by [`protocol::choose`].
 //!
-//! The grid is built in four stages, each from the best setting of the stages before it:
+//! The grid is built in six stages, each from the best setting of the stages before it:
 //!
 //! 1. least squares, exhaustive search: intercept off, then on, each with the dictionaries
 //!    `I` with `s_max = 1`, `I` with `s_max = 2` (if `I` is not empty), `I ∪ {y}` with
 //!    `s_max = 2` and with `s_max = 3`, where `I` are the given inputs and `y` the output;
 //! 2. least squares, greedy selection over `I ∪ {y}` with `s_max = 4`, with the intercept of the
 //!    best setting so far;
-//! 3. the best setting so far with output error ([`OutputError::default`]);
-//! 4. with a schedule: the best setting so far with `K = 2 … K_max` automatic zones per schedule
+//! 3. the control's nonlinearity (not for an invertible model, nor when `I` holds a delayed
+//!    copy of the control `u`): greedy selection over `I ∪ {y, u@1}` with `s_max = 3`, with the
+//!    intercept of the best setting so far;
+//! 4. wider orders ([`AutoSpec::wider`]): the best setting so far, if its chosen `n` or `p` is
+//!    the top of the shared range, with the wider range and its chosen delay;
+//! 5. the best setting so far with output error ([`OutputError::default`]);
+//! 6. with a schedule: the best setting so far with `K = 2 … K_max` automatic zones per schedule
 //!    column (k-means boundaries, default buffers), `K_max^axes ≤ min(6, N / needed_samples(P))`
 //!    for its `P` parameters; least squares with salience-weighted then hard local fits, output
 //!    error from the refined global model.
 //!
-//! Settings are scored one after another until the time spent reaches the budget; the rest are
+//! The blocks are cut after the largest lag any stage may reach ([`grid_lag`]). Settings are
+//! scored one after another until the time spent reaches the budget; the rest are
 //! [`Outcome::Skipped`]. The first setting is always scored.
 
 pub mod protocol;
@@ -26,17 +33,17 @@ use std::time::{Duration, Instant};
 use thiserror::Error;
 
 use crate::identify::IdentifyError;
-use crate::identify::data::Dataset;
+use crate::identify::data::{Dataset, split_delayed};
 use crate::identify::metrics::KappaWeights;
 use crate::identify::search::{Greedy, OrderRange, Problem, SearchKind, SearchSpec};
 use crate::progress::Progress;
-use crate::schedule::select::{CvScore, cross_validate};
+use crate::schedule::select::{CvScore, cross_validate_from};
 use crate::schedule::spec::{
     LocalFit, MultiFitError, MultiSpec, OutputError, ScheduleSpec, Zones, needed_samples,
 };
 use protocol::{TooShort, blocks, choose};
 
-/// The largest number of modes stage 4 tries.
+/// The largest number of modes stage 6 tries.
 pub(crate) const MAX_MODES: usize = 6;
 
 /// What the settings search is given: the columns, the search range every setting shares, and
@@ -53,12 +60,51 @@ pub struct AutoSpec {
     pub joint_nk: bool,
     /// Settings are started while the time spent is below this.
     pub budget: Duration,
+    /// The order ranges of stage 4 (`None`: no such stage, as when the user gave the orders).
+    pub wider: Option<Wider>,
+}
+
+impl AutoSpec {
+    /// The columns the grid reads, each once: `y`, `u`, the inputs, the schedule columns, and
+    /// the control's delayed copy `u@1` when stage 3 runs ([`run`] makes it from `u` if the
+    /// record does not hold it; a loader that makes delayed copies,
+    /// [`Dataset::load_with_delayed`], builds it at load time).
+    ///
+    /// ```
+    /// use mmnarx::settings_search::AutoSpec;
+    /// let mut auto = AutoSpec::new("y", "u", false);
+    /// auto.base.inputs = vec!["x".into(), "y".into()];
+    /// auto.schedule = vec!["x".into()];
+    /// assert_eq!(auto.columns(), ["y", "u", "x", "u@1"]);
+    /// // an invertible model never reads the copy
+    /// assert_eq!(AutoSpec::new("y", "u", true).columns(), ["y", "u"]);
+    /// ```
+    pub fn columns(&self) -> Vec<String> {
+        let base = &self.base;
+        let mut columns = vec![base.y.clone(), base.u.clone()];
+        let copy = control_copy(self).unwrap_or_default();
+        for c in base.inputs.iter().chain(&self.schedule).chain(&copy) {
+            if !columns.contains(c) {
+                columns.push(c.clone());
+            }
+        }
+        columns
+    }
+}
+
+/// The order ranges of the wider-orders stage.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Wider {
+    /// Output lags.
+    pub n: OrderRange,
+    /// Input lags.
+    pub p: OrderRange,
 }
 
 impl AutoSpec {
     /// The defaults of the settings search for output `y` and control `u`: n 1..4, p 0..4,
     /// nk 0..3 (1..4 if `invertible`: an inverting controller needs a delay), κ weights 1,1,0,
-    /// no schedule, a budget of 120 s.
+    /// no schedule, a budget of 120 s, wider orders n 1..8, p 0..8.
     pub fn new(y: &str, u: &str, invertible: bool) -> Self {
         let nk = if invertible {
             OrderRange { min: 1, max: 4 }
@@ -81,6 +127,10 @@ impl AutoSpec {
             schedule: Vec::new(),
             joint_nk: false,
             budget: Duration::from_secs(120),
+            wider: Some(Wider {
+                n: OrderRange { min: 1, max: 8 },
+                p: OrderRange { min: 0, max: 8 },
+            }),
         }
     }
 }
@@ -102,6 +152,10 @@ pub enum Stage {
     LeastSquares,
     /// Least squares, greedy selection.
     Greedy,
+    /// Least squares, greedy selection with the control's delayed copy in the dictionary.
+    ControlNonlinearity,
+    /// The best setting with wider order ranges.
+    WiderOrders,
     /// Output error.
     OutputError,
     /// Multiple models.
@@ -230,25 +284,48 @@ pub fn run(
 ) -> Result<AutoResult, AutoError> {
     let started = Instant::now();
     let first = least_squares(auto);
-    let lag = first
-        .iter()
-        .map(|s| Problem::new(&s.spec).map(|p| p.lag))
-        .try_fold(0, |a, l| l.map(|l| a.max(l)))?;
-    let folds = blocks(data.len(), lag)?;
+    let copy = control_copy(auto);
+    let origin = grid_lag(auto, &first, copy.as_deref())?;
+    let with_copy;
+    let data = match &copy {
+        Some(inputs) if inputs.iter().any(|c| data.column(c).is_err()) => {
+            let mut copied = data.clone();
+            let names: Vec<&str> = inputs.iter().map(String::as_str).collect();
+            copied.derive_delayed(&names).map_err(IdentifyError::from)?;
+            with_copy = copied;
+            &with_copy
+        }
+        _ => data,
+    };
+    let folds = blocks(data.len(), origin)?;
     let mut board = Board {
         data,
         folds,
+        origin,
         budget: auto.budget,
         started,
         entries: Vec::new(),
         progress,
     };
-    progress.expect(first.len() as u64 + 2, "settings");
+    progress.expect(
+        first.len() as u64 + 2 + u64::from(copy.is_some()),
+        "settings",
+    );
     for setting in first {
         board.score(Stage::LeastSquares, setting)?;
     }
     if let Some(best) = board.best() {
         board.score(Stage::Greedy, greedy(auto, &best))?;
+    }
+    if let (Some(copy), Some(best)) = (&copy, board.best()) {
+        board.score(Stage::ControlNonlinearity, nonlinear_control(copy, &best))?;
+    }
+    let widened = board
+        .best_scored()
+        .and_then(|(best, score)| wider(auto, best, score));
+    if let Some(setting) = widened {
+        progress.expect(1, "settings");
+        board.score(Stage::WiderOrders, setting)?;
     }
     if let Some(best) = board.best() {
         board.score(Stage::OutputError, output_error(&best))?;
@@ -287,6 +364,8 @@ pub fn run(
 struct Board<'a> {
     data: &'a Dataset,
     folds: usize,
+    /// The blocks are cut from the rows after this one.
+    origin: usize,
     budget: Duration,
     started: Instant,
     entries: Vec<Entry>,
@@ -307,7 +386,13 @@ impl Board<'_> {
             return Ok(());
         }
         let t = Instant::now();
-        let outcome = match cross_validate(self.data, &setting.spec, &setting.multi, self.folds) {
+        let outcome = match cross_validate_from(
+            self.data,
+            &setting.spec,
+            &setting.multi,
+            self.folds,
+            self.origin,
+        ) {
             Ok(score) => Outcome::Scored(score),
             Err(e) => Outcome::Failed(e),
         };
@@ -330,10 +415,18 @@ impl Board<'_> {
 
     /// The best setting so far with its parameter count.
     fn best_entry(&self) -> Option<(Setting, usize)> {
+        self.best_scored()
+            .map(|(setting, score)| (setting.clone(), score.params))
+    }
+
+    /// The best setting so far with its score.
+    fn best_scored(&self) -> Option<(&Setting, &CvScore)> {
         let scores: Vec<(f64, usize)> = self.entries.iter().map(Entry::score).collect();
-        let i = choose(&scores)?;
-        let e = self.entries.get(i)?;
-        Some((e.setting.clone(), e.score().1))
+        let e = self.entries.get(choose(&scores)?)?;
+        match &e.outcome {
+            Outcome::Scored(score) => Some((&e.setting, score)),
+            _ => None,
+        }
     }
 
     /// The best setting so far.
@@ -403,14 +496,94 @@ fn greedy(auto: &AutoSpec, best: &Setting) -> Setting {
     single(spec, SearchKind::Greedy(Greedy::default()), None)
 }
 
-/// Stage 3: `best` with output error.
+/// The dictionary of stage 3, `I ∪ {y, u@1}`, or `None` when the stage does not run: for an
+/// invertible model (a controller cannot invert a model that reads the control's copy) or when
+/// `I` already holds a delayed copy of `u`.
+fn control_copy(auto: &AutoSpec) -> Option<Vec<String>> {
+    let base = &auto.base;
+    let holds_copy = base.inputs.iter().any(|name| {
+        split_delayed(name)
+            .ok()
+            .flatten()
+            .is_some_and(|(signal, _)| signal == base.u)
+    });
+    if base.invertible || holds_copy {
+        return None;
+    }
+    let mut inputs = with_output(base);
+    inputs.push(format!("{}@1", base.u));
+    Some(inputs)
+}
+
+/// Stage 3: greedy selection over `inputs` ([`control_copy`]) with `s_max = 3` and `best`'s
+/// intercept, over the shared range.
+fn nonlinear_control(inputs: &[String], best: &Setting) -> Setting {
+    let spec = SearchSpec {
+        inputs: inputs.to_vec(),
+        smax: 3,
+        ..best.spec.clone()
+    };
+    single(spec, SearchKind::Greedy(Greedy::default()), None)
+}
+
+/// Stage 4: `best` with the orders of [`AutoSpec::wider`] and its chosen delay, if its chosen
+/// structure (in `score`) has `n` or `p` at the top of the shared range.
+fn wider(auto: &AutoSpec, best: &Setting, score: &CvScore) -> Option<Setting> {
+    let wider = auto.wider?;
+    let chosen = score.structure?;
+    let base = &auto.base;
+    let at_top = chosen.n >= base.n.max || chosen.p >= base.p.max;
+    let reaches_further = wider.n.max > base.n.max || wider.p.max > base.p.max;
+    if !(at_top && reaches_further) {
+        return None;
+    }
+    let mut setting = best.clone();
+    setting.spec.n = wider.n;
+    setting.spec.p = wider.p;
+    setting.spec.nk = OrderRange::single(chosen.nk);
+    Some(setting)
+}
+
+/// The largest lag any setting of the grid may reach: stage 1's settings `first`, stage 3's
+/// dictionary `copy`, and the orders of stage 4 with every delay of the shared range. The lag
+/// depends on the orders, the delays and the inputs' delayed copies only, so it is taken from
+/// specs of degree 1 (whose dictionaries stay small whatever the inputs).
+fn grid_lag(
+    auto: &AutoSpec,
+    first: &[Setting],
+    copy: Option<&[String]>,
+) -> Result<usize, IdentifyError> {
+    let linear = |spec: &SearchSpec| SearchSpec {
+        smax: 1,
+        ..spec.clone()
+    };
+    let widest = SearchSpec {
+        inputs: copy.map_or_else(|| auto.base.inputs.clone(), <[String]>::to_vec),
+        ..linear(&auto.base)
+    };
+    let mut specs: Vec<SearchSpec> = first.iter().map(|s| linear(&s.spec)).collect();
+    if let Some(w) = auto.wider {
+        specs.push(SearchSpec {
+            n: w.n,
+            p: w.p,
+            ..widest.clone()
+        });
+    }
+    specs.push(widest);
+    specs
+        .iter()
+        .map(|spec| Problem::new(spec).map(|p| p.lag))
+        .try_fold(0, |a, l| l.map(|l| a.max(l)))
+}
+
+/// Stage 5: `best` with output error.
 fn output_error(best: &Setting) -> Setting {
     let mut setting = best.clone();
     setting.multi.output_error = Some(OutputError::default());
     setting
 }
 
-/// Stage 4: `best` (with `params` parameters) over `K = 2 … K_max` zones per schedule column.
+/// Stage 6: `best` (with `params` parameters) over `K = 2 … K_max` zones per schedule column.
 fn zoned(auto: &AutoSpec, best: &Setting, params: usize, rows: usize) -> Vec<Setting> {
     let axes = u32::try_from(auto.schedule.len()).unwrap_or(u32::MAX);
     let most = MAX_MODES.min(rows / needed_samples(params.max(1)));

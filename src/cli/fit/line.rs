@@ -6,13 +6,13 @@ use std::path::Path;
 use serde::Serialize;
 
 use mmnarx::identify::model::{ErrorKind, LocalModel};
-use mmnarx::identify::search::{SearchKind, SearchResult};
+use mmnarx::identify::search::{SearchKind, SearchResult, SearchSpec};
 use mmnarx::json_float;
 use mmnarx::schedule::select::CvScore;
 use mmnarx::schedule::spec::{ModeReport, MultiResult, MultiSpec, Start};
 use mmnarx::settings_search::{AutoResult, Outcome};
 
-use super::{setting_flags, stage_name};
+use super::{range_flags, setting_flags, stage_name};
 use crate::cli::output::serialize_num_opt;
 
 /// What the line of a single model and the line of a mode tell of a local model: its orders,
@@ -218,8 +218,8 @@ pub struct AutoLine {
 }
 
 impl AutoLine {
-    /// The leaderboard of `found` within the shared range `range`.
-    pub fn new(found: &AutoResult, range: &str) -> Self {
+    /// The leaderboard of `found` within the shared range of `shared`.
+    pub fn new(found: &AutoResult, shared: &SearchSpec) -> Self {
         let settings = found
             .entries
             .iter()
@@ -231,7 +231,7 @@ impl AutoLine {
                 };
                 SettingLine {
                     stage: stage_name(e.stage),
-                    flags: setting_flags(&e.setting),
+                    flags: setting_flags(&e.setting, shared),
                     status,
                     cv_j: score.map(|c| c.j),
                     cv_e_m: score.map(|c| c.e_m),
@@ -246,12 +246,12 @@ impl AutoLine {
             .collect();
         Self {
             blocks: found.blocks,
-            range: range.to_owned(),
+            range: range_flags(shared),
             chosen: found.chosen,
             flags: found
                 .entries
                 .get(found.chosen)
-                .map(|e| setting_flags(&e.setting)),
+                .map(|e| setting_flags(&e.setting, shared)),
             settings,
         }
     }
