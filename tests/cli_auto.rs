@@ -7,14 +7,41 @@ use common::cli::{fails_with, fails_with_all, fit, json_ok, tmp, write};
 
 const TANKS: &str = "tests/data/cascaded_tanks/train.csv";
 
+/// Runs `--auto` on `data` and `fit` with the leaderboard's shared range and the chosen
+/// setting's flags; both model files must be the same bytes. Returns the leaderboard.
+fn auto_equals_fit_with_its_flags(data: &str, name: &str) -> serde_json::Value {
+    let data = std::path::Path::new(data);
+    let auto_model = tmp(&format!("auto_{name}.json"));
+    let out = fit(data, &auto_model, &["--auto", "--json"]);
+    let board = json_ok(&out)["auto"].clone();
+    let settings = board["settings"].as_array().unwrap();
+    let chosen = board["chosen"].as_u64().unwrap() as usize;
+    let best = settings
+        .iter()
+        .filter_map(|s| s["cv_J"].as_f64())
+        .fold(f64::INFINITY, f64::min);
+    let chosen_j = settings[chosen]["cv_J"].as_f64().unwrap();
+    assert!(chosen_j <= best * 1.01, "{chosen_j} vs best {best}");
+    let flags = format!(
+        "{} {}",
+        board["range"].as_str().unwrap(),
+        board["flags"].as_str().unwrap()
+    );
+    let by_hand = tmp(&format!("auto_{name}_by_hand.json"));
+    let words: Vec<&str> = flags.split_whitespace().collect();
+    assert!(fit(data, &by_hand, &words).status.success(), "{flags}");
+    assert_eq!(
+        std::fs::read(&auto_model).unwrap(),
+        std::fs::read(&by_hand).unwrap(),
+        "{flags}"
+    );
+    board
+}
+
 /// The model `--auto` writes is the one `fit` writes when given the chosen setting's flags.
 #[test]
 fn auto_writes_what_fit_writes_with_the_chosen_flags() {
-    let data = std::path::Path::new(TANKS);
-    let auto_model = tmp("auto_tanks.json");
-    let out = fit(data, &auto_model, &["--auto", "--json"]);
-    let line = json_ok(&out);
-    let board = &line["auto"];
+    let board = auto_equals_fit_with_its_flags(TANKS, "tanks");
     assert_eq!(board["blocks"], 5);
     let settings = board["settings"].as_array().unwrap();
     // stage 1: 6 settings (no inputs), then greedy, the control's powers, wider orders (the
@@ -31,27 +58,16 @@ fn auto_writes_what_fit_writes_with_the_chosen_flags() {
         settings[8]["flags"],
         "--n 1..8 --p 0..8 --nk 3 --smax 1 --intercept --least-squares"
     );
-    let chosen = board["chosen"].as_u64().unwrap() as usize;
-    let best = settings
-        .iter()
-        .filter_map(|s| s["cv_J"].as_f64())
-        .fold(f64::INFINITY, f64::min);
-    let chosen_j = settings[chosen]["cv_J"].as_f64().unwrap();
-    assert!(chosen_j <= best * 1.01, "{chosen_j} vs best {best}");
+}
 
-    let flags = format!(
-        "{} {}",
-        board["range"].as_str().unwrap(),
-        board["flags"].as_str().unwrap()
-    );
-    let by_hand = tmp("auto_tanks_by_hand.json");
-    let words: Vec<&str> = flags.split_whitespace().collect();
-    assert!(fit(data, &by_hand, &words).status.success(), "{flags}");
-    assert_eq!(
-        std::fs::read(&auto_model).unwrap(),
-        std::fs::read(&by_hand).unwrap(),
-        "{flags}"
-    );
+/// A winner of the wider-orders stage reading the control's copy: its own orders after the
+/// shared range (the later flag wins) and `u@1` among the inputs give `fit` the same model.
+#[test]
+fn a_winner_with_its_own_orders_and_the_control_copy_is_reproduced_by_its_flags() {
+    let board = auto_equals_fit_with_its_flags("tests/data/heat_exchanger/train.csv", "heat");
+    let flags = board["flags"].as_str().unwrap();
+    assert!(flags.starts_with("--n 1..8 --p 0..8 --nk "), "{flags}");
+    assert!(flags.contains("--inputs y,u@1"), "{flags}");
 }
 
 #[test]

@@ -287,6 +287,19 @@ fn the_control_powers_stage_fits_a_static_input_nonlinearity() {
             .iter()
             .all(|e| e.stage != Stage::ControlNonlinearity)
     );
+    // nor one whose inputs already hold a copy of the control
+    let mut copied = data.clone();
+    copied.derive_delayed(&["u@2"]).unwrap();
+    let mut with_copy = auto.clone();
+    with_copy.base.inputs = vec!["u@2".into()];
+    let found = run(&copied, &with_copy, &()).unwrap();
+    assert!(
+        found
+            .entries
+            .iter()
+            .all(|e| e.stage != Stage::ControlNonlinearity)
+    );
+    assert_eq!(with_copy.columns(), ["y", "u", "u@2"]);
 }
 
 /// y(k) = 0.5 y(k−1) + u(k−1) + 0.5 u(k−7): with nk = 1 the input lags must reach p = 6, beyond
