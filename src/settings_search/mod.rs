@@ -22,8 +22,8 @@
 //!    for its `P` parameters; least squares with salience-weighted then hard local fits, output
 //!    error from the refined global model.
 //!
-//! The blocks are cut after the largest lag any stage may reach ([`grid_lag`]). Settings are
-//! scored one after another until the time spent reaches the budget; the rest are
+//! The blocks are cut after the largest lag any stage may reach, the same for every setting.
+//! Settings are scored one after another until the time spent reaches the budget; the rest are
 //! [`Outcome::Skipped`]. The first setting is always scored.
 
 pub mod protocol;
