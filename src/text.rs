@@ -1,10 +1,29 @@
-//! Text for messages: values from files or processes cut to a readable length, and numbers in a
-//! short form whatever their magnitude.
+//! Text for messages: values from files or processes cut to a readable length, numbers in a
+//! short form whatever their magnitude, and words quoted for a POSIX shell.
 
 use std::fmt;
 
 /// The longest excerpt of a value that a message quotes, in characters.
 pub const EXCERPT_CHARS: usize = 80;
+
+/// `word` as one word of a POSIX shell command line: as it is when it holds only letters,
+/// digits and `_ @ % + = : , . / -`, else in single quotes (a quote inside as `'\''`).
+///
+/// ```
+/// use mmnarx::text::shell_word;
+/// assert_eq!(shell_word("data/run_1.csv"), "data/run_1.csv");
+/// assert_eq!(shell_word("y,u in@1"), "'y,u in@1'");
+/// assert_eq!(shell_word("it's"), "'it'\\''s'");
+/// assert_eq!(shell_word(""), "''");
+/// ```
+pub fn shell_word(word: &str) -> String {
+    let plain = |c: char| c.is_ascii_alphanumeric() || "_@%+=:,./-".contains(c);
+    if !word.is_empty() && word.chars().all(plain) {
+        word.to_owned()
+    } else {
+        format!("'{}'", word.replace('\'', "'\\''"))
+    }
+}
 
 /// `text` cut to [`EXCERPT_CHARS`] characters, with `…` when something was cut, and control
 /// characters escaped (`\n`, `\u{7f}`), so that the message stays one line.

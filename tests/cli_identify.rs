@@ -567,6 +567,11 @@ fn delayed_input_copies_give_cross_lag_products() {
         "delayed copy of the measured output",
     );
     fails_with(&fit(&data, &model, &["--inputs", "u@0"]), "NAME@D");
+    // and a model for control cannot read the control's copy
+    fails_with(
+        &fit(&data, &model, &["--inputs", "u@1", "--invertible"]),
+        "'u@1' is a delayed copy of the control",
+    );
 }
 
 #[test]

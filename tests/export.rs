@@ -491,6 +491,34 @@ fn stderr(out: &std::process::Output) -> String {
     String::from_utf8_lossy(&out.stderr).trim().to_owned()
 }
 
+/// A single engine model whose dictionary holds the control's copy `u@1` (a simulation model).
+fn control_copy() -> PathBuf {
+    let (train, _) = engine();
+    let m = tmp("control-copy.json");
+    json_ok(&run(&[
+        "fit",
+        "--data",
+        path(train),
+        "--y",
+        "lambda",
+        "--u",
+        "u",
+        "--inputs",
+        "map,u@1",
+        "--n",
+        "1",
+        "--p",
+        "0",
+        "--nk",
+        "1",
+        "--least-squares",
+        "--out",
+        path(&m),
+        "--json",
+    ]));
+    m
+}
+
 #[test]
 fn models_the_controller_cannot_use_are_refused_as_control_refuses_them() {
     let (_, reference) = engine();
@@ -503,6 +531,7 @@ fn models_the_controller_cannot_use_are_refused_as_control_refuses_them() {
             with_delays(1, &[0, 0, 0], "feedthrough.json"),
             "direct feed-through (nk = 0)",
         ),
+        (control_copy(), "a delayed copy of the control"),
     ] {
         let common = [
             "--model",

@@ -184,7 +184,9 @@ fn a_record_too_short_for_three_blocks_is_refused_with_the_rows_it_needs() {
     // the widest setting of the grid reads back max(n, p + nk) + 1 = max(8, 8 + 3) + 1 = 12 rows
     // (stage 4's orders with the copy u@1 of stage 3)
     match run(&data, &auto, &()).unwrap_err() {
-        AutoError::TooShort(TooShort { rows, lag, needed }) => {
+        AutoError::TooShort(TooShort {
+            rows, lag, needed, ..
+        }) => {
             assert_eq!((rows, lag, needed), (500, 12, 612));
         }
         other => panic!("{other}"),
@@ -354,4 +356,73 @@ fn orders_are_searched_further_when_the_best_sits_at_the_top_of_the_range() {
     auto.wider = None;
     let found = run(&data, &auto, &()).unwrap();
     assert!(found.entries.iter().all(|e| e.stage != Stage::WiderOrders));
+}
+
+/// With `invertible` and a schedule, every multiple-model setting shares one input delay (the
+/// controller refuses modes of different delays), and no setting reads the control's copy.
+#[test]
+fn a_search_for_control_gives_modes_one_delay() {
+    let n = 1500;
+    let u = input(n);
+    let w = noise(n, 1e-3);
+    let mut y = vec![0.0; n];
+    for k in 1..n {
+        let gain = if y[k - 1] < 0.0 { 0.5 } else { 1.0 };
+        y[k] = 0.6 * y[k - 1] + gain * u[k - 1] + w[k];
+    }
+    let data = Dataset::new("pwa", vec!["u".into(), "y".into()], vec![u, y]).unwrap();
+    let mut auto = AutoSpec::new("y", "u", true);
+    auto.base.n = OrderRange::single(1);
+    auto.base.p = OrderRange::new(0, 1).unwrap();
+    auto.schedule = vec!["y".into()];
+    let found = run(&data, &auto, &()).unwrap();
+    let modes: Vec<_> = found
+        .entries
+        .iter()
+        .filter(|e| e.stage == Stage::Modes)
+        .collect();
+    assert!(!modes.is_empty());
+    assert!(modes.iter().all(|e| e.setting.multi.joint_nk));
+    assert!(
+        found
+            .entries
+            .iter()
+            .all(|e| !e.setting.spec.inputs.iter().any(|i| i.contains('@')))
+    );
+    // a schedule column named twice is refused before any work
+    auto.schedule = vec!["y".into(), "y".into()];
+    let err = run(&data, &auto, &()).unwrap_err();
+    assert!(matches!(err, AutoError::RepeatedSchedule { .. }), "{err}");
+}
+
+/// Several records: one no longer than the grid's lag is refused by name, and every record's
+/// first rows count as initial conditions when the blocks are counted.
+#[test]
+fn several_records_are_checked_against_the_grid_lag() {
+    let record = |name: &str, n: usize| {
+        let u = input(n);
+        let mut y = vec![0.0; n];
+        for k in 1..n {
+            y[k] = 0.5 * y[k - 1] + u[k - 1];
+        }
+        Dataset::new(name, vec!["u".into(), "y".into()], vec![u, y]).unwrap()
+    };
+    let auto = AutoSpec::new("y", "u", false);
+    let with_tiny = Dataset::concat(vec![record("long", 1500), record("tiny", 12)]).unwrap();
+    let err = run(&with_tiny, &auto, &()).unwrap_err().to_string();
+    assert!(
+        err.contains("tiny: 12 rows, too short for the largest lag 12"),
+        "{err}"
+    );
+    // six records of 110 rows: 660 rows, but 6 × 12 initial rows leave 588 to hold out
+    let six = Dataset::concat((0..6).map(|i| record(&format!("r{i}"), 110)).collect()).unwrap();
+    match run(&six, &auto, &()).unwrap_err() {
+        AutoError::TooShort(TooShort {
+            rows,
+            needed,
+            records,
+            ..
+        }) => assert_eq!((rows, needed, records), (660, 672, 6)),
+        other => panic!("{other}"),
+    }
 }

@@ -82,12 +82,15 @@ pub fn multi_fit(e: MultiFitError) -> PyErr {
     }
 }
 
-/// The settings search's error: a record too short for its protocol is bad input, the
-/// single-model machinery's errors as in [`identify`], the rest a [`FitError`].
+/// The settings search's error: a record too short for its protocol or a schedule column named
+/// twice is bad input, the single-model machinery's errors as in [`identify`], the rest a
+/// [`FitError`].
 pub fn auto(e: AutoError) -> PyErr {
     match e {
         AutoError::Identify(e) => identify(e),
-        e @ AutoError::TooShort(_) => value_error(e.to_string()),
+        e @ (AutoError::TooShort(_) | AutoError::RepeatedSchedule { .. }) => {
+            value_error(e.to_string())
+        }
         e => FitError::new_err(e.to_string()),
     }
 }

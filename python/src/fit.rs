@@ -10,6 +10,7 @@ use mmnarx::schedule::spec::{
     LocalFit, MultiFitError, MultiSpec, OutputError, ScheduleSpec, Start, Zones,
 };
 use mmnarx::settings_search::{self, AutoError, AutoSpec};
+use mmnarx::text::Short;
 use pyo3::prelude::*;
 
 use crate::data;
@@ -395,7 +396,8 @@ pub fn fit(
         if let Some(b) = budget {
             if !(b.is_finite() && b > 0.0 && b <= 1e9) {
                 return Err(value_error(format!(
-                    "budget {b}: give a number of seconds > 0"
+                    "budget {}: give a number of seconds above 0 and at most 1e9",
+                    Short(b)
                 )));
             }
             search.budget = std::time::Duration::from_secs_f64(b);
@@ -404,6 +406,7 @@ pub fn fit(
             let found = settings_search::run(&train, &search, &()).map_err(Failure::Auto)?;
             let setting = found.setting().ok_or(Failure::Auto(AutoError::NoSetting {
                 failed: 0,
+                diverged: 0,
                 first: None,
             }))?;
             fit_multi(

@@ -18,6 +18,7 @@ use mmnarx::schedule::spec::{
     LocalFit, MultiFitError, MultiResult, MultiSpec, OutputError, ScheduleSpec, Start, Zones,
 };
 use mmnarx::settings_search::{self, AutoResult, AutoSpec, Outcome, Setting, Stage};
+use mmnarx::text::{Short, shell_word};
 
 use super::output::{self, LateProgress, json_line, parse_list, say, tell};
 use line::{AutoLine, MultiLine, SingleLine};
@@ -302,7 +303,8 @@ impl FitArgs {
         if let Some(b) = self.budget {
             anyhow::ensure!(
                 b.is_finite() && b > 0.0 && b <= 1e9,
-                "--budget {b}: give a number of seconds > 0"
+                "--budget {}: give a number of seconds above 0 and at most 1e9",
+                Short(b)
             );
             auto.budget = std::time::Duration::from_secs_f64(b);
         }
@@ -488,6 +490,7 @@ fn fit(args: FitArgs) -> anyhow::Result<()> {
             .iter()
             .map(|v| ("--validation", Some(v.as_path()))),
     );
+    output::ensure_out_dir(&args.out)?;
     output::ensure_not_an_input(&args.out, &inputs)?;
     if args.auto {
         let auto = args.auto()?;
@@ -548,6 +551,12 @@ fn fit_auto(args: &FitArgs, data: &Dataset, auto: &AutoSpec) -> anyhow::Result<(
     let board = AutoLine::new(&found, &auto.base);
     if !args.json {
         print_leaderboard(&found, &auto.base)?;
+        if let Some(e) = found.entries.get(found.chosen) {
+            say!(
+                "chosen: {}; fitted on the whole record:\n",
+                chosen_command(args, &e.setting)
+            )?;
+        }
     }
     let multi = (!setting.multi.schedule.is_empty() || setting.multi.output_error.is_some())
         .then_some(&setting.multi);
@@ -601,7 +610,7 @@ fn setting_flags(setting: &Setting, shared: &SearchSpec) -> String {
         }
     }
     if !spec.inputs.is_empty() {
-        f.push(format!("--inputs {}", spec.inputs.join(",")));
+        f.push(format!("--inputs {}", shell_word(&spec.inputs.join(","))));
     }
     f.push(format!("--smax {}", spec.smax));
     f.push(
@@ -625,7 +634,7 @@ fn setting_flags(setting: &Setting, shared: &SearchSpec) -> String {
     );
     if !multi.schedule.is_empty() {
         let columns: Vec<&str> = multi.schedule.iter().map(|s| s.column.as_str()).collect();
-        f.push(format!("--schedule {}", columns.join(",")));
+        f.push(format!("--schedule {}", shell_word(&columns.join(","))));
         for s in &multi.schedule {
             if let Zones::Auto(k) = s.zones {
                 f.push(format!("--zones auto:{k}"));
@@ -715,14 +724,25 @@ fn print_leaderboard(found: &AutoResult, shared: &SearchSpec) -> anyhow::Result<
             )?,
         }
     }
-    if let Some(e) = found.entries.get(found.chosen) {
-        say!(
-            "chosen: mmnarx fit {} {}; fitted on the whole record:\n",
-            range_flags(&e.setting.spec),
-            setting_flags(&e.setting, &e.setting.spec)
-        )?;
-    }
     Ok(())
+}
+
+/// The `mmnarx fit` command line that fits `setting` on the records of `args` and writes it
+/// where `--auto` writes it, every word quoted for the shell where it needs to be.
+fn chosen_command(args: &FitArgs, setting: &Setting) -> String {
+    let mut words = vec!["mmnarx fit".to_owned()];
+    for path in &args.data {
+        words.push(format!("--data {}", shell_word(&path.to_string_lossy())));
+    }
+    words.push(format!(
+        "--y {} --u {}",
+        shell_word(&args.y),
+        shell_word(&args.u)
+    ));
+    words.push(range_flags(&setting.spec));
+    words.push(setting_flags(setting, &setting.spec));
+    words.push(format!("--out {}", shell_word(&args.out.to_string_lossy())));
+    words.join(" ")
 }
 
 /// The fit `fitted` asks for, reported and written to `--out`.

@@ -127,6 +127,19 @@ pub fn data_inputs(data: &[std::path::PathBuf]) -> Vec<(&'static str, Option<&Pa
     data.iter().map(|d| ("--data", Some(d.as_path()))).collect()
 }
 
+/// Refuses, before the work of a long command, an output path whose directory does not exist
+/// (the file would be written only at the end).
+pub fn ensure_out_dir(out: &Path) -> anyhow::Result<()> {
+    match out.parent().filter(|d| !d.as_os_str().is_empty()) {
+        Some(dir) if !dir.is_dir() => anyhow::bail!(
+            "--out {}: the directory {} does not exist",
+            out.display(),
+            dir.display()
+        ),
+        _ => Ok(()),
+    }
+}
+
 /// Refuses an output path that names one of the command's input files (`inputs`: the option
 /// and its path), which writing would destroy: `fit --data log.csv --out log.csv`. Paths that
 /// do not exist yet cannot be an input; the others are compared as the files they are (on Unix

@@ -117,6 +117,7 @@ pub fn run(args: TuneArgs) -> anyhow::Result<()> {
     let mut inputs = output::data_inputs(&args.data);
     inputs.push(("--model", Some(&args.model)));
     inputs.push(("--reference", args.reference.as_deref()));
+    output::ensure_out_dir(&args.out)?;
     output::ensure_not_an_input(&args.out, &inputs)?;
     let bounds = args.bounds.bounds()?;
     let model = model_file::load(&args.model)?.into_multi();

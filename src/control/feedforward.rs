@@ -12,8 +12,9 @@
 //! the model's own predictions of the output (a Smith-predictor arrangement for an input delay
 //! `nk > 1`).
 
+use crate::identify::data::split_delayed;
 use crate::identify::model::LocalModel;
-use crate::identify::regressors::{Monomial, Regressor, Signal};
+use crate::identify::regressors::{Monomial, Regressor, Role, Signal};
 use mmnarx_core::model as core;
 
 use super::ControlError;
@@ -76,6 +77,11 @@ impl UnionModel {
             return Err(ControlError::Model(
                 "the model has direct feed-through (nk = 0); model-inversion control needs an input delay nk ≥ 1".into(),
             ));
+        }
+        if let Some(copy) = control_copy(&first.signals) {
+            return Err(ControlError::Model(format!(
+                "the model reads '{copy}', a delayed copy of the control: the inversion solves for the control alone, so such a model is for simulation; fit one without it for control (fit --auto --invertible never adds it)"
+            )));
         }
         let mut dictionary = first.dictionary.clone();
         for (m, model) in models.iter().enumerate() {
@@ -171,4 +177,19 @@ impl UnionModel {
     pub fn mix(&self, weights: &[f64], theta: &mut [f64]) {
         self.core().mix(weights, theta);
     }
+}
+
+/// The first signal of `signals` that is a delayed copy (`NAME@D`) of the control, if any.
+fn control_copy(signals: &[Signal]) -> Option<&str> {
+    let control = signals.iter().find(|s| s.role == Role::Control)?;
+    signals
+        .iter()
+        .filter(|s| s.role == Role::Input)
+        .map(|s| s.name.as_str())
+        .find(|name| {
+            split_delayed(name)
+                .ok()
+                .flatten()
+                .is_some_and(|(base, _)| base == control.name)
+        })
 }

@@ -76,6 +76,14 @@ pub enum SpecError {
         /// The output column.
         output: String,
     },
+    /// With [`SearchSpec::invertible`], an input is a delayed copy (`NAME@D`) of the control.
+    #[error(
+        "'{name}' is a delayed copy of the control: the controller's inversion solves for the control alone, so a model for control (--invertible) cannot read it"
+    )]
+    InvertibleControlCopy {
+        /// The signal.
+        name: String,
+    },
     /// A signal named twice in [`SearchSpec::inputs`].
     #[error("input '{name}' is named twice")]
     RepeatedInput {
@@ -421,14 +429,16 @@ impl Problem {
             },
         ];
         for name in spec.inputs.iter().chain(&spec.carried) {
-            if let Ok(Some((base, _))) = super::data::split_delayed(name)
-                && base == spec.y
-            {
+            let base = super::data::split_delayed(name).ok().flatten().map(|d| d.0);
+            if base == Some(spec.y.as_str()) {
                 return Err(SpecError::DelayedOutput {
                     name: name.clone(),
                     output: spec.y.clone(),
                 }
                 .into());
+            }
+            if spec.invertible && base == Some(spec.u.as_str()) {
+                return Err(SpecError::InvertibleControlCopy { name: name.clone() }.into());
             }
         }
         let mut d_signals = vec![1];

@@ -278,7 +278,9 @@ pub fn cross_validate_from(
             // scored (a block a boundary cuts is scored as two runs)
             let records = frame.records;
             let out = model.simulate_records(&cols, lag, records, Switching::Mixing)?;
-            let scored = (from..to).filter(|&k| !records.initial(k, model.max_lag()));
+            // every record's first `origin` rows unscored, whatever the model's own lag, so
+            // that settings of different lags are scored on the same rows
+            let scored = (from..to).filter(|&k| !records.initial(k, origin));
             let errors = scored.map(|k| cols[0][k] - out.y[k]).collect();
             Ok((errors, model.parameters().len()))
         })
@@ -288,7 +290,11 @@ pub fn cross_validate_from(
     let j = metrics::rmse(&errors);
     Ok(CvScore {
         j: if j.is_finite() { j } else { f64::INFINITY },
-        e_m: metrics::max_abs(&errors),
+        e_m: if j.is_finite() {
+            metrics::max_abs(&errors)
+        } else {
+            f64::INFINITY
+        },
         samples: errors.len(),
         params,
         structure: match &start {

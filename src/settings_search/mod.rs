@@ -56,7 +56,8 @@ pub struct AutoSpec {
     pub base: SearchSpec,
     /// The schedule columns (empty: single models only).
     pub schedule: Vec<String>,
-    /// One input delay for all modes ([`MultiSpec::joint_nk`]).
+    /// One input delay for all modes ([`MultiSpec::joint_nk`]); always so for an invertible
+    /// model ([`SearchSpec::invertible`]), which the controller inverts at one delay.
     pub joint_nk: bool,
     /// Settings are started while the time spent is below this.
     pub budget: Duration,
@@ -234,11 +235,19 @@ pub enum AutoError {
         /// Time the first setting took, seconds.
         needed: f64,
     },
+    /// A schedule column is named twice.
+    #[error("schedule column '{column}' is named twice: give each scheduling variable once")]
+    RepeatedSchedule {
+        /// The column.
+        column: String,
+    },
     /// Every setting failed or diverged; the first failure.
-    #[error("no setting could be scored ({failed} failed, the others diverged){}", first.as_ref().map(|e| format!("; the first failure: {e}")).unwrap_or_default())]
+    #[error("no setting could be scored ({failed} failed, {diverged} diverged){}", first.as_ref().map(|e| format!("; the first failure: {e}")).unwrap_or_default())]
     NoSetting {
         /// Settings whose fit failed.
         failed: usize,
+        /// Settings whose held-out free run left the finite range (or was not scored).
+        diverged: usize,
         /// The first failure.
         first: Option<Box<MultiFitError>>,
     },
@@ -283,9 +292,25 @@ pub fn run(
     progress: &dyn Progress,
 ) -> Result<AutoResult, AutoError> {
     let started = Instant::now();
+    let named_before =
+        |(i, c): &(usize, &String)| auto.schedule.get(..*i).is_some_and(|s| s.contains(c));
+    if let Some((_, column)) = auto.schedule.iter().enumerate().find(named_before) {
+        return Err(AutoError::RepeatedSchedule {
+            column: column.clone(),
+        });
+    }
     let first = least_squares(auto);
     let copy = control_copy(auto);
     let origin = grid_lag(auto, &first, copy.as_deref())?;
+    let records = data.records();
+    if let Some((record, rows)) = records.too_short(origin).filter(|_| records.count() > 1) {
+        return Err(IdentifyError::RecordTooShort {
+            record: record.to_owned(),
+            rows,
+            lag: origin,
+        }
+        .into());
+    }
     let with_copy;
     let data = match &copy {
         Some(inputs) if inputs.iter().any(|c| data.column(c).is_err()) => {
@@ -297,7 +322,7 @@ pub fn run(
         }
         _ => data,
     };
-    let folds = blocks(data.len(), origin)?;
+    let folds = blocks(data.len(), origin, records.count())?;
     let mut board = Board {
         data,
         folds,
@@ -339,6 +364,11 @@ pub fn run(
     }
     let scores: Vec<(f64, usize)> = board.entries.iter().map(Entry::score).collect();
     let Some(chosen) = choose(&scores) else {
+        let diverged = board
+            .entries
+            .iter()
+            .filter(|e| matches!(e.outcome, Outcome::Scored(_)))
+            .count();
         let mut failed = board
             .entries
             .into_iter()
@@ -350,6 +380,7 @@ pub fn run(
         let first = failed.next().map(Box::new);
         return Err(AutoError::NoSetting {
             failed: usize::from(first.is_some()) + failed.count(),
+            diverged,
             first,
         });
     };
@@ -607,7 +638,8 @@ fn zoned(auto: &AutoSpec, best: &Setting, params: usize, rows: usize) -> Vec<Set
                     })
                     .collect();
                 setting.multi.local = local;
-                setting.multi.joint_nk = auto.joint_nk;
+                // the controller inverts at one delay: a model for control has one for all modes
+                setting.multi.joint_nk = auto.joint_nk || auto.base.invertible;
                 setting
             })
         })

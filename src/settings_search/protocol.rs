@@ -15,35 +15,43 @@ pub(crate) const PARSIMONY: f64 = 0.01;
 /// The record is too short for the protocol.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Error)]
 #[error(
-    "{rows} rows are too few for the settings search: it holds out at least {MIN_BLOCKS} blocks of {MIN_BLOCK_ROWS} rows after the first {lag} (initial conditions), so it needs {needed} rows"
+    "{rows} rows are too few for the settings search: it holds out at least {MIN_BLOCKS} blocks of {MIN_BLOCK_ROWS} rows after the first {lag} {}(initial conditions), so it needs {needed} rows",
+    if *records > 1 { format!("of each of the {records} records ") } else { String::new() }
 )]
 pub struct TooShort {
-    /// Rows in the record.
+    /// Rows in the record (all records together).
     pub rows: usize,
-    /// The largest lag of the search range.
+    /// The largest lag of the grid.
     pub lag: usize,
-    /// `lag + MIN_BLOCKS · MIN_BLOCK_ROWS`.
+    /// `records · lag + MIN_BLOCKS · MIN_BLOCK_ROWS`.
     pub needed: usize,
+    /// The records the rows come from.
+    pub records: usize,
 }
 
-/// The number of held-out blocks `B` of a record of `rows` rows whose first `lag` rows are
-/// initial conditions: `B = min(5, ⌊(rows − lag) / 200⌋)`, refused below 3.
+/// The number of held-out blocks `B` of `records` records of `rows` rows in all, the first
+/// `lag` rows of each their initial conditions (never held out): with `H = rows − records · lag`
+/// rows held out, `B = min(5, ⌊H / 200⌋)`, refused below 3.
 ///
 /// ```
 /// use mmnarx::settings_search::protocol::blocks;
-/// assert_eq!(blocks(100_000, 6), Ok(5));
-/// assert_eq!(blocks(1024, 4), Ok(5)); // 1020 rows: five blocks of 204
-/// assert_eq!(blocks(805, 5), Ok(4)); // 800 rows: four blocks of 200
-/// assert!(blocks(604, 5).is_err()); // 599 rows: not three blocks of 200
+/// assert_eq!(blocks(100_000, 6, 1), Ok(5));
+/// assert_eq!(blocks(1024, 4, 1), Ok(5)); // 1020 rows: five blocks of 204
+/// assert_eq!(blocks(805, 5, 1), Ok(4)); // 800 rows: four blocks of 200
+/// assert!(blocks(604, 5, 1).is_err()); // 599 rows: not three blocks of 200
+/// // six records of 110 rows, 12 initial rows each: 588 rows held out, not three blocks
+/// assert_eq!(blocks(660, 12, 6).unwrap_err().needed, 672);
 /// ```
-pub fn blocks(rows: usize, lag: usize) -> Result<usize, TooShort> {
-    let held = rows.saturating_sub(lag);
+pub fn blocks(rows: usize, lag: usize, records: usize) -> Result<usize, TooShort> {
+    let initial = lag.saturating_mul(records.max(1));
+    let held = rows.saturating_sub(initial);
     let b = (held / MIN_BLOCK_ROWS).min(MAX_BLOCKS);
     if b < MIN_BLOCKS {
         return Err(TooShort {
             rows,
             lag,
-            needed: lag.saturating_add(MIN_BLOCKS * MIN_BLOCK_ROWS),
+            needed: initial.saturating_add(MIN_BLOCKS * MIN_BLOCK_ROWS),
+            records: records.max(1),
         });
     }
     Ok(b)
@@ -80,21 +88,25 @@ mod tests {
 
     #[test]
     fn five_blocks_from_a_thousand_held_out_rows_then_one_block_per_200() {
-        assert_eq!(blocks(1000 + 7, 7), Ok(5));
-        assert_eq!(blocks(999 + 7, 7), Ok(4));
-        assert_eq!(blocks(800 + 7, 7), Ok(4));
-        assert_eq!(blocks(799 + 7, 7), Ok(3));
-        assert_eq!(blocks(600 + 7, 7), Ok(3));
+        assert_eq!(blocks(1000 + 7, 7, 1), Ok(5));
+        assert_eq!(blocks(999 + 7, 7, 1), Ok(4));
+        assert_eq!(blocks(800 + 7, 7, 1), Ok(4));
+        assert_eq!(blocks(799 + 7, 7, 1), Ok(3));
+        assert_eq!(blocks(600 + 7, 7, 1), Ok(3));
         assert_eq!(
-            blocks(599 + 7, 7),
+            blocks(599 + 7, 7, 1),
             Err(TooShort {
                 rows: 606,
                 lag: 7,
-                needed: 607
+                needed: 607,
+                records: 1
             })
         );
-        assert!(blocks(3, 7).is_err());
-        assert!(blocks(usize::MAX, usize::MAX).is_err());
+        // two records: 7 initial rows each
+        assert_eq!(blocks(600 + 14, 7, 2), Ok(3));
+        assert!(blocks(599 + 14, 7, 2).is_err());
+        assert!(blocks(3, 7, 1).is_err());
+        assert!(blocks(usize::MAX, usize::MAX, usize::MAX).is_err());
     }
 
     #[test]
