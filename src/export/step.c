@@ -5,6 +5,13 @@
 
 static const double mm_f64_max = 1.7976931348623157e308;
 
+/* e^x; below -746 it is under half the smallest subnormal and rounds to +0, returned here
+ * without the library's slow underflow path (a barrier term far from its bound) */
+static double mm_exp(double x)
+{
+    return x < -746.0 ? 0.0 : exp(x);
+}
+
 /* signal s at k + off: off > 0 the predicted output, else the measured (or sent) history */
 static double mm_at(const mmnarx_state *s, int sig, int off)
 {
@@ -236,7 +243,7 @@ static void mm_reweight_apply(mmnarx_state *s)
         return;
     }
     for (m = 0; m < MMNARX_N_MODES; m++) {
-        s->weights[m] = exp(s->weights[m] - top);
+        s->weights[m] = mm_exp(s->weights[m] - top);
         total += s->weights[m];
     }
     for (m = 0; m < MMNARX_N_MODES; m++) {
@@ -302,19 +309,25 @@ static double mm_saturate(double x)
     return mm_clamp(x, -mm_f64_max, mm_f64_max);
 }
 
-static double mm_gradient(double t, double f, double g, double target)
+/* the barrier's two terms, e^{-beta (t - u_min)} and e^{-beta (u_max - t)} */
+static void mm_barrier(double t, double *a, double *b)
 {
-    double a = exp(-MM_BETA * (t - MM_U_MIN));
-    double b = exp(-MM_BETA * (MM_U_MAX - t));
+    *a = mm_exp(-MM_BETA * (t - MM_U_MIN));
+    *b = mm_exp(-MM_BETA * (MM_U_MAX - t));
+}
+
+/* Q'(t) from the barrier's terms a, b at t */
+static double mm_slope(double t, double a, double b, double f, double g, double target)
+{
     double g_delta = g == 0.0 ? 0.0 : g * (f + g * t - target);
     return mm_saturate(g_delta + mm_saturate(MM_BETA * (b - a)));
 }
 
-static double mm_curvature(double t)
+static double mm_gradient(double t, double f, double g, double target)
 {
-    double a = exp(-MM_BETA * (t - MM_U_MIN));
-    double b = exp(-MM_BETA * (MM_U_MAX - t));
-    return mm_saturate(MM_BETA * MM_BETA * (a + b));
+    double a, b;
+    mm_barrier(t, &a, &b);
+    return mm_slope(t, a, b, f, g, target);
 }
 
 static int mm_usable(double f, double g, double target)
@@ -362,8 +375,10 @@ static double mm_newton(double theta0, double f, double g, double target)
     }
     last_step = hi - lo;
     for (i = 0; i < MM_STEPS; i++) {
-        double slope = mm_gradient(theta, f, g, target);
-        double step, candidate, next;
+        /* the barrier's two exponentials once for both Q' and Q'' */
+        double a, b, slope, step, candidate, next;
+        mm_barrier(theta, &a, &b);
+        slope = mm_slope(theta, a, b, f, g, target);
         if (slope != slope || slope == 0.0) {
             break;
         }
@@ -372,7 +387,7 @@ static double mm_newton(double theta0, double f, double g, double target)
         } else {
             hi = theta;
         }
-        step = slope / (g * g + mm_curvature(theta));
+        step = slope / (g * g + mm_saturate(MM_BETA * MM_BETA * (a + b)));
         candidate = theta - step;
         if (fabs(step) <= MM_TOLERANCE) {
             theta = mm_project(candidate);
