@@ -34,12 +34,12 @@
 //! ```
 //! use mmnarx_core::anti_windup::{AntiWindup, Bounds, Solver};
 //! use mmnarx_core::controller::{Model, Scalars, State, Weighting};
-//! use mmnarx_core::model::{History, Regressor, Union};
+//! use mmnarx_core::model::{History, Program, Regressor, Union};
 //! use mmnarx_core::pid::{NonlinearPid, PidGains};
 //! use mmnarx_core::schedule::AxisRef;
 //! let regressors = [Regressor::Autoregressive { lag: 1 }, Regressor::Term { term: 0, lag: 1 }];
 //! let union = Union { regressors: &regressors, factors: &[(1, 1)], terms: &[(0, 1)],
-//!                     thetas: &[0.5, 2.0], nk: 1 };
+//!                     thetas: &[0.5, 2.0], nk: 1, program: Program::NONE };
 //! let bounds = Bounds::new(-10.0, 10.0)?;
 //! let model: Model<'_, AxisRef> = Model {
 //!     union, axes: &[], bands: &[], weighting: Weighting::Mixing, a: &[0.5], horizon: 0,
@@ -48,13 +48,13 @@
 //!     range: &[(f64::NEG_INFINITY, f64::INFINITY); 2],
 //! };
 //! let zero = PidGains { k1: 0.0, k2: 0.0, k3: 0.0, k4: 0.0, k5: 0.0 };
-//! let (mut past, mut future, mut r_past, mut eps) = ([0.0; 4], [0.0; 1], [0.0; 2], [0.0; 2]);
-//! let mut terms = [0.0; 2];
+//! // y and u at k, k−1, the term u at k, k−1, one prediction
+//! let (mut window, mut r_past, mut eps) = ([0.0; 7], [0.0; 2], [0.0; 2]);
 //! let (mut sbar, mut weights, mut errors) = ([0.0; 1], [1.0; 1], [0.0; 1]);
 //! let (mut theta, mut values, mut gains) = ([0.0; 2], [0.0; 2], [0.0; 2]);
 //! let (mut pid, mut scalars) = (NonlinearPid::new(zero)?, Scalars::new(bounds.midpoint()));
 //! let mut state: State<'_, [f64; 0]> = State {
-//!     history: History { past: &mut past, depth: 2, future: &mut future, terms: &mut terms },
+//!     history: History { window: &mut window, depth: 2, signals: 2, terms: 1 },
 //!     r_past: &mut r_past, eps: &mut eps, sched: &mut [], zones: &mut [],
 //!     sbar: &mut sbar, weights: &mut weights, errors: &mut errors,
 //!     theta: &mut theta, values: &mut values, gains: &mut gains,
@@ -227,8 +227,8 @@ impl Scalars {
 /// What the step changes, on the caller's storage. With `z = a.len()`, `modes` local models,
 /// `d` union regressors and `n` axes: `r_past` holds `z + 1` values, `eps` `z + H + 1`, `sched`
 /// `n`, `zones` `n`, `sbar`, `weights` and `errors` `modes` (`weights` starts at 1 for a single
-/// model), `theta`, `values` and `gains` `d`; the history `depth = max(max lag, z) + 1` per
-/// signal and `nk − 1 + H + 1` predictions, its `terms` `depth` per dictionary term.
+/// model), `theta`, `values` and `gains` `d`; the history's window `depth = max(max lag, z) + 1`
+/// per signal and per dictionary term and `nk − 1 + H + 1` predictions.
 #[derive(Debug)]
 pub struct State<'a, S> {
     /// The signal window.

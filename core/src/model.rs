@@ -35,80 +35,112 @@ impl Regressor {
     }
 }
 
-/// A window of signal values around the current instant `k`: signal `s` at `k + off` for
-/// `off ≤ 0` (measured, or for the control, sent) in `past`, row `s` of `depth` values
-/// (`k, k−1, …`); for `off > 0` only the output exists, as the model's own prediction, in
-/// `future` (`k+1, k+2, …`). Reads outside the window give NaN and writes there are dropped.
+/// A window of signal values around the current instant `k`, in one buffer `window` of three
+/// parts:
 ///
-/// `terms` holds the dictionary's terms over the same window, row `t` of `depth` values
-/// (term `t` at `k, k−1, …`), so that a term is multiplied out once per sample rather than once
-/// per regressor and horizon that reads it: [`Union::refresh_terms`] keeps it in step with
-/// `past`, [`Union::evaluate`] reads it. A row it does not hold (`terms` shorter than
-/// `dictionary · depth`, or empty) is computed from `past` where it is read instead.
+/// * the past, `signals` rows of `depth` values: signal `s` at `k, k−1, …` (measured, or for the
+///   control, sent);
+/// * the dictionary's terms over the same samples, `terms` rows of `depth` values: term `t` at
+///   `k, k−1, …` (at `k`, for a term holding the control, its coefficient of `u(k)`), so that a
+///   term is multiplied out once per sample rather than once per regressor and horizon that
+///   reads it: [`Union::refresh_terms`] keeps them in step with the past, [`Union::evaluate`]
+///   reads them;
+/// * the rest, the output after `k` as the model's own prediction (`k+1, k+2, …`).
+///
+/// Reads outside the window give NaN and writes there are dropped. A term row the window does
+/// not hold (fewer than the dictionary's) is computed from the past where it is read instead.
 #[derive(Debug)]
 pub struct History<'a> {
-    /// `signals · depth` values, row-major.
-    pub past: &'a mut [f64],
-    /// Samples kept per signal (≥ 1).
+    /// The past, the terms and the predictions, each row `depth` values from `k` back.
+    pub window: &'a mut [f64],
+    /// Samples kept per signal and term (≥ 1).
     pub depth: usize,
-    /// Predicted outputs `k+1 … k+future.len()`.
-    pub future: &'a mut [f64],
-    /// `dictionary · depth` term values, row-major.
-    pub terms: &'a mut [f64],
+    /// Signals in the past.
+    pub signals: usize,
+    /// Term rows.
+    pub terms: usize,
 }
 
 impl History<'_> {
-    /// The position of signal `s` at `k + off` (`off ≤ 0`) in `past`, if within the window.
+    /// Where the terms start and the predictions start in `window` (at most its length).
     #[inline]
-    fn past_index(&self, s: usize, off: isize) -> Option<usize> {
-        let back = off.unsigned_abs();
-        (back < self.depth).then(|| s * self.depth + back)
+    fn bounds(&self) -> (usize, usize) {
+        let len = self.window.len();
+        let terms = self.signals.saturating_mul(self.depth).min(len);
+        let future = self
+            .terms
+            .saturating_mul(self.depth)
+            .saturating_add(terms)
+            .min(len);
+        (terms, future)
+    }
+
+    /// The position of signal `s` at `k + off` in `window`, if within the window: `off ≤ 0` the
+    /// past, `off > 0` the predicted output.
+    #[inline]
+    fn index(&self, s: usize, off: isize) -> Option<usize> {
+        let (terms, future) = self.bounds();
+        if off > 0 {
+            let i = future + (off as usize - 1);
+            (i < self.window.len()).then_some(i)
+        } else {
+            let back = off.unsigned_abs();
+            let i = s.checked_mul(self.depth)?.checked_add(back)?;
+            (back < self.depth && i < terms).then_some(i)
+        }
     }
 
     /// Signal `s` at `k + off`.
     #[inline]
     pub fn at(&self, s: usize, off: isize) -> f64 {
-        let slot = if off > 0 {
-            self.future.get(off as usize - 1)
-        } else {
-            self.past_index(s, off).and_then(|i| self.past.get(i))
-        };
-        slot.copied().unwrap_or(f64::NAN)
+        self.index(s, off)
+            .and_then(|i| self.window.get(i))
+            .copied()
+            .unwrap_or(f64::NAN)
     }
 
     /// Writes signal `s` at `k + off` (`off ≤ 0`: history; `off > 0`: a predicted output).
     #[inline]
     pub fn set(&mut self, s: usize, off: isize, value: f64) {
-        let slot = if off > 0 {
-            self.future.get_mut(off as usize - 1)
-        } else {
-            self.past_index(s, off).and_then(|i| self.past.get_mut(i))
-        };
-        if let Some(v) = slot {
+        if let Some(v) = self.index(s, off).and_then(|i| self.window.get_mut(i)) {
             *v = value;
         }
+    }
+
+    /// The past and the terms, `signals + terms` rows, and the predictions.
+    #[inline]
+    fn rows_mut(&mut self) -> (&mut [f64], &mut [f64]) {
+        let (_, future) = self.bounds();
+        self.window.split_at_mut(future)
     }
 
     /// Shifts every signal and term one sample into the past (the current slot keeps its old
     /// value until written).
     pub fn shift(&mut self) {
-        rotate_rows(self.past, self.depth);
-        rotate_rows(self.terms, self.depth);
+        let depth = self.depth;
+        rotate_rows(self.rows_mut().0, depth);
     }
 
     /// Term `t` at `k − back` as [`Union::refresh_terms`] last stored it.
     #[inline]
     fn stored_term(&self, t: usize, back: usize) -> Option<f64> {
-        if back < self.depth {
-            self.terms.get(t * self.depth + back).copied()
-        } else {
-            None
-        }
+        let (terms, future) = self.bounds();
+        let i = terms
+            .checked_add(t.checked_mul(self.depth)?)?
+            .checked_add(back)?;
+        (back < self.depth && i < future)
+            .then(|| self.window.get(i).copied())
+            .flatten()
     }
 
     /// Fills the whole past of signal `s` with `value` (a steady start).
     pub fn fill(&mut self, s: usize, value: f64) {
-        if let Some(row) = self.past.get_mut(s * self.depth..(s + 1) * self.depth) {
+        let (terms, _) = self.bounds();
+        let start = s.saturating_mul(self.depth);
+        let end = start.saturating_add(self.depth);
+        if end <= terms
+            && let Some(row) = self.window.get_mut(start..end)
+        {
             row.fill(value);
         }
     }
@@ -150,6 +182,83 @@ pub struct Union<'a> {
     pub thetas: &'a [f64],
     /// The common input delay `nk ≥ 1`.
     pub nk: usize,
+    /// Where [`Union::evaluate`] finds each regressor in a window, resolved once by
+    /// [`Union::resolve`]; [`Program::NONE`] to locate every regressor where it is read.
+    pub program: Program<'a>,
+}
+
+/// What a [`Program`] gives a regressor it does not read from the window.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum Special {
+    /// The intercept's 1.
+    One,
+    /// A lag before the window: NaN.
+    Outside,
+    /// A term holding the control at `k`: value 0, its gain on `u(k)` the window's entry, where
+    /// [`Union::refresh_terms`] stores it.
+    Gain(usize),
+    /// Formed from the signals where it is read: a term after `k`, or reaching before the window.
+    #[default]
+    Formed,
+}
+
+/// A regressor at `k + h` that a [`Program`]'s row does not read from the window.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct Exception {
+    /// The row.
+    pub h: usize,
+    /// The regressor (its position in [`Union::regressors`]).
+    pub regressor: usize,
+    /// What it is given.
+    pub special: Special,
+}
+
+/// A [`Union`]'s regressors located, once, in a [`History`] of `depth`, `signals` and `terms`
+/// ([`Union::resolve`] builds it): `slots[h · d + j]` is the position in the window of
+/// regressor `j` at `k + h`, `h = 0 ..= nk`, `d` regressors, so that [`Union::evaluate`] reads
+/// a row as `values[j] = window[slots[h · d + j]]`; the regressors that are not in the window
+/// are the `exceptions`, each given its value after the row is read. The evaluation follows the
+/// program when the history has its shape and the row of `h` is there, and locates each regressor
+/// itself otherwise.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Program<'a> {
+    /// The window's samples per row the slots are resolved for.
+    pub depth: usize,
+    /// The window's signals.
+    pub signals: usize,
+    /// The window's term rows (the union's dictionary).
+    pub terms: usize,
+    /// `(nk + 1) · d` positions in the window, row `h` after row `h − 1`.
+    pub slots: &'a [usize],
+    /// The regressors not read from the window, by row.
+    pub exceptions: &'a [Exception],
+}
+
+impl Program<'_> {
+    /// No program: every regressor located where it is read.
+    pub const NONE: Program<'static> = Program {
+        depth: 0,
+        signals: 0,
+        terms: 0,
+        slots: &[],
+        exceptions: &[],
+    };
+
+    /// Row `h` of a union of `d` regressors, if the program is resolved for the shape of
+    /// `history`, whose window holds all its past and terms, and holds row `h`.
+    #[inline]
+    fn row(&self, h: usize, d: usize, history: &History) -> Option<&[usize]> {
+        let shape = (history.depth, history.signals, history.terms);
+        let reach = self
+            .signals
+            .saturating_add(self.terms)
+            .saturating_mul(self.depth);
+        if shape != (self.depth, self.signals, self.terms) || history.window.len() < reach {
+            return None;
+        }
+        let start = h.saturating_mul(d);
+        self.slots.get(start..start.saturating_add(d))
+    }
 }
 
 /// `a·b` summed in order.
@@ -177,6 +286,14 @@ pub fn dot_pair(a: &[f64], b: &[f64], c: &[f64]) -> (f64, f64) {
     (ab, ac)
 }
 
+/// The monomial `Π_(s, p) value(s)^p` over `factors`, folded from 1 in their order.
+#[inline]
+fn monomial(factors: &[(usize, u32)], value: impl Fn(usize) -> f64) -> f64 {
+    factors
+        .iter()
+        .fold(1.0, |acc, &(s, pw)| acc * power(value(s), pw))
+}
+
 impl Union<'_> {
     /// The factors of term `t` (none when `t` is out of range).
     fn factors_of(&self, t: usize) -> &[(usize, u32)] {
@@ -189,9 +306,7 @@ impl Union<'_> {
     /// The value of term `t` given each factor signal's value.
     #[inline]
     fn term(&self, t: usize, value: impl Fn(usize) -> f64) -> f64 {
-        self.factors_of(t)
-            .iter()
-            .fold(1.0, |acc, &(s, pw)| acc * power(value(s), pw))
+        monomial(self.factors_of(t), value)
     }
 
     /// Term `t` at `k + off`, `off ≤ 0`: the value [`Union::refresh_terms`] stored, or where the
@@ -203,26 +318,27 @@ impl Union<'_> {
             .unwrap_or_else(|| self.term(t, |s| history.at(s, off)))
     }
 
-    /// Stores the dictionary's terms in `history.terms`, each `Π_(s, p) signal_s(k − i)^p`, the
+    /// Stores the dictionary's terms in the history's window, each `Π_(s, p) signal_s(k − i)^p`, the
     /// product [`Union::evaluate`] would otherwise form for every regressor and horizon reading
     /// it: with `whole`, at every `k − i` of the window (after [`History::fill`]); else the ones
     /// a step's writes change, after [`History::shift`] and the writes of the measurements at
     /// `k` and the control sent at `k − 1`: a term without the control at `k`, a term holding it
     /// at `k − 1`. The older values are the ones stored before the shift, of signals no write has
-    /// touched since. A term holding the control is not stored at `k` (`u(k)` is not known yet):
-    /// the evaluation never reads that entry, it takes the term's gain on `u(k)` instead.
+    /// touched since. A term holding the control has at `k` its coefficient of `u(k)` (the term
+    /// with `u(k) = 1`; `u(k)` is not known yet), which the evaluation reads as its gain.
     ///
     /// ```
-    /// use mmnarx_core::model::{History, Regressor, Union};
+    /// use mmnarx_core::model::{History, Program, Regressor, Union};
     /// // the term u·x (signals 1, 2) at lag 1
     /// let regressors = [Regressor::Term { term: 0, lag: 1 }];
     /// let union = Union { regressors: &regressors, factors: &[(1, 1), (2, 1)], terms: &[(0, 2)],
-    ///                     thetas: &[1.0], nk: 1 };
-    /// // y, u, x at k, k−1
-    /// let (mut past, mut future, mut terms) = ([0.0, 0.0, 9.0, 2.0, 3.0, 5.0], [0.0], [0.0; 2]);
-    /// let mut history = History { past: &mut past, depth: 2, future: &mut future, terms: &mut terms };
+    ///                     thetas: &[1.0], nk: 1, program: Program::NONE };
+    /// // y, u, x at k, k−1, then the term at k, k−1 and one prediction
+    /// let mut window = [0.0, 0.0, 9.0, 2.0, 3.0, 5.0, 0.0, 0.0, 0.0];
+    /// let mut history = History { window: &mut window, depth: 2, signals: 3, terms: 1 };
     /// union.refresh_terms(&mut history, true);
-    /// assert_eq!(history.terms[1], 2.0 * 5.0); // u(k−1)·x(k−1)
+    /// assert_eq!(history.window[7], 2.0 * 5.0); // u(k−1)·x(k−1)
+    /// assert_eq!(history.window[6], 3.0); // x(k): the coefficient of u(k) in u(k)·x(k)
     /// let (mut values, mut gains) = ([0.0], [0.0]);
     /// union.evaluate(&history, 0, &mut values, &mut gains);
     /// assert_eq!(values[0], 10.0);
@@ -234,27 +350,27 @@ impl Union<'_> {
         if depth == 0 {
             return;
         }
-        let past = &*history.past;
+        let (terms, future) = history.bounds();
+        let (past, stored) = history.window[..future].split_at_mut(terms);
         // `History::at(s, −back)` for `back < depth`
         let at = |s: usize, back: usize| past.get(s * depth + back).copied().unwrap_or(f64::NAN);
-        for (&(start, end), row) in self.terms.iter().zip(history.terms.chunks_exact_mut(depth)) {
+        for (&(start, end), row) in self.terms.iter().zip(stored.chunks_exact_mut(depth)) {
             let factors = self.factors.get(start..end).unwrap_or(&[]);
-            let product = |back: usize| {
-                factors
-                    .iter()
-                    .fold(1.0, |acc, &(s, pw)| acc * power(at(s, back), pw))
+            let at_back = |back: usize| monomial(factors, |s| at(s, back));
+            // as `power_of(t, 1) > 0`, which `evaluate` asks
+            let holds_control = factors.iter().find(|f| f.0 == 1).is_some_and(|f| f.1 > 0);
+            // the coefficient of u(k): the term with the control at k set to 1
+            let gain = || monomial(factors, |s| if s == 1 { 1.0 } else { at(s, 0) });
+            let Some((now, before)) = row.split_first_mut() else {
+                continue;
             };
+            *now = if holds_control { gain() } else { at_back(0) };
             if whole {
-                for (back, slot) in row.iter_mut().enumerate() {
-                    *slot = product(back);
+                for (back, slot) in before.iter_mut().enumerate() {
+                    *slot = at_back(back + 1);
                 }
-            } else {
-                // as `power_of(t, 1) > 0`, which `evaluate` asks
-                let holds_control = factors.iter().find(|f| f.0 == 1).is_some_and(|f| f.1 > 0);
-                let back = usize::from(holds_control);
-                if let Some(slot) = row.get_mut(back) {
-                    *slot = product(back);
-                }
+            } else if holds_control && let Some(slot) = before.first_mut() {
+                *slot = at_back(1);
             }
         }
     }
@@ -280,10 +396,11 @@ impl Union<'_> {
     /// another's additions.
     ///
     /// ```
-    /// use mmnarx_core::model::{Regressor, Union};
+    /// use mmnarx_core::model::{Program, Regressor, Union};
     /// let regressors = [Regressor::Autoregressive { lag: 1 }, Regressor::Intercept];
     /// let union = Union { regressors: &regressors, factors: &[], terms: &[],
-    ///                     thetas: &[0.5, 1.0, 0.2, 3.0], nk: 1 };
+    ///                     thetas: &[0.5, 1.0, 0.2, 3.0], nk: 1,
+    ///                     program: Program::NONE };
     /// let mut out = [1.0; 3];
     /// union.outputs(&[2.0, 1.0], &mut out);
     /// assert_eq!(out, [2.0, 3.4, -0.0]);
@@ -316,10 +433,11 @@ impl Union<'_> {
     /// Parameter mixing (11): `theta = Σ_m weights[m]·θ_m`.
     ///
     /// ```
-    /// use mmnarx_core::model::{Regressor, Union};
+    /// use mmnarx_core::model::{Program, Regressor, Union};
     /// let regressors = [Regressor::Autoregressive { lag: 1 }, Regressor::Intercept];
     /// let union = Union { regressors: &regressors, factors: &[], terms: &[],
-    ///                     thetas: &[0.5, 1.0, 0.2, 3.0], nk: 1 };
+    ///                     thetas: &[0.5, 1.0, 0.2, 3.0], nk: 1,
+    ///                     program: Program::NONE };
     /// let mut theta = [0.0; 2];
     /// union.mix(&[0.5, 0.5], &mut theta);
     /// assert_eq!(theta, [0.35, 2.0]);
@@ -344,31 +462,166 @@ impl Union<'_> {
     /// the control at instant `k`, which happens at `h = nk`). A term at `k` or before is read
     /// from `history.terms` as [`Union::refresh_terms`] stored it.
     pub fn evaluate(&self, history: &History, h: usize, values: &mut [f64], gains: &mut [f64]) {
-        let h = h as isize;
-        for ((r, v), g) in self
-            .regressors
-            .iter()
-            .zip(values.iter_mut())
-            .zip(gains.iter_mut())
-        {
-            (*v, *g) = match *r {
-                Regressor::Autoregressive { lag } => (history.at(0, h - lag as isize), 0.0),
-                Regressor::Intercept => (1.0, 0.0),
-                Regressor::Term { term, lag } => {
-                    let off = h - lag as isize;
-                    if off < 0 {
-                        (self.term_at(history, term, off), 0.0)
-                    } else if off > 0 {
-                        (self.term(term, |s| history.at(s, off)), 0.0)
-                    } else if self.power_of(term, 1) > 0 {
-                        let gain = self.term(term, |s| if s == 1 { 1.0 } else { history.at(s, 0) });
-                        (0.0, gain)
-                    } else {
-                        (self.term_at(history, term, 0), 0.0)
-                    }
-                }
-            };
+        let d = self.regressors.len();
+        let Some(row) = self.program.row(h, d, history) else {
+            for ((r, v), g) in self.regressors.iter().zip(values).zip(gains) {
+                (*v, *g) = self.regressor_at(history, *r, h);
+            }
+            return;
+        };
+        let window = &*history.window;
+        for (v, &i) in values.iter_mut().zip(row) {
+            *v = window.get(i).copied().unwrap_or(f64::NAN);
         }
+        gains.iter_mut().take(d).for_each(|g| *g = 0.0);
+        for e in self.program.exceptions.iter().filter(|e| e.h == h) {
+            let (v, g) = match e.special {
+                Special::One => (1.0, 0.0),
+                Special::Outside => (f64::NAN, 0.0),
+                Special::Gain(i) => match window.get(i) {
+                    Some(&g) => (0.0, g),
+                    None => self.formed(history, e.regressor, h),
+                },
+                Special::Formed => self.formed(history, e.regressor, h),
+            };
+            if let Some(out) = values.get_mut(e.regressor) {
+                *out = v;
+            }
+            if let Some(gain) = gains.get_mut(e.regressor) {
+                *gain = g;
+            }
+        }
+    }
+
+    /// Regressor `j` at `k + h` formed from `history` as [`Union::regressor_at`] forms it (NaN
+    /// for a regressor the union does not have).
+    fn formed(&self, history: &History, j: usize, h: usize) -> (f64, f64) {
+        self.regressors
+            .get(j)
+            .map_or((f64::NAN, 0.0), |&r| self.regressor_at(history, r, h))
+    }
+
+    /// Regressor `r` at `k + h` as [`Union::evaluate`] gives it, `(value, gain)`, located and
+    /// formed from `history` here.
+    fn regressor_at(&self, history: &History, r: Regressor, h: usize) -> (f64, f64) {
+        let h = h as isize;
+        match r {
+            Regressor::Autoregressive { lag } => (history.at(0, h - lag as isize), 0.0),
+            Regressor::Intercept => (1.0, 0.0),
+            Regressor::Term { term, lag } => {
+                let off = h - lag as isize;
+                if off < 0 {
+                    (self.term_at(history, term, off), 0.0)
+                } else if off > 0 {
+                    (self.term(term, |s| history.at(s, off)), 0.0)
+                } else if self.power_of(term, 1) > 0 {
+                    let gain = self.term(term, |s| if s == 1 { 1.0 } else { history.at(s, 0) });
+                    (0.0, gain)
+                } else {
+                    (self.term_at(history, term, 0), 0.0)
+                }
+            }
+        }
+    }
+
+    /// Where regressor `r` at `k + h` is found in a window of `depth` samples per row, whose
+    /// terms start at `terms` and predictions at `future`: its position, or what it is given
+    /// instead; the branches of [`Union::regressor_at`] taken once.
+    fn slot(
+        &self,
+        r: Regressor,
+        h: usize,
+        depth: usize,
+        (terms, future): (usize, usize),
+    ) -> Result<usize, Special> {
+        let off = h as isize - r.lag() as isize;
+        let back = off.unsigned_abs();
+        match r {
+            Regressor::Intercept => Err(Special::One),
+            Regressor::Autoregressive { .. } if off > 0 => Ok(future + back - 1),
+            Regressor::Autoregressive { .. } if back < depth => Ok(back),
+            Regressor::Autoregressive { .. } => Err(Special::Outside),
+            Regressor::Term { term, .. }
+                if term >= self.terms.len() || off > 0 || back >= depth =>
+            {
+                Err(Special::Formed)
+            }
+            Regressor::Term { term, .. } if off == 0 && self.power_of(term, 1) > 0 => {
+                Err(Special::Gain(terms + term * depth))
+            }
+            Regressor::Term { term, .. } => Ok(terms + term * depth + back),
+        }
+    }
+
+    /// The sizes of this union's [`Program`]: `(nk + 1) · d` slots and its exceptions (each
+    /// regressor at each `h = 0 ..= nk` not read from a window of `depth`).
+    pub fn program_len(&self, depth: usize) -> (usize, usize) {
+        let rows = self.nk + 1;
+        let exceptions = (0..rows)
+            .flat_map(|h| self.regressors.iter().map(move |&r| (h, r)))
+            .filter(|&(h, r)| self.slot(r, h, depth, (0, 0)).is_err())
+            .count();
+        (rows * self.regressors.len(), exceptions)
+    }
+
+    /// The [`Program`] of this union for a window of `depth` and `signals` (and the dictionary's
+    /// terms), on `slots` and `exceptions` of at least [`Union::program_len`] (`None` if
+    /// shorter): where every regressor at `k + h`, `h = 0 ..= nk`, is found.
+    ///
+    /// ```
+    /// use mmnarx_core::model::{Exception, Program, Regressor, Special, Union};
+    /// // y(k−1) and the term u at lag 1, over y and u
+    /// let regressors = [Regressor::Autoregressive { lag: 1 }, Regressor::Term { term: 0, lag: 1 }];
+    /// let union = Union { regressors: &regressors, factors: &[(1, 1)], terms: &[(0, 1)],
+    ///                     thetas: &[0.5, 2.0], nk: 1, program: Program::NONE };
+    /// assert_eq!(union.program_len(2), (4, 1));
+    /// let mut slots = [0; 4];
+    /// let mut exceptions = [Exception::default()];
+    /// let program = union.resolve(2, 2, &mut slots, &mut exceptions).unwrap();
+    /// // the window: y(k), y(k−1), u(k), u(k−1), the term at k, k−1. At k: y(k−1) and
+    /// // u(k−1); at k + 1: y(k), and u(k), whose gain is stored at the term's k
+    /// assert_eq!(program.slots, [1, 5, 0, 0]);
+    /// assert_eq!(program.exceptions, [Exception { h: 1, regressor: 1, special: Special::Gain(4) }]);
+    /// ```
+    pub fn resolve<'s>(
+        &self,
+        depth: usize,
+        signals: usize,
+        slots: &'s mut [usize],
+        exceptions: &'s mut [Exception],
+    ) -> Option<Program<'s>> {
+        let d = self.regressors.len();
+        let (n_slots, n_exceptions) = self.program_len(depth);
+        if slots.len() < n_slots || exceptions.len() < n_exceptions {
+            return None;
+        }
+        let terms = signals * depth;
+        let bounds = (terms, terms + self.terms.len() * depth);
+        let mut out = exceptions.iter_mut();
+        for (h, row) in slots.chunks_mut(d.max(1)).take(self.nk + 1).enumerate() {
+            for (j, (slot, &r)) in row.iter_mut().zip(self.regressors).enumerate() {
+                *slot = match self.slot(r, h, depth, bounds) {
+                    Ok(i) => i,
+                    Err(special) => {
+                        if let Some(e) = out.next() {
+                            *e = Exception {
+                                h,
+                                regressor: j,
+                                special,
+                            };
+                        }
+                        0
+                    }
+                };
+            }
+        }
+        Some(Program {
+            depth,
+            signals,
+            terms: self.terms.len(),
+            slots: &slots[..n_slots],
+            exceptions: &exceptions[..n_exceptions],
+        })
     }
 
     /// The regressors at time `k + h` with the control held at `v` from `k` on
@@ -401,6 +654,98 @@ impl Union<'_> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// Over y, u, x (nk 2, a window of 3): y(k−1), y(k−4) (before the window until h = 2), the
+    /// intercept, the terms u (lag 2: its gain at h = 2), x (lag 0: after k from h = 1), x·u
+    /// (lag 2), x² (lag 1) and u² (lag 3).
+    const REGRESSORS: [Regressor; 8] = [
+        Regressor::Autoregressive { lag: 1 },
+        Regressor::Autoregressive { lag: 4 },
+        Regressor::Intercept,
+        Regressor::Term { term: 0, lag: 2 },
+        Regressor::Term { term: 1, lag: 0 },
+        Regressor::Term { term: 2, lag: 2 },
+        Regressor::Term { term: 3, lag: 1 },
+        Regressor::Term { term: 4, lag: 3 },
+    ];
+
+    fn union(program: Program<'_>) -> Union<'_> {
+        Union {
+            regressors: &REGRESSORS,
+            factors: &[(1, 1), (2, 1), (2, 1), (1, 1), (2, 2), (1, 2)],
+            terms: &[(0, 1), (1, 2), (2, 4), (4, 5), (5, 6)],
+            thetas: &[1.0; 8],
+            nk: 2,
+            program,
+        }
+    }
+
+    #[test]
+    fn the_program_reads_what_locating_each_regressor_gives() {
+        let (depth, signals) = (3, 3);
+        let plain = union(Program::NONE);
+        let (n_slots, n_exceptions) = plain.program_len(depth);
+        // the intercept at every h; y(k−4) at h = 0, 1; x at h = 1, 2 and x² at h = 2, after
+        // k; u², before the window at h = 0; the gains of u and x·u at h = 2
+        assert_eq!((n_slots, n_exceptions), (24, 11));
+        let (mut slots, mut exceptions) = ([0; 24], [Exception::default(); 11]);
+        let program = plain
+            .resolve(depth, signals, &mut slots, &mut exceptions)
+            .unwrap();
+        assert!(
+            plain
+                .resolve(
+                    depth,
+                    signals,
+                    &mut [0; 23],
+                    &mut [Exception::default(); 11]
+                )
+                .is_none()
+        );
+        let resolved = union(program);
+        let mut seed = 0x2545_f491_4f6c_dd1d_u64;
+        let mut window = [0.0; (3 + 5) * 3 + 2];
+        for _ in 0..50 {
+            for v in window.iter_mut() {
+                seed ^= seed << 13;
+                seed ^= seed >> 7;
+                seed ^= seed << 17;
+                *v = (seed >> 11) as f64 / (1u64 << 53) as f64 * 4.0 - 2.0;
+            }
+            let mut history = History {
+                window: &mut window,
+                depth,
+                signals,
+                terms: 5,
+            };
+            plain.refresh_terms(&mut history, true);
+            for h in 0..=2 {
+                let mut a = ([0.0; 8], [0.0; 8]);
+                let mut b = ([7.0; 8], [7.0; 8]);
+                plain.evaluate(&history, h, &mut a.0, &mut a.1);
+                resolved.evaluate(&history, h, &mut b.0, &mut b.1);
+                let bits = |v: &[f64; 8]| v.map(f64::to_bits);
+                assert_eq!(
+                    (bits(&a.0), bits(&a.1)),
+                    (bits(&b.0), bits(&b.1)),
+                    "h = {h}"
+                );
+            }
+        }
+        // a window of another shape is read without the program
+        let mut short = [1.5; (3 + 5) * 2 + 2];
+        let history = History {
+            window: &mut short,
+            depth: 2,
+            signals,
+            terms: 5,
+        };
+        let mut a = ([0.0; 8], [0.0; 8]);
+        let mut b = ([0.0; 8], [0.0; 8]);
+        plain.evaluate(&history, 2, &mut a.0, &mut a.1);
+        resolved.evaluate(&history, 2, &mut b.0, &mut b.1);
+        assert_eq!(a.0.map(f64::to_bits), b.0.map(f64::to_bits));
+    }
 
     #[test]
     fn rows_rotate_by_one_and_a_short_tail_stays() {

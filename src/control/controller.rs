@@ -43,7 +43,7 @@ use crate::identify::model::LocalModel;
 use crate::schedule::partition::Partition;
 use crate::schedule::reweight::Reweighting;
 use mmnarx_core::controller::{Model, Scalars, State};
-use mmnarx_core::model::History;
+use mmnarx_core::model::{Exception, History, Program, Union};
 
 use super::ControlError;
 use super::anti_windup::{AntiWindup, Bounds, Solver, beta_for_range};
@@ -168,10 +168,13 @@ pub struct Controller {
     weighting: Weighting,
     inputs: Inputs,
     // state
-    past: Vec<f64>,
+    /// The signals, the dictionary's terms (`depth` samples each) and the predictions.
+    window: Vec<f64>,
     depth: usize,
-    future: Vec<f64>,
-    terms: Vec<f64>,
+    /// Where each regressor is found in the window (`Union::resolve`); none if it could not be
+    /// resolved.
+    slots: Vec<usize>,
+    exceptions: Vec<Exception>,
     r_past: Vec<f64>,
     zones: Vec<usize>,
     scalars: Scalars,
@@ -294,6 +297,18 @@ impl Controller {
         let depth = union.max_lag.max(a.len()) + 1;
         let d = union.regressors.len();
         let n_sched = schedule.len();
+        let (n_slots, n_exceptions) = union.core().program_len(depth);
+        let mut slots = vec![0; n_slots];
+        let mut exceptions = vec![Exception::default(); n_exceptions];
+        let signals = union.signals.len();
+        if union
+            .core()
+            .resolve(depth, signals, &mut slots, &mut exceptions)
+            .is_none()
+        {
+            slots.clear();
+        }
+        let predictions = union.nk.saturating_sub(1) + settings.horizon + 1;
         Ok(Self {
             partition,
             bands,
@@ -313,10 +328,10 @@ impl Controller {
                 schedule,
                 range,
             },
-            past: vec![0.0; union.signals.len() * depth],
+            window: vec![0.0; (signals + union.dictionary.len()) * depth + predictions],
             depth,
-            future: vec![0.0; union.nk.saturating_sub(1) + settings.horizon + 1],
-            terms: vec![0.0; union.dictionary.len() * depth],
+            slots,
+            exceptions,
             zones: vec![0; n_sched],
             scalars: Scalars::new(settings.bounds.midpoint()),
             sched: vec![0.0; n_sched],
@@ -354,7 +369,16 @@ impl Controller {
 impl ControlLaw for Controller {
     fn step(&mut self, measurements: &[f64], reference: &[f64]) -> Control {
         let model = Model {
-            union: self.union.core(),
+            union: Union {
+                program: Program {
+                    depth: self.depth,
+                    signals: self.union.signals.len(),
+                    terms: self.union.dictionary.len(),
+                    slots: &self.slots,
+                    exceptions: &self.exceptions,
+                },
+                ..self.union.core()
+            },
             axes: self.partition.as_ref().map_or(&[][..], |p| p.axes()),
             bands: &self.bands,
             weighting: self.weighting,
@@ -370,10 +394,10 @@ impl ControlLaw for Controller {
         };
         let mut state = State {
             history: History {
-                past: &mut self.past,
+                window: &mut self.window,
                 depth: self.depth,
-                future: &mut self.future,
-                terms: &mut self.terms,
+                signals: self.union.signals.len(),
+                terms: self.union.dictionary.len(),
             },
             r_past: &mut self.r_past,
             eps: &mut self.eps,

@@ -164,6 +164,7 @@ impl UnionModel {
             terms: &self.terms,
             thetas: &self.flat_thetas,
             nk: self.nk,
+            program: core::Program::NONE,
         }
     }
 
