@@ -213,13 +213,31 @@ pub struct Exception {
     pub special: Special,
 }
 
-/// A [`Union`]'s regressors located, once, in a [`History`] of `depth`, `signals` and `terms`
-/// ([`Union::resolve`] builds it): `slots[h · d + j]` is the position in the window of
-/// regressor `j` at `k + h`, `h = 0 ..= nk`, `d` regressors, so that [`Union::evaluate`] reads
-/// a row as `values[j] = window[slots[h · d + j]]`; the regressors that are not in the window
-/// are the `exceptions`, each given its value after the row is read. The evaluation follows the
-/// program when the history has its shape and the row of `h` is there, and locates each regressor
-/// itself otherwise.
+/// A product [`Union::refresh_terms`] forms at every step: `window[at] = Π window[i]^p` over
+/// the `(i, p)` of a [`Program`]'s `factors[start..end]`, folded from 1 in their order.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct Product {
+    /// Where the product goes.
+    pub at: usize,
+    /// The first of its factors.
+    pub start: usize,
+    /// One past its last factor.
+    pub end: usize,
+}
+
+/// A [`Union`] located, once, in a [`History`] of `depth`, `signals` and `terms` rows
+/// ([`Union::resolve`] builds it):
+///
+/// * `slots[h · d + j]` is the position in the window of regressor `j` at `k + h`,
+///   `h = 0 ..= nk`, `d` regressors, so that [`Union::evaluate`] reads a row as
+///   `values[j] = window[slots[h · d + j]]`; the regressors that are not in the window are the
+///   `exceptions`, each given its value after the row is read;
+/// * `products` are the terms a step's writes change, each at its position in the window and
+///   with its factors' positions (`factors`), which [`Union::refresh_terms`] forms after the
+///   shift.
+///
+/// Both follow the program when the history has its shape (and its window all the past and
+/// the terms), and locate each regressor and factor themselves otherwise.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct Program<'a> {
     /// The window's samples per row the slots are resolved for.
@@ -232,28 +250,67 @@ pub struct Program<'a> {
     pub slots: &'a [usize],
     /// The regressors not read from the window, by row.
     pub exceptions: &'a [Exception],
+    /// The terms a step forms.
+    pub products: &'a [Product],
+    /// Their factors, `(position in the window, power ≥ 1)`.
+    pub factors: &'a [(usize, u32)],
+}
+
+/// The sizes of a [`Program`]'s parts ([`Union::program_len`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct ProgramLen {
+    /// Of `slots`.
+    pub slots: usize,
+    /// Of `exceptions`.
+    pub exceptions: usize,
+    /// Of `products`.
+    pub products: usize,
+    /// Of `factors`.
+    pub factors: usize,
+}
+
+/// The storage [`Union::resolve`] writes a [`Program`] into, each part at least its
+/// [`ProgramLen`].
+#[derive(Debug)]
+pub struct ProgramStorage<'s> {
+    /// For the slots.
+    pub slots: &'s mut [usize],
+    /// For the exceptions.
+    pub exceptions: &'s mut [Exception],
+    /// For the products.
+    pub products: &'s mut [Product],
+    /// For the products' factors.
+    pub factors: &'s mut [(usize, u32)],
 }
 
 impl Program<'_> {
-    /// No program: every regressor located where it is read.
+    /// No program: every regressor and factor located where it is read.
     pub const NONE: Program<'static> = Program {
         depth: 0,
         signals: 0,
         terms: 0,
         slots: &[],
         exceptions: &[],
+        products: &[],
+        factors: &[],
     };
 
-    /// Row `h` of a union of `d` regressors, if the program is resolved for the shape of
-    /// `history`, whose window holds all its past and terms, and holds row `h`.
+    /// Whether the program is resolved for the shape of `history`, whose window holds all its
+    /// past and terms.
     #[inline]
-    fn row(&self, h: usize, d: usize, history: &History) -> Option<&[usize]> {
+    fn fits(&self, history: &History) -> bool {
         let shape = (history.depth, history.signals, history.terms);
         let reach = self
             .signals
             .saturating_add(self.terms)
             .saturating_mul(self.depth);
-        if shape != (self.depth, self.signals, self.terms) || history.window.len() < reach {
+        shape == (self.depth, self.signals, self.terms) && history.window.len() >= reach
+    }
+
+    /// Row `h` of a union of `d` regressors, if the program fits `history` and holds row `h`.
+    #[inline]
+    fn row(&self, h: usize, d: usize, history: &History) -> Option<&[usize]> {
+        if !self.fits(history) {
             return None;
         }
         let start = h.saturating_mul(d);
@@ -350,27 +407,51 @@ impl Union<'_> {
         if depth == 0 {
             return;
         }
+        let program = &self.program;
+        if !whole && program.fits(history) {
+            let window = &mut *history.window;
+            for p in program.products {
+                let mut acc = 1.0;
+                for &(i, pw) in program.factors.get(p.start..p.end).unwrap_or(&[]) {
+                    acc *= power(window.get(i).copied().unwrap_or(f64::NAN), pw);
+                }
+                if let Some(v) = window.get_mut(p.at) {
+                    *v = acc;
+                }
+            }
+            return;
+        }
         let (terms, future) = history.bounds();
         let (past, stored) = history.window[..future].split_at_mut(terms);
-        // `History::at(s, −back)` for `back < depth`
-        let at = |s: usize, back: usize| past.get(s * depth + back).copied().unwrap_or(f64::NAN);
-        for (&(start, end), row) in self.terms.iter().zip(stored.chunks_exact_mut(depth)) {
+        // the term at k − back, as `monomial` folds it; without the control, its coefficient
+        // of u(k) (a factor u(k) = 1 multiplies by 1 exactly)
+        let product = |factors: &[(usize, u32)], back: usize, control: bool| {
+            let mut acc = 1.0;
+            for &(s, pw) in factors {
+                if control || s != 1 {
+                    let x = past.get(s * depth + back).copied().unwrap_or(f64::NAN);
+                    acc *= power(x, pw);
+                }
+            }
+            acc
+        };
+        for (t, &(start, end)) in self.terms.iter().enumerate() {
+            let Some(row) = stored.get_mut(t * depth..(t + 1) * depth) else {
+                break;
+            };
             let factors = self.factors.get(start..end).unwrap_or(&[]);
-            let at_back = |back: usize| monomial(factors, |s| at(s, back));
             // as `power_of(t, 1) > 0`, which `evaluate` asks
             let holds_control = factors.iter().find(|f| f.0 == 1).is_some_and(|f| f.1 > 0);
-            // the coefficient of u(k): the term with the control at k set to 1
-            let gain = || monomial(factors, |s| if s == 1 { 1.0 } else { at(s, 0) });
             let Some((now, before)) = row.split_first_mut() else {
                 continue;
             };
-            *now = if holds_control { gain() } else { at_back(0) };
+            *now = product(factors, 0, !holds_control);
             if whole {
                 for (back, slot) in before.iter_mut().enumerate() {
-                    *slot = at_back(back + 1);
+                    *slot = product(factors, back + 1, true);
                 }
             } else if holds_control && let Some(slot) = before.first_mut() {
-                *slot = at_back(1);
+                *slot = product(factors, 1, true);
             }
         }
     }
@@ -553,46 +634,90 @@ impl Union<'_> {
         }
     }
 
-    /// The sizes of this union's [`Program`]: `(nk + 1) · d` slots and its exceptions (each
-    /// regressor at each `h = 0 ..= nk` not read from a window of `depth`).
-    pub fn program_len(&self, depth: usize) -> (usize, usize) {
+    /// The sizes of this union's [`Program`] for a window of `depth`: `(nk + 1) · d` slots, an
+    /// exception for each regressor at each `h = 0 ..= nk` not read from the window, a product
+    /// for each term (and one more for a term holding the control, at `k` its gain and at
+    /// `k − 1` its value) and their factors.
+    pub fn program_len(&self, depth: usize) -> ProgramLen {
         let rows = self.nk + 1;
         let exceptions = (0..rows)
             .flat_map(|h| self.regressors.iter().map(move |&r| (h, r)))
             .filter(|&(h, r)| self.slot(r, h, depth, (0, 0)).is_err())
             .count();
-        (rows * self.regressors.len(), exceptions)
+        let mut len = ProgramLen {
+            slots: rows * self.regressors.len(),
+            exceptions,
+            ..ProgramLen::default()
+        };
+        self.each_product(depth, |_, _, factors, control| {
+            len.products += 1;
+            len.factors += factors.iter().filter(|f| control || f.0 != 1).count();
+        });
+        len
+    }
+
+    /// Calls `f(t, back, factors, control)` for every product a step's refresh forms: each
+    /// term `t` at `k` (`control` false for a term holding the control: its gain, the factors
+    /// of the control left out) and a term holding the control at `k − 1` too (within `depth`).
+    fn each_product(&self, depth: usize, mut f: impl FnMut(usize, usize, &[(usize, u32)], bool)) {
+        for t in 0..self.terms.len() {
+            let factors = self.factors_of(t);
+            // as `power_of(t, 1) > 0`, which `evaluate` asks
+            let holds_control = factors.iter().find(|f| f.0 == 1).is_some_and(|f| f.1 > 0);
+            f(t, 0, factors, !holds_control);
+            if holds_control && depth > 1 {
+                f(t, 1, factors, true);
+            }
+        }
     }
 
     /// The [`Program`] of this union for a window of `depth` and `signals` (and the dictionary's
-    /// terms), on `slots` and `exceptions` of at least [`Union::program_len`] (`None` if
-    /// shorter): where every regressor at `k + h`, `h = 0 ..= nk`, is found.
+    /// terms), written into `storage`, each part at least its [`Union::program_len`] (`None` if
+    /// shorter, or if a term reads a signal beyond `signals`).
     ///
     /// ```
-    /// use mmnarx_core::model::{Exception, Program, Regressor, Special, Union};
+    /// use mmnarx_core::model::{Exception, Product, Program, ProgramStorage, Regressor, Special, Union};
     /// // y(k−1) and the term u at lag 1, over y and u
     /// let regressors = [Regressor::Autoregressive { lag: 1 }, Regressor::Term { term: 0, lag: 1 }];
     /// let union = Union { regressors: &regressors, factors: &[(1, 1)], terms: &[(0, 1)],
     ///                     thetas: &[0.5, 2.0], nk: 1, program: Program::NONE };
-    /// assert_eq!(union.program_len(2), (4, 1));
-    /// let mut slots = [0; 4];
-    /// let mut exceptions = [Exception::default()];
-    /// let program = union.resolve(2, 2, &mut slots, &mut exceptions).unwrap();
+    /// let len = union.program_len(2);
+    /// assert_eq!((len.slots, len.exceptions, len.products, len.factors), (4, 1, 2, 1));
+    /// let (mut slots, mut exceptions) = ([0; 4], [Exception::default()]);
+    /// let (mut products, mut factors) = ([Product::default(); 2], [(0, 0)]);
+    /// let storage = ProgramStorage {
+    ///     slots: &mut slots, exceptions: &mut exceptions, products: &mut products, factors: &mut factors,
+    /// };
+    /// let program = union.resolve(2, 2, storage).unwrap();
     /// // the window: y(k), y(k−1), u(k), u(k−1), the term at k, k−1. At k: y(k−1) and
     /// // u(k−1); at k + 1: y(k), and u(k), whose gain is stored at the term's k
     /// assert_eq!(program.slots, [1, 5, 0, 0]);
     /// assert_eq!(program.exceptions, [Exception { h: 1, regressor: 1, special: Special::Gain(4) }]);
+    /// // a step forms the gain (no factor: 1) and u(k−1)
+    /// assert_eq!(program.products, [Product { at: 4, start: 0, end: 0 },
+    ///                               Product { at: 5, start: 0, end: 1 }]);
+    /// assert_eq!(program.factors, [(3, 1)]);
     /// ```
     pub fn resolve<'s>(
         &self,
         depth: usize,
         signals: usize,
-        slots: &'s mut [usize],
-        exceptions: &'s mut [Exception],
+        storage: ProgramStorage<'s>,
     ) -> Option<Program<'s>> {
         let d = self.regressors.len();
-        let (n_slots, n_exceptions) = self.program_len(depth);
-        if slots.len() < n_slots || exceptions.len() < n_exceptions {
+        let len = self.program_len(depth);
+        let ProgramStorage {
+            slots,
+            exceptions,
+            products,
+            factors,
+        } = storage;
+        if slots.len() < len.slots
+            || exceptions.len() < len.exceptions
+            || products.len() < len.products
+            || factors.len() < len.factors
+            || self.factors.iter().any(|f| f.0 >= signals)
+        {
             return None;
         }
         let terms = signals * depth;
@@ -615,12 +740,32 @@ impl Union<'_> {
                 };
             }
         }
+        let (mut n_products, mut n_factors) = (0, 0);
+        self.each_product(depth, |t, back, of, control| {
+            let start = n_factors;
+            for &(s, pw) in of.iter().filter(|f| control || f.0 != 1) {
+                if let Some(f) = factors.get_mut(n_factors) {
+                    *f = (s * depth + back, pw);
+                }
+                n_factors += 1;
+            }
+            if let Some(p) = products.get_mut(n_products) {
+                *p = Product {
+                    at: terms + t * depth + back,
+                    start,
+                    end: n_factors,
+                };
+            }
+            n_products += 1;
+        });
         Some(Program {
             depth,
             signals,
             terms: self.terms.len(),
-            slots: &slots[..n_slots],
-            exceptions: &exceptions[..n_exceptions],
+            slots: &slots[..len.slots],
+            exceptions: &exceptions[..len.exceptions],
+            products: &products[..len.products],
+            factors: &factors[..len.factors],
         })
     }
 
@@ -681,50 +826,75 @@ mod tests {
     }
 
     #[test]
-    fn the_program_reads_what_locating_each_regressor_gives() {
+    fn the_program_reads_and_forms_what_locating_each_regressor_gives() {
         let (depth, signals) = (3, 3);
         let plain = union(Program::NONE);
-        let (n_slots, n_exceptions) = plain.program_len(depth);
+        let len = plain.program_len(depth);
         // the intercept at every h; y(k−4) at h = 0, 1; x at h = 1, 2 and x² at h = 2, after
-        // k; u², before the window at h = 0; the gains of u and x·u at h = 2
-        assert_eq!((n_slots, n_exceptions), (24, 11));
-        let (mut slots, mut exceptions) = ([0; 24], [Exception::default(); 11]);
-        let program = plain
-            .resolve(depth, signals, &mut slots, &mut exceptions)
-            .unwrap();
-        assert!(
-            plain
-                .resolve(
-                    depth,
-                    signals,
-                    &mut [0; 23],
-                    &mut [Exception::default(); 11]
-                )
-                .is_none()
+        // k; u², before the window at h = 0; the gains of u and x·u at h = 2. A product per
+        // term, two for u, x·u and u² (the gain and k − 1), their factors but u's at k
+        assert_eq!(
+            (len.slots, len.exceptions, len.products, len.factors),
+            (24, 11, 8, 7)
         );
+        let (mut slots, mut exceptions) = ([0; 24], [Exception::default(); 11]);
+        let (mut products, mut factors) = ([Product::default(); 8], [(0, 0); 7]);
+        let storage = ProgramStorage {
+            slots: &mut slots,
+            exceptions: &mut exceptions,
+            products: &mut products,
+            factors: &mut factors,
+        };
+        let program = plain.resolve(depth, signals, storage).unwrap();
+        let short = ProgramStorage {
+            slots: &mut [0; 24],
+            exceptions: &mut [Exception::default(); 11],
+            products: &mut [Product::default(); 8],
+            factors: &mut [(0, 0); 6],
+        };
+        assert!(plain.resolve(depth, signals, short).is_none());
         let resolved = union(program);
         let mut seed = 0x2545_f491_4f6c_dd1d_u64;
+        let mut random = move || {
+            seed ^= seed << 13;
+            seed ^= seed >> 7;
+            seed ^= seed << 17;
+            (seed >> 11) as f64 / (1u64 << 53) as f64 * 4.0 - 2.0
+        };
         let mut window = [0.0; (3 + 5) * 3 + 2];
-        for _ in 0..50 {
-            for v in window.iter_mut() {
-                seed ^= seed << 13;
-                seed ^= seed >> 7;
-                seed ^= seed << 17;
-                *v = (seed >> 11) as f64 / (1u64 << 53) as f64 * 4.0 - 2.0;
-            }
-            let mut history = History {
-                window: &mut window,
-                depth,
-                signals,
+        window.iter_mut().for_each(|v| *v = random());
+        let mut copy = window;
+        fn history(window: &mut [f64]) -> History<'_> {
+            History {
+                window,
+                depth: 3,
+                signals: 3,
                 terms: 5,
-            };
-            plain.refresh_terms(&mut history, true);
+            }
+        }
+        plain.refresh_terms(&mut history(&mut window), true);
+        plain.refresh_terms(&mut history(&mut copy), true);
+        for _ in 0..50 {
+            // a step: the shift, y and x at k, u at k − 1, the predictions; each window's
+            // terms refreshed by one of the unions
+            let (y, x, u, next) = (random(), random(), random(), [random(), random()]);
+            for (w, by) in [(&mut window, &plain), (&mut copy, &resolved)] {
+                let mut h = history(w);
+                h.shift();
+                h.set(0, 0, y);
+                h.set(2, 0, x);
+                h.set(1, -1, u);
+                h.set(0, 1, next[0]);
+                h.set(0, 2, next[1]);
+                by.refresh_terms(&mut h, false);
+            }
+            let bits = |v: &[f64]| v.iter().map(|x| x.to_bits()).collect::<std::vec::Vec<_>>();
+            assert_eq!(bits(&window), bits(&copy));
             for h in 0..=2 {
                 let mut a = ([0.0; 8], [0.0; 8]);
                 let mut b = ([7.0; 8], [7.0; 8]);
-                plain.evaluate(&history, h, &mut a.0, &mut a.1);
-                resolved.evaluate(&history, h, &mut b.0, &mut b.1);
-                let bits = |v: &[f64; 8]| v.map(f64::to_bits);
+                plain.evaluate(&history(&mut window), h, &mut a.0, &mut a.1);
+                resolved.evaluate(&history(&mut copy), h, &mut b.0, &mut b.1);
                 assert_eq!(
                     (bits(&a.0), bits(&a.1)),
                     (bits(&b.0), bits(&b.1)),

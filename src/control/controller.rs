@@ -43,7 +43,7 @@ use crate::identify::model::LocalModel;
 use crate::schedule::partition::Partition;
 use crate::schedule::reweight::Reweighting;
 use mmnarx_core::controller::{Model, Scalars, State};
-use mmnarx_core::model::{Exception, History, Program, Union};
+use mmnarx_core::model::{Exception, History, Product, Program, ProgramStorage, Union};
 
 use super::ControlError;
 use super::anti_windup::{AntiWindup, Bounds, Solver, beta_for_range};
@@ -149,6 +149,15 @@ struct Inputs {
     range: Vec<(f64, f64)>,
 }
 
+/// The storage of the union's `Program` (see `Union::resolve`).
+#[derive(Debug)]
+struct ProgramParts {
+    slots: Vec<usize>,
+    exceptions: Vec<Exception>,
+    products: Vec<Product>,
+    factors: Vec<(usize, u32)>,
+}
+
 /// The combined controller; see the module documentation. It owns and checks the storage;
 /// the step itself is the controller core's (`mmnarx_core::controller::State::step`).
 #[derive(Debug)]
@@ -171,10 +180,8 @@ pub struct Controller {
     /// The signals, the dictionary's terms (`depth` samples each) and the predictions.
     window: Vec<f64>,
     depth: usize,
-    /// Where each regressor is found in the window (`Union::resolve`); none if it could not be
-    /// resolved.
-    slots: Vec<usize>,
-    exceptions: Vec<Exception>,
+    /// The union located in the window (`Union::resolve`), if it could be.
+    program: Option<ProgramParts>,
     r_past: Vec<f64>,
     zones: Vec<usize>,
     scalars: Scalars,
@@ -297,17 +304,21 @@ impl Controller {
         let depth = union.max_lag.max(a.len()) + 1;
         let d = union.regressors.len();
         let n_sched = schedule.len();
-        let (n_slots, n_exceptions) = union.core().program_len(depth);
-        let mut slots = vec![0; n_slots];
-        let mut exceptions = vec![Exception::default(); n_exceptions];
         let signals = union.signals.len();
-        if union
-            .core()
-            .resolve(depth, signals, &mut slots, &mut exceptions)
-            .is_none()
-        {
-            slots.clear();
-        }
+        let len = union.core().program_len(depth);
+        let mut parts = ProgramParts {
+            slots: vec![0; len.slots],
+            exceptions: vec![Exception::default(); len.exceptions],
+            products: vec![Product::default(); len.products],
+            factors: vec![(0, 0); len.factors],
+        };
+        let storage = ProgramStorage {
+            slots: &mut parts.slots,
+            exceptions: &mut parts.exceptions,
+            products: &mut parts.products,
+            factors: &mut parts.factors,
+        };
+        let resolved = union.core().resolve(depth, signals, storage).is_some();
         let predictions = union.nk.saturating_sub(1) + settings.horizon + 1;
         Ok(Self {
             partition,
@@ -330,8 +341,7 @@ impl Controller {
             },
             window: vec![0.0; (signals + union.dictionary.len()) * depth + predictions],
             depth,
-            slots,
-            exceptions,
+            program: resolved.then_some(parts),
             zones: vec![0; n_sched],
             scalars: Scalars::new(settings.bounds.midpoint()),
             sched: vec![0.0; n_sched],
@@ -370,13 +380,15 @@ impl ControlLaw for Controller {
     fn step(&mut self, measurements: &[f64], reference: &[f64]) -> Control {
         let model = Model {
             union: Union {
-                program: Program {
+                program: self.program.as_ref().map_or(Program::NONE, |p| Program {
                     depth: self.depth,
                     signals: self.union.signals.len(),
                     terms: self.union.dictionary.len(),
-                    slots: &self.slots,
-                    exceptions: &self.exceptions,
-                },
+                    slots: &p.slots,
+                    exceptions: &p.exceptions,
+                    products: &p.products,
+                    factors: &p.factors,
+                }),
                 ..self.union.core()
             },
             axes: self.partition.as_ref().map_or(&[][..], |p| p.axes()),
