@@ -43,7 +43,7 @@ use crate::identify::model::LocalModel;
 use crate::schedule::partition::Partition;
 use crate::schedule::reweight::Reweighting;
 use mmnarx_core::controller::{Model, Scalars, State};
-use mmnarx_core::model::History;
+use mmnarx_core::model::{Exception, History, Product, Program, ProgramStorage, Union};
 
 use super::ControlError;
 use super::anti_windup::{AntiWindup, Bounds, Solver, beta_for_range};
@@ -149,6 +149,15 @@ struct Inputs {
     range: Vec<(f64, f64)>,
 }
 
+/// The storage of the union's `Program` (see `Union::resolve`).
+#[derive(Debug)]
+struct ProgramParts {
+    slots: Vec<usize>,
+    exceptions: Vec<Exception>,
+    products: Vec<Product>,
+    factors: Vec<(usize, u32)>,
+}
+
 /// The combined controller; see the module documentation. It owns and checks the storage;
 /// the step itself is the controller core's (`mmnarx_core::controller::State::step`).
 #[derive(Debug)]
@@ -168,10 +177,11 @@ pub struct Controller {
     weighting: Weighting,
     inputs: Inputs,
     // state
-    past: Vec<f64>,
+    /// The signals, the dictionary's terms (`depth` samples each) and the predictions.
+    window: Vec<f64>,
     depth: usize,
-    future: Vec<f64>,
-    terms: Vec<f64>,
+    /// The union located in the window (`Union::resolve`), if it could be.
+    program: Option<ProgramParts>,
     r_past: Vec<f64>,
     zones: Vec<usize>,
     scalars: Scalars,
@@ -294,6 +304,22 @@ impl Controller {
         let depth = union.max_lag.max(a.len()) + 1;
         let d = union.regressors.len();
         let n_sched = schedule.len();
+        let signals = union.signals.len();
+        let len = union.core().program_len(depth);
+        let mut parts = ProgramParts {
+            slots: vec![0; len.slots],
+            exceptions: vec![Exception::default(); len.exceptions],
+            products: vec![Product::default(); len.products],
+            factors: vec![(0, 0); len.factors],
+        };
+        let storage = ProgramStorage {
+            slots: &mut parts.slots,
+            exceptions: &mut parts.exceptions,
+            products: &mut parts.products,
+            factors: &mut parts.factors,
+        };
+        let resolved = union.core().resolve(depth, signals, storage).is_some();
+        let predictions = union.nk.saturating_sub(1) + settings.horizon + 1;
         Ok(Self {
             partition,
             bands,
@@ -313,10 +339,9 @@ impl Controller {
                 schedule,
                 range,
             },
-            past: vec![0.0; union.signals.len() * depth],
+            window: vec![0.0; (signals + union.dictionary.len()) * depth + predictions],
             depth,
-            future: vec![0.0; union.nk.saturating_sub(1) + settings.horizon + 1],
-            terms: vec![0.0; union.dictionary.len() * depth],
+            program: resolved.then_some(parts),
             zones: vec![0; n_sched],
             scalars: Scalars::new(settings.bounds.midpoint()),
             sched: vec![0.0; n_sched],
@@ -354,7 +379,18 @@ impl Controller {
 impl ControlLaw for Controller {
     fn step(&mut self, measurements: &[f64], reference: &[f64]) -> Control {
         let model = Model {
-            union: self.union.core(),
+            union: Union {
+                program: self.program.as_ref().map_or(Program::NONE, |p| Program {
+                    depth: self.depth,
+                    signals: self.union.signals.len(),
+                    terms: self.union.dictionary.len(),
+                    slots: &p.slots,
+                    exceptions: &p.exceptions,
+                    products: &p.products,
+                    factors: &p.factors,
+                }),
+                ..self.union.core()
+            },
             axes: self.partition.as_ref().map_or(&[][..], |p| p.axes()),
             bands: &self.bands,
             weighting: self.weighting,
@@ -370,10 +406,10 @@ impl ControlLaw for Controller {
         };
         let mut state = State {
             history: History {
-                past: &mut self.past,
+                window: &mut self.window,
                 depth: self.depth,
-                future: &mut self.future,
-                terms: &mut self.terms,
+                signals: self.union.signals.len(),
+                terms: self.union.dictionary.len(),
             },
             r_past: &mut self.r_past,
             eps: &mut self.eps,
