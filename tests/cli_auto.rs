@@ -70,19 +70,36 @@ fn a_winner_with_its_own_orders_and_the_control_copy_is_reproduced_by_its_flags(
     assert!(flags.contains("--inputs y,u@1"), "{flags}");
 }
 
+/// The report names the chosen command in full; run as printed by a shell (in a directory
+/// whose name needs quoting), it writes the same model file.
 #[test]
 fn the_text_report_shows_every_setting_and_the_chosen_command() {
-    let out = fit(
-        std::path::Path::new(TANKS),
-        &tmp("auto_text.json"),
-        &["--auto"],
-    );
+    let dir = tmp("auto text dir");
+    std::fs::create_dir_all(&dir).unwrap();
+    let model = dir.join("auto's model.json");
+    let out = fit(std::path::Path::new(TANKS), &model, &["--auto"]);
     assert!(out.status.success());
     let text = String::from_utf8_lossy(&out.stdout);
     assert!(text.contains("settings search: "), "{text}");
     assert_eq!(text.matches("← chosen").count(), 1, "{text}");
-    assert!(text.contains("chosen: mmnarx fit --n 1..4 --p 0..4 --nk 0..3 --kappa 1,1,0"));
     assert!(text.contains("model written to"));
+    let line = text
+        .lines()
+        .find_map(|l| l.strip_prefix("chosen: "))
+        .and_then(|l| l.strip_suffix("; fitted on the whole record:"))
+        .unwrap_or_else(|| panic!("no chosen line: {text}"));
+    let prefix = format!("mmnarx fit --data {TANKS} --y y --u u --n 1..4 --p 0..4 --nk 0..3");
+    assert!(line.starts_with(&prefix), "{line}");
+    let auto_model = std::fs::read(&model).unwrap();
+    std::fs::remove_file(&model).unwrap();
+    let command = line.replacen("mmnarx", &format!("'{}'", env!("CARGO_BIN_EXE_mmnarx")), 1);
+    let by_shell = std::process::Command::new("sh")
+        .arg("-c")
+        .arg(&command)
+        .output()
+        .unwrap();
+    assert!(by_shell.status.success(), "{command}: {by_shell:?}");
+    assert_eq!(std::fs::read(&model).unwrap(), auto_model, "{command}");
 }
 
 #[test]
