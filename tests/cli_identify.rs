@@ -572,6 +572,11 @@ fn delayed_input_copies_give_cross_lag_products() {
         &fit(&data, &model, &["--inputs", "u@1", "--invertible"]),
         "'u@1' is a delayed copy of the control",
     );
+    // nor have direct feed-through
+    fails_with(
+        &fit(&data, &model, &["--invertible", "--nk", "0..2"]),
+        "needs an input delay",
+    );
 }
 
 #[test]

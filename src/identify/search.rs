@@ -84,6 +84,11 @@ pub enum SpecError {
         /// The signal.
         name: String,
     },
+    /// [`SearchSpec::invertible`] with a delay range that starts at 0.
+    #[error(
+        "a model for control (--invertible) needs an input delay: the delay range starts at nk = 0 (direct feed-through, which the controller cannot invert); give nk from 1"
+    )]
+    InvertibleFeedthrough,
     /// A signal named twice in [`SearchSpec::inputs`].
     #[error("input '{name}' is named twice")]
     RepeatedInput {
@@ -393,6 +398,9 @@ impl Problem {
         }
         if spec.smax == 0 {
             return Err(SpecError::ZeroDegree.into());
+        }
+        if spec.invertible && spec.nk.min == 0 {
+            return Err(SpecError::InvertibleFeedthrough.into());
         }
         if spec.y == spec.u {
             return Err(SpecError::OutputIsControl {
