@@ -64,36 +64,29 @@ fn model(nk: usize) -> (PathBuf, PathBuf) {
     let (train, reference) = engine();
     let m = tmp(&format!("model-nk{nk}.json"));
     let delay = format!("{nk}..{nk}");
-    json_ok(&run(&[
-        "fit",
-        "--data",
-        path(train),
-        "--y",
-        "lambda",
-        "--u",
-        "u",
-        "--inputs",
-        "throttle,speed,map",
-        "--n",
-        "1..2",
-        "--p",
-        "0..1",
-        "--nk",
-        &delay,
-        "--smax",
-        "2",
-        "--schedule",
-        "torque",
-        "--zones",
-        "35,80",
-        "--buffer",
-        "8",
-        "--joint-nk",
-        "--invertible",
-        "--out",
-        path(&m),
-        "--json",
-    ]));
+    fit_engine(
+        &m,
+        &[
+            "--inputs",
+            "throttle,speed,map",
+            "--n",
+            "1..2",
+            "--p",
+            "0..1",
+            "--nk",
+            &delay,
+            "--smax",
+            "2",
+            "--schedule",
+            "torque",
+            "--zones",
+            "35,80",
+            "--buffer",
+            "8",
+            "--joint-nk",
+            "--invertible",
+        ],
+    );
     let t = tmp(&format!("tuning-nk{nk}.json"));
     json_ok(&run(&[
         "tune",
@@ -493,30 +486,31 @@ fn stderr(out: &std::process::Output) -> String {
 
 /// A single engine model whose dictionary holds the control's copy `u@1` (a simulation model).
 fn control_copy() -> PathBuf {
-    let (train, _) = engine();
     let m = tmp("control-copy.json");
-    json_ok(&run(&[
-        "fit",
-        "--data",
-        path(train),
-        "--y",
-        "lambda",
-        "--u",
-        "u",
-        "--inputs",
-        "map,u@1",
-        "--n",
-        "1",
-        "--p",
-        "0",
-        "--nk",
-        "1",
-        "--least-squares",
-        "--out",
-        path(&m),
-        "--json",
-    ]));
+    fit_engine(
+        &m,
+        &[
+            "--inputs",
+            "map,u@1",
+            "--n",
+            "1",
+            "--p",
+            "0",
+            "--nk",
+            "1",
+            "--least-squares",
+        ],
+    );
     m
+}
+
+/// `mmnarx fit` of lambda from u on the engine's training record with `flags`, written to `out`.
+fn fit_engine(out: &Path, flags: &[&str]) {
+    let (train, _) = engine();
+    let mut args = vec!["fit", "--data", path(train), "--y", "lambda", "--u", "u"];
+    args.extend_from_slice(flags);
+    args.extend(["--out", path(out), "--json"]);
+    json_ok(&run(&args));
 }
 
 #[test]
