@@ -34,6 +34,13 @@ pub trait Progress: Sync {
 
     /// One step finished.
     fn tick(&self);
+
+    /// Whether the computation should stop: a structure search asks before each candidate and
+    /// ends with [`IdentifyError::Cancelled`](crate::identify::IdentifyError::Cancelled) once
+    /// this is `true`. Never, by default.
+    fn cancelled(&self) -> bool {
+        false
+    }
 }
 
 impl Progress for () {

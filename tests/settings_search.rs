@@ -426,3 +426,37 @@ fn several_records_are_checked_against_the_grid_lag() {
         other => panic!("{other}"),
     }
 }
+
+/// A structure search asked to stop stops: the cross-validation of a setting returns the
+/// search's `Cancelled` (the settings search lists such a setting as stopped by the budget).
+#[test]
+fn a_cancelled_search_stops_the_cross_validation() {
+    use mmnarx::identify::IdentifyError;
+    use mmnarx::progress::Progress;
+    use mmnarx::schedule::select::cross_validate_from;
+    use mmnarx::schedule::spec::MultiFitError;
+    struct Stop;
+    impl Progress for Stop {
+        fn expect(&self, _steps: u64, _what: &str) {}
+        fn tick(&self) {}
+        fn cancelled(&self) -> bool {
+            true
+        }
+    }
+    let n = 800;
+    let u = input(n);
+    let mut y = vec![0.0; n];
+    for k in 1..n {
+        y[k] = 0.5 * y[k - 1] + u[k - 1];
+    }
+    let data = Dataset::new("arx", vec!["u".into(), "y".into()], vec![u, y]).unwrap();
+    let spec = SearchSpec::new("y", "u");
+    let multi = least_squares_single();
+    let err = cross_validate_from(&data, &spec, &multi, (4, 0), &Stop).unwrap_err();
+    assert!(
+        matches!(err, MultiFitError::Identify(IdentifyError::Cancelled)),
+        "{err}"
+    );
+    // not asked to stop, the same call scores the setting
+    assert!(cross_validate_from(&data, &spec, &multi, (4, 0), &()).is_ok());
+}

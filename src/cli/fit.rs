@@ -722,6 +722,15 @@ fn print_leaderboard(found: &AutoResult, shared: &SearchSpec) -> anyhow::Result<
                 "",
                 ""
             )?,
+            Outcome::Stopped => say!(
+                "  {:>3} {:<14} {:>12} {:>12} {:>7} {:>8.2}  {flags}: stopped when the budget was spent",
+                i + 1,
+                stage_name(e.stage),
+                "stopped",
+                "",
+                "",
+                e.seconds
+            )?,
         }
     }
     Ok(())

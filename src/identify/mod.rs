@@ -16,6 +16,9 @@ use thiserror::Error;
 /// Everything that can go wrong identifying, loading or using a local model.
 #[derive(Debug, Error)]
 pub enum IdentifyError {
+    /// The search was stopped by its [`Progress::cancelled`](crate::progress::Progress::cancelled).
+    #[error("stopped before it finished: the time it was given was spent")]
+    Cancelled,
     /// Reading or validating data.
     #[error(transparent)]
     Data(#[from] data::DataError),

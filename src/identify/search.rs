@@ -1174,6 +1174,12 @@ impl<'a> WeightedFit<'a> {
             control_rows: &control_rows[m],
         };
         let entries = self.leaderboards(weightings.len(), fitting, &scored_rows, progress);
+        if progress.cancelled() {
+            return Err(NoWinner {
+                weighting: 0,
+                reason: IdentifyError::Cancelled,
+            });
+        }
         let nk = joint_nk.then(|| self::joint_nk(&entries, spec));
         let mut winners = winners(&entries, nk)?;
         let refit_rows = if whole { lag..n } else { fit_rows };
@@ -1272,6 +1278,9 @@ impl<'a> WeightedFit<'a> {
         let results: Vec<(usize, Vec<Scored>)> = jobs
             .par_iter()
             .map(|&(m, s)| {
+                if progress.cancelled() {
+                    return (m, Vec::new());
+                }
                 let fitting = fitting(m);
                 let errors = |model: &LocalModel| scored_rows[m].errors(model, spec.error);
                 let out = match kind {

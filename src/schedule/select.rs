@@ -32,6 +32,7 @@ use crate::identify::model::LocalModel;
 use crate::identify::records::Records;
 use crate::identify::regressors::Structure;
 use crate::identify::search::{self, Problem, SearchSpec, Validation};
+use crate::progress::Progress;
 
 /// How a setting is scored by [`rolling_origin`].
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -190,13 +191,14 @@ pub fn cross_validate(
     multi: &MultiSpec,
     folds: usize,
 ) -> Result<CvScore, MultiFitError> {
-    cross_validate_from(data, spec, multi, folds, 0)
+    cross_validate_from(data, spec, multi, (folds, 0), &())
 }
 
-/// [`cross_validate`] with the blocks cut from the rows after `origin` (or after the setting's
-/// own largest lag, if that is larger), so that settings of different lags are scored on the
-/// same rows: the free run still starts from the model's own first rows, and the rows before
-/// the origin are simulated but not scored.
+/// [`cross_validate`] with `folds` blocks cut from the rows after `origin` (or after the
+/// setting's own largest lag, if that is larger), so that settings of different lags are scored
+/// on the same rows: the free run still starts from the model's own first rows, and the rows
+/// before the origin (of every record) are simulated but not scored. The structure search
+/// reports to `progress` and stops when it is [cancelled](Progress::cancelled).
 ///
 /// ```
 /// use mmnarx::identify::data::Dataset;
@@ -214,7 +216,7 @@ pub fn cross_validate(
 /// };
 /// // the model's lag is 1: from origin 12 on, 388 rows in four blocks of 97
 /// assert_eq!(cross_validate(&data, &spec, &multi, 4)?.samples, 399);
-/// let score = cross_validate_from(&data, &spec, &multi, 4, 12)?;
+/// let score = cross_validate_from(&data, &spec, &multi, (4, 12), &())?;
 /// assert_eq!(score.samples, 388);
 /// assert_eq!(score.structure.map(|s| (s.n, s.p, s.nk)), Some((1, 0, 1)));
 /// # Ok::<(), Box<dyn std::error::Error>>(())
@@ -223,8 +225,8 @@ pub fn cross_validate_from(
     data: &Dataset,
     spec: &SearchSpec,
     multi: &MultiSpec,
-    folds: usize,
-    origin: usize,
+    (folds, origin): (usize, usize),
+    progress: &dyn Progress,
 ) -> Result<CvScore, MultiFitError> {
     let spec = &with_schedule_signals(spec, multi);
     let oe = multi
@@ -233,7 +235,7 @@ pub fn cross_validate_from(
         .transpose()?;
     let validation = Validation::Fraction(0.3);
     // split boundaries, like the structures, are placed once on the whole record
-    let placed = &place(data, spec, multi, validation, &())?;
+    let placed = &place(data, spec, multi, validation, progress)?;
     let problem = Problem::new(spec)?;
     let cols = problem.columns(data)?;
     let n = data.len();
@@ -255,7 +257,7 @@ pub fn cross_validate_from(
         Some(scheduled(&problem, &cols, placed)?)
     };
     let setting = (placed, scheduled.as_ref(), oe.as_ref());
-    let start = Structures::chosen(data, spec, setting, validation)?;
+    let start = Structures::chosen(data, spec, setting, validation, progress)?;
     let frame = Frame {
         cols: &cols,
         columns: Columns {
@@ -328,12 +330,13 @@ impl Structures {
     /// The structures of the setting `placed` (its partition `scheduled`, its output-error
     /// settings `oe`), chosen once as [`fit_multi`] chooses them (κ scored as `validation`
     /// says): every mode's own for least squares or output error from the modes, else the
-    /// global model's.
+    /// global model's. The search reports to `progress`.
     fn chosen(
         data: &Dataset,
         spec: &SearchSpec,
         (placed, scheduled, oe): (&Placed, Option<&Scheduled>, Option<&OutputError>),
         validation: Validation<'_>,
+        progress: &dyn Progress,
     ) -> Result<Self, MultiFitError> {
         Ok(match scheduled {
             Some(sch) if oe.is_none_or(|oe| oe.start == Start::Modes) => {
@@ -342,12 +345,13 @@ impl Structures {
                     ..spec.clone()
                 };
                 let least_squares = placed.least_squares();
-                let found = dispatch(data, &no_refit, &least_squares, validation, &())?;
+                let found = dispatch(data, &no_refit, &least_squares, validation, progress)?;
                 let weights = mode_weights(&sch.partition, &sch.values, placed.local)?;
                 Structures::Modes(found.model, weights)
             }
             _ => {
-                Structures::Global(global_search(data, spec, placed.search, validation, &())?.model)
+                let found = global_search(data, spec, placed.search, validation, progress)?;
+                Structures::Global(found.model)
             }
         })
     }

@@ -172,6 +172,21 @@ pub enum Outcome {
     Failed(MultiFitError),
     /// Not started: the budget was spent.
     Skipped,
+    /// Started, and stopped when the budget was spent.
+    Stopped,
+}
+
+/// Cancels a structure search once its instant has passed (never without one).
+struct Deadline(Option<Instant>);
+
+impl Progress for Deadline {
+    fn expect(&self, _steps: u64, _what: &str) {}
+
+    fn tick(&self) {}
+
+    fn cancelled(&self) -> bool {
+        self.0.is_some_and(|d| Instant::now() >= d)
+    }
 }
 
 /// A row of the leaderboard.
@@ -417,14 +432,18 @@ impl Board<'_> {
             return Ok(());
         }
         let t = Instant::now();
+        // a setting after the first is stopped where the budget is spent
+        let deadline = Deadline((!first).then(|| self.started + self.budget));
         let outcome = match cross_validate_from(
             self.data,
             &setting.spec,
             &setting.multi,
-            self.folds,
-            self.origin,
+            (self.folds, self.origin),
+            &deadline,
         ) {
             Ok(score) => Outcome::Scored(score),
+            // the search ends with `Cancelled`, which a multiple-model fit names by its mode
+            Err(_) if deadline.cancelled() => Outcome::Stopped,
             Err(e) => Outcome::Failed(e),
         };
         let seconds = t.elapsed().as_secs_f64();

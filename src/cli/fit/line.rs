@@ -228,6 +228,7 @@ impl AutoLine {
                     Outcome::Scored(c) => ("scored", Some(*c)),
                     Outcome::Failed(_) => ("failed", None),
                     Outcome::Skipped => ("skipped", None),
+                    Outcome::Stopped => ("stopped", None),
                 };
                 SettingLine {
                     stage: stage_name(e.stage),
