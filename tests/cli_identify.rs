@@ -850,3 +850,29 @@ fn the_defaults_are_an_intercept_and_output_error() {
     assert_eq!(paper_file, overridden);
     assert_ne!(plain_file, paper_file);
 }
+
+/// A record whose control or output never changes holds nothing to identify: one line naming
+/// the column, from fit and from fit --auto alike, and no model file.
+#[test]
+fn a_constant_control_or_output_is_refused_by_name() {
+    let mut control = String::from("u,y\n");
+    let mut output = String::from("u,y\n");
+    for k in 0..900 {
+        control.push_str(&format!("0.5,{}\n", k % 7));
+        output.push_str(&format!("{},2\n", k % 5));
+    }
+    for (name, text, needle) in [
+        (
+            "const_u.csv",
+            control,
+            "the control 'u' is 0.5 on every row",
+        ),
+        ("const_y.csv", output, "the output 'y' is 2 on every row"),
+    ] {
+        let data = write(name, &text);
+        let model = tmp(&format!("{name}.json"));
+        fails_with(&fit(&data, &model, &[]), needle);
+        fails_with(&fit(&data, &model, &["--auto"]), needle);
+        assert!(!model.exists());
+    }
+}

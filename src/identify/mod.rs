@@ -19,6 +19,19 @@ pub enum IdentifyError {
     /// The search was stopped by its [`Progress::cancelled`](crate::progress::Progress::cancelled).
     #[error("stopped before it finished: the time it was given was spent")]
     Cancelled,
+    /// The output or the control is the same on every row of the training record.
+    #[error(
+        "the {role} '{column}' is {} on every row of the record: nothing in it shows how the control moves the output",
+        crate::text::Short(*value)
+    )]
+    Constant {
+        /// "output" or "control".
+        role: &'static str,
+        /// The column.
+        column: String,
+        /// Its value.
+        value: f64,
+    },
     /// Reading or validating data.
     #[error(transparent)]
     Data(#[from] data::DataError),

@@ -1455,6 +1455,26 @@ pub(crate) fn check_magnitudes(problem: &Problem, cols: &[&[f64]]) -> Result<(),
     Ok(())
 }
 
+/// Refuses a training record whose output or control never changes: nothing in it tells the
+/// control's effect on the output (its least squares would be collinear, every candidate failed).
+pub(crate) fn check_varies(problem: &Problem, cols: &[&[f64]]) -> Result<(), IdentifyError> {
+    for (role, (signal, col)) in ["output", "control"]
+        .into_iter()
+        .zip(problem.signals.iter().zip(cols))
+    {
+        if let Some((&first, rest)) = col.split_first()
+            && rest.iter().all(|v| *v == first)
+        {
+            return Err(IdentifyError::Constant {
+                role,
+                column: signal.name.clone(),
+                value: first,
+            });
+        }
+    }
+    Ok(())
+}
+
 /// Where a search fits and where it scores: `fit_rows` of the record, and the validation
 /// columns `val_cols` scored from row `val_from` on (the rows before are the measured initial
 /// condition). With several records ([`Records`]) the rows of each record's initial window are
@@ -1498,6 +1518,7 @@ impl<'a> Split<'a> {
         let n = cols.first().map_or(0, |c| c.len());
         let lag = problem.lag;
         check_magnitudes(problem, cols)?;
+        check_varies(problem, cols)?;
         let val_data = match validation {
             Validation::Data(v) => Some(v.records()),
             _ => None,

@@ -35,7 +35,7 @@ use thiserror::Error;
 use crate::identify::IdentifyError;
 use crate::identify::data::{Dataset, split_delayed};
 use crate::identify::metrics::KappaWeights;
-use crate::identify::search::{Greedy, OrderRange, Problem, SearchKind, SearchSpec};
+use crate::identify::search::{Greedy, OrderRange, Problem, SearchKind, SearchSpec, check_varies};
 use crate::progress::Progress;
 use crate::schedule::select::{CvScore, cross_validate_from};
 use crate::schedule::spec::{
@@ -338,6 +338,12 @@ pub fn run(
         _ => data,
     };
     let folds = blocks(data.len(), origin, records.count())?;
+    // a record with nothing to identify is refused once, not by every setting
+    let probe = Problem::new(&SearchSpec {
+        smax: 1,
+        ..auto.base.clone()
+    })?;
+    check_varies(&probe, &probe.columns(data)?)?;
     let mut board = Board {
         data,
         folds,
