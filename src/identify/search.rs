@@ -2303,16 +2303,17 @@ mod tests {
     }
 
     #[test]
-    fn constant_input_is_reported_collinear() {
+    fn collinear_regressors_are_reported_and_a_constant_control_named() {
+        // u(k) = 2 y(k): the regressors y(k−1) and u(k−1) of every candidate are collinear
         let y: Vec<f64> = (0..100).map(|k| (k as f64 * 0.3).sin()).collect();
+        let u: Vec<f64> = y.iter().map(|v| 2.0 * v).collect();
         let data = Dataset::new(
-            "const",
+            "collinear",
             vec!["u".into(), "y".into()],
-            vec![vec![2.0; 100], y],
+            vec![u, y.clone()],
         )
         .unwrap();
         let spec = SearchSpec {
-            intercept: true,
             n: OrderRange::single(1),
             p: OrderRange::single(0),
             ..SearchSpec::new("y", "u")
@@ -2320,6 +2321,25 @@ mod tests {
         let err = search(&data, &spec, Validation::Fraction(0.3), &()).unwrap_err();
         let text = err.to_string();
         assert!(text.contains("collinear") && text.contains('1'), "{text}");
+        // a constant control is named before any candidate is fitted
+        let data = Dataset::new(
+            "const",
+            vec!["u".into(), "y".into()],
+            vec![vec![2.0; 100], y],
+        )
+        .unwrap();
+        let err = search(&data, &spec, Validation::Fraction(0.3), &()).unwrap_err();
+        assert!(
+            matches!(
+                err,
+                IdentifyError::Constant {
+                    role: "control",
+                    value: 2.0,
+                    ..
+                }
+            ),
+            "{err}"
+        );
     }
 
     #[test]
