@@ -172,13 +172,16 @@ fn too_few_samples_and_collinear_and_unstable() {
         &fit(&write("tiny.csv", "u,y\n1,2\n2,3\n3,1\n"), null, &[]),
         "too few samples",
     );
+    // u(k) = 2 y(k): y(k−1) and u(k−1) are collinear in every candidate (a constant control is
+    // refused before, by name: a_constant_control_or_output_is_refused_by_name)
     let mut text = String::from("u,y\n");
     for k in 0..100 {
-        text.push_str(&format!("2.5,{}\n", (k as f64 * 0.37).sin()));
+        let y = (k as f64 * 0.37).sin();
+        text.push_str(&format!("{},{y}\n", 2.0 * y));
     }
-    let constant = write("constant.csv", &text);
+    let collinear = write("collinear.csv", &text);
     fails_with(
-        &fit(&constant, null, &["--intercept"]),
+        &fit(&collinear, null, &["--n", "1", "--p", "0"]),
         "collinear regressors",
     );
     let mut text = String::from("u,y\n");
