@@ -879,3 +879,25 @@ fn a_constant_control_or_output_is_refused_by_name() {
         assert!(!model.exists());
     }
 }
+
+/// The same file given twice to --data (here through another spelling of its path) is refused:
+/// it would fit the same experiment twice.
+#[test]
+fn the_same_record_twice_is_refused() {
+    let data = synthetic_csv("twice.csv");
+    let again = data.parent().unwrap().join(".").join("twice.csv");
+    let out = run(&[
+        "fit",
+        "--data",
+        data.to_str().unwrap(),
+        "--data",
+        again.to_str().unwrap(),
+        "--y",
+        "y",
+        "--u",
+        "u",
+        "--out",
+        tmp("twice.json").to_str().unwrap(),
+    ]);
+    fails_with(&out, "is the same file as --data");
+}

@@ -492,6 +492,8 @@ fn fit(args: FitArgs) -> anyhow::Result<()> {
     );
     output::ensure_out_dir(&args.out)?;
     output::ensure_not_an_input(&args.out, &inputs)?;
+    output::ensure_distinct("--data", &args.data)?;
+    output::ensure_distinct("--validation", &args.validation)?;
     if args.auto {
         let auto = args.auto()?;
         let columns = auto.columns();

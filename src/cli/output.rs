@@ -161,6 +161,28 @@ pub fn ensure_not_an_input(out: &Path, inputs: &[(&str, Option<&Path>)]) -> anyh
     Ok(())
 }
 
+/// Refuses a file given twice to a repeated option (`option`, its `paths`): `--data a.csv --data
+/// a.csv` would fit the same experiment twice. Files are compared as in [`ensure_not_an_input`].
+pub fn ensure_distinct(option: &str, paths: &[std::path::PathBuf]) -> anyhow::Result<()> {
+    for (i, path) in paths.iter().enumerate() {
+        let Some(id) = file_identity(path) else {
+            continue;
+        };
+        if let Some(earlier) = paths
+            .iter()
+            .take(i)
+            .find(|p| file_identity(p).is_some_and(|e| e == id))
+        {
+            anyhow::bail!(
+                "{option} {} is the same file as {option} {}: give each record once",
+                path.display(),
+                earlier.display()
+            );
+        }
+    }
+    Ok(())
+}
+
 /// What tells a file apart from every other, following symlinks: its device and inode (Unix),
 /// else its canonical path; `None` when it does not exist.
 #[cfg(unix)]
