@@ -7,7 +7,7 @@ use std::time::Duration;
 use mmnarx::identify::data::Dataset;
 use mmnarx::identify::search::{OrderRange, SearchKind, SearchSpec};
 use mmnarx::schedule::select::cross_validate;
-use mmnarx::schedule::spec::{LocalFit, MultiSpec};
+use mmnarx::schedule::spec::{LocalFit, MultiSpec, ScheduleSpec, Zones};
 use mmnarx::settings_search::protocol::TooShort;
 use mmnarx::settings_search::{AutoError, AutoSpec, Outcome, Stage, Wider, run};
 
@@ -29,6 +29,22 @@ fn noise(n: usize, a: f64) -> Vec<f64> {
             a * ((s >> 11) as f64 / (1u64 << 53) as f64 - 0.5)
         })
         .collect()
+}
+
+/// A record `name` of `n` rows, columns u (the [`input`]) and y: y is 0 on the first `from`
+/// rows, then `y(k) = step(y, u, k)` plus [`noise`] of amplitude `a`.
+fn record(
+    name: &str,
+    (n, from, a): (usize, usize, f64),
+    step: impl Fn(&[f64], &[f64], usize) -> f64,
+) -> Dataset {
+    let u = input(n);
+    let w = noise(n, a);
+    let mut y = vec![0.0; n];
+    for k in from..n {
+        y[k] = step(&y, &u, k) + w[k];
+    }
+    Dataset::new(name, vec!["u".into(), "y".into()], vec![u, y]).unwrap()
 }
 
 fn least_squares_single() -> MultiSpec {
@@ -241,14 +257,9 @@ fn cv_j(found: &mmnarx::settings_search::AutoResult, i: usize) -> f64 {
 /// y: the search makes the copy.
 #[test]
 fn the_control_powers_stage_fits_a_static_input_nonlinearity() {
-    let n = 1500;
-    let u = input(n);
-    let w = noise(n, 1e-3);
-    let mut y = vec![0.0; n];
-    for k in 2..n {
-        y[k] = 0.6 * y[k - 1] + 0.5 * u[k - 1] + 0.4 * u[k - 2] * u[k - 2] + w[k];
-    }
-    let data = Dataset::new("hammerstein", vec!["u".into(), "y".into()], vec![u, y]).unwrap();
+    let data = record("hammerstein", (1500, 2, 1e-3), |y, u, k| {
+        0.6 * y[k - 1] + 0.5 * u[k - 1] + 0.4 * u[k - 2] * u[k - 2]
+    });
     let mut auto = AutoSpec::new("y", "u", false);
     auto.base.n = OrderRange::single(1);
     auto.base.p = OrderRange::new(0, 1).unwrap();
@@ -311,13 +322,9 @@ fn the_control_powers_stage_fits_a_static_input_nonlinearity() {
 #[test]
 fn orders_are_searched_further_when_the_best_sits_at_the_top_of_the_range() {
     let n = 1500;
-    let u = input(n);
-    let w = noise(n, 1e-3);
-    let mut y = vec![0.0; n];
-    for k in 7..n {
-        y[k] = 0.5 * y[k - 1] + u[k - 1] + 0.5 * u[k - 7] + w[k];
-    }
-    let data = Dataset::new("fir", vec!["u".into(), "y".into()], vec![u, y]).unwrap();
+    let data = record("fir", (n, 7, 1e-3), |y, u, k| {
+        0.5 * y[k - 1] + u[k - 1] + 0.5 * u[k - 7]
+    });
     let mut auto = AutoSpec::new("y", "u", false);
     auto.base.n = OrderRange::new(1, 2).unwrap();
     auto.base.p = OrderRange::new(0, 3).unwrap();
@@ -362,15 +369,10 @@ fn orders_are_searched_further_when_the_best_sits_at_the_top_of_the_range() {
 /// controller refuses modes of different delays), and no setting reads the control's copy.
 #[test]
 fn a_search_for_control_gives_modes_one_delay() {
-    let n = 1500;
-    let u = input(n);
-    let w = noise(n, 1e-3);
-    let mut y = vec![0.0; n];
-    for k in 1..n {
+    let data = record("pwa", (1500, 1, 1e-3), |y, u, k| {
         let gain = if y[k - 1] < 0.0 { 0.5 } else { 1.0 };
-        y[k] = 0.6 * y[k - 1] + gain * u[k - 1] + w[k];
-    }
-    let data = Dataset::new("pwa", vec!["u".into(), "y".into()], vec![u, y]).unwrap();
+        0.6 * y[k - 1] + gain * u[k - 1]
+    });
     let mut auto = AutoSpec::new("y", "u", true);
     auto.base.n = OrderRange::single(1);
     auto.base.p = OrderRange::new(0, 1).unwrap();
@@ -399,23 +401,16 @@ fn a_search_for_control_gives_modes_one_delay() {
 /// first rows count as initial conditions when the blocks are counted.
 #[test]
 fn several_records_are_checked_against_the_grid_lag() {
-    let record = |name: &str, n: usize| {
-        let u = input(n);
-        let mut y = vec![0.0; n];
-        for k in 1..n {
-            y[k] = 0.5 * y[k - 1] + u[k - 1];
-        }
-        Dataset::new(name, vec!["u".into(), "y".into()], vec![u, y]).unwrap()
-    };
+    let arx = |name: &str, n: usize| record(name, (n, 1, 0.0), |y, u, k| 0.5 * y[k - 1] + u[k - 1]);
     let auto = AutoSpec::new("y", "u", false);
-    let with_tiny = Dataset::concat(vec![record("long", 1500), record("tiny", 12)]).unwrap();
+    let with_tiny = Dataset::concat(vec![arx("long", 1500), arx("tiny", 12)]).unwrap();
     let err = run(&with_tiny, &auto, &()).unwrap_err().to_string();
     assert!(
         err.contains("tiny: 12 rows, too short for the largest lag 12"),
         "{err}"
     );
     // six records of 110 rows: 660 rows, but 6 × 12 initial rows leave 588 to hold out
-    let six = Dataset::concat((0..6).map(|i| record(&format!("r{i}"), 110)).collect()).unwrap();
+    let six = Dataset::concat((0..6).map(|i| arx(&format!("r{i}"), 110)).collect()).unwrap();
     match run(&six, &auto, &()).unwrap_err() {
         AutoError::TooShort(TooShort {
             rows,
@@ -443,13 +438,7 @@ fn a_cancelled_search_stops_the_cross_validation() {
             true
         }
     }
-    let n = 800;
-    let u = input(n);
-    let mut y = vec![0.0; n];
-    for k in 1..n {
-        y[k] = 0.5 * y[k - 1] + u[k - 1];
-    }
-    let data = Dataset::new("arx", vec!["u".into(), "y".into()], vec![u, y]).unwrap();
+    let data = record("arx", (800, 1, 0.0), |y, u, k| 0.5 * y[k - 1] + u[k - 1]);
     let spec = SearchSpec::new("y", "u");
     let multi = least_squares_single();
     let err = cross_validate_from(&data, &spec, &multi, (4, 0), &Stop).unwrap_err();
@@ -459,4 +448,18 @@ fn a_cancelled_search_stops_the_cross_validation() {
     );
     // not asked to stop, the same call scores the setting
     assert!(cross_validate_from(&data, &spec, &multi, (4, 0), &()).is_ok());
+    // a multiple model's per-mode searches stop the same way, naming no mode
+    let modes = MultiSpec {
+        schedule: vec![ScheduleSpec {
+            column: "y".into(),
+            zones: Zones::Auto(2),
+            buffer: None,
+        }],
+        ..least_squares_single()
+    };
+    let err = cross_validate_from(&data, &spec, &modes, (4, 0), &Stop).unwrap_err();
+    assert!(
+        matches!(err, MultiFitError::Identify(IdentifyError::Cancelled)),
+        "{err}"
+    );
 }

@@ -12,7 +12,7 @@
 //! the model's own predictions of the output (a Smith-predictor arrangement for an input delay
 //! `nk > 1`).
 
-use crate::identify::data::split_delayed;
+use crate::identify::data::is_copy_of;
 use crate::identify::model::LocalModel;
 use crate::identify::regressors::{Monomial, Regressor, Role, Signal};
 use mmnarx_core::model as core;
@@ -80,7 +80,7 @@ impl UnionModel {
         }
         if let Some(copy) = control_copy(&first.signals) {
             return Err(ControlError::Model(format!(
-                "the model reads '{copy}', a delayed copy of the control: the inversion solves for the control alone, so such a model is for simulation; fit one without it for control (fit --auto --invertible never adds it)"
+                "the model reads '{copy}', a delayed copy of the control: the inversion solves for the control alone, so such a model is for simulation; fit one without it for control (the settings search never adds it to an invertible model)"
             )));
         }
         let mut dictionary = first.dictionary.clone();
@@ -187,10 +187,5 @@ fn control_copy(signals: &[Signal]) -> Option<&str> {
         .iter()
         .filter(|s| s.role == Role::Input)
         .map(|s| s.name.as_str())
-        .find(|name| {
-            split_delayed(name)
-                .ok()
-                .flatten()
-                .is_some_and(|(base, _)| base == control.name)
-        })
+        .find(|name| is_copy_of(name, &control.name))
 }

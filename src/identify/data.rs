@@ -539,6 +539,19 @@ pub fn split_delayed(name: &str) -> Result<Option<(&str, usize)>, DataError> {
     }
 }
 
+/// Whether `name` is a delayed copy `signal@D` of `signal` (a name that is no valid copy is not).
+///
+/// ```
+/// use mmnarx::identify::data::is_copy_of;
+/// assert!(is_copy_of("u@1", "u"));
+/// assert!(!is_copy_of("u", "u"));
+/// assert!(!is_copy_of("x@2", "u"));
+/// assert!(!is_copy_of("u@0", "u")); // not a delay
+/// ```
+pub fn is_copy_of(name: &str, signal: &str) -> bool {
+    split_delayed(name).is_ok_and(|copy| copy.is_some_and(|(base, _)| base == signal))
+}
+
 /// The file columns behind `names`: `NAME@D` stands for `NAME`; duplicates removed.
 pub fn base_columns<'a>(names: &[&'a str]) -> Result<Vec<&'a str>, DataError> {
     let mut out: Vec<&str> = Vec::new();

@@ -21,7 +21,7 @@ use serde::Serialize;
 use thiserror::Error;
 
 use super::IdentifyError;
-use super::data::Dataset;
+use super::data::{Dataset, is_copy_of};
 use super::fit::{self, Columns, FitError, Gram, LazyQr};
 use super::metrics::{self, ErrorIndices, KappaWeights};
 use super::model::{ErrorKind, Indices, LocalModel, Range, TermColumns};
@@ -78,7 +78,7 @@ pub enum SpecError {
     },
     /// With [`SearchSpec::invertible`], an input is a delayed copy (`NAME@D`) of the control.
     #[error(
-        "'{name}' is a delayed copy of the control: the controller's inversion solves for the control alone, so a model for control (--invertible) cannot read it"
+        "'{name}' is a delayed copy of the control: the controller's inversion solves for the control alone, so an invertible model (one for control) cannot read it"
     )]
     InvertibleControlCopy {
         /// The signal.
@@ -86,7 +86,7 @@ pub enum SpecError {
     },
     /// [`SearchSpec::invertible`] with a delay range that starts at 0.
     #[error(
-        "a model for control (--invertible) needs an input delay: the delay range starts at nk = 0 (direct feed-through, which the controller cannot invert); give nk from 1"
+        "an invertible model (one for control) needs an input delay: the delay range starts at nk = 0 (direct feed-through, which the controller cannot invert); start it at nk = 1"
     )]
     InvertibleFeedthrough,
     /// A signal named twice in [`SearchSpec::inputs`].
@@ -437,15 +437,14 @@ impl Problem {
             },
         ];
         for name in spec.inputs.iter().chain(&spec.carried) {
-            let base = super::data::split_delayed(name).ok().flatten().map(|d| d.0);
-            if base == Some(spec.y.as_str()) {
+            if is_copy_of(name, &spec.y) {
                 return Err(SpecError::DelayedOutput {
                     name: name.clone(),
                     output: spec.y.clone(),
                 }
                 .into());
             }
-            if spec.invertible && base == Some(spec.u.as_str()) {
+            if spec.invertible && is_copy_of(name, &spec.u) {
                 return Err(SpecError::InvertibleControlCopy { name: name.clone() }.into());
             }
         }

@@ -35,6 +35,7 @@ use super::spec::{
     signal_indices, validation_errors, with_schedule_signals,
 };
 use super::split;
+use crate::identify::IdentifyError;
 use crate::identify::data::Dataset;
 use crate::identify::metrics;
 use crate::identify::records::Records;
@@ -323,10 +324,14 @@ fn search_modes(
             let winners = MultiModel::new(partition.clone(), winners.to_vec())?;
             validation_run(winners, weighted.spec, records, polish, progress)
         })
-        .map_err(|e| MultiFitError::Mode {
-            mode: e.weighting,
-            description: partition.describe(e.weighting).unwrap_or_default(),
-            reason: e.reason,
+        .map_err(|e| match e.reason {
+            // a stopped search concerns no mode in particular
+            IdentifyError::Cancelled => MultiFitError::Identify(IdentifyError::Cancelled),
+            reason => MultiFitError::Mode {
+                mode: e.weighting,
+                description: partition.describe(e.weighting).unwrap_or_default(),
+                reason,
+            },
         })
 }
 

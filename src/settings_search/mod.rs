@@ -33,7 +33,7 @@ use std::time::{Duration, Instant};
 use thiserror::Error;
 
 use crate::identify::IdentifyError;
-use crate::identify::data::{Dataset, split_delayed};
+use crate::identify::data::{Dataset, is_copy_of};
 use crate::identify::metrics::KappaWeights;
 use crate::identify::search::{Greedy, OrderRange, Problem, SearchKind, SearchSpec, check_varies};
 use crate::progress::Progress;
@@ -261,7 +261,7 @@ pub enum AutoError {
     NoSetting {
         /// Settings whose fit failed.
         failed: usize,
-        /// Settings whose held-out free run left the finite range (or was not scored).
+        /// Settings scored whose held-out free run left the finite range.
         diverged: usize,
         /// The first failure.
         first: Option<Box<MultiFitError>>,
@@ -448,8 +448,7 @@ impl Board<'_> {
             &deadline,
         ) {
             Ok(score) => Outcome::Scored(score),
-            // the search ends with `Cancelled`, which a multiple-model fit names by its mode
-            Err(_) if deadline.cancelled() => Outcome::Stopped,
+            Err(MultiFitError::Identify(IdentifyError::Cancelled)) => Outcome::Stopped,
             Err(e) => Outcome::Failed(e),
         };
         let seconds = t.elapsed().as_secs_f64();
@@ -557,12 +556,7 @@ fn greedy(auto: &AutoSpec, best: &Setting) -> Setting {
 /// `I` already holds a delayed copy of `u`.
 fn control_copy(auto: &AutoSpec) -> Option<Vec<String>> {
     let base = &auto.base;
-    let holds_copy = base.inputs.iter().any(|name| {
-        split_delayed(name)
-            .ok()
-            .flatten()
-            .is_some_and(|(signal, _)| signal == base.u)
-    });
+    let holds_copy = base.inputs.iter().any(|name| is_copy_of(name, &base.u));
     if base.invertible || holds_copy {
         return None;
     }
