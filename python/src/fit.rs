@@ -356,12 +356,29 @@ pub fn fit(
             output_error,
         )?
     };
-    let grid_columns = auto.then(|| {
+    let search = if auto {
         let mut search = AutoSpec::new(y, u, invertible);
+        if orders_given {
+            search.wider = None;
+        }
         search.base = spec.clone();
         search.schedule = schedule.clone();
-        search.columns()
-    });
+        search.joint_nk = joint_nk;
+        if let Some(b) = budget {
+            if !(b.is_finite() && b > 0.0 && b <= 1e9) {
+                return Err(value_error(format!(
+                    "budget {}: give a number of seconds above 0 and at most 1e9",
+                    Short(b)
+                )));
+            }
+            search.budget = std::time::Duration::from_secs_f64(b);
+        }
+        Some(search)
+    } else {
+        None
+    };
+    // the settings search's columns include the control's copy, which its winner may read
+    let grid_columns = search.as_ref().map(AutoSpec::columns);
     let mut names: Vec<&str> = vec![y, u];
     for c in spec
         .inputs
@@ -385,23 +402,7 @@ pub fn fit(
             ));
         }
     };
-    if auto {
-        let mut search = AutoSpec::new(y, u, invertible);
-        if orders_given {
-            search.wider = None;
-        }
-        search.base = spec;
-        search.schedule = schedule;
-        search.joint_nk = joint_nk;
-        if let Some(b) = budget {
-            if !(b.is_finite() && b > 0.0 && b <= 1e9) {
-                return Err(value_error(format!(
-                    "budget {}: give a number of seconds above 0 and at most 1e9",
-                    Short(b)
-                )));
-            }
-            search.budget = std::time::Duration::from_secs_f64(b);
-        }
+    if let Some(search) = search {
         let body = py.detach(|| {
             let found = settings_search::run(&train, &search, &()).map_err(Failure::Auto)?;
             let setting = found.setting().ok_or(Failure::Auto(AutoError::NoSetting {
